@@ -1,0 +1,61 @@
+"""uavcert: safety verification of reactive UAV controllers with barrier certificates.
+
+Conventions used throughout the package:
+
+- A state is ``s = (x, y, psi)``: position x, y in metres and heading psi in radians,
+  measured from the +Y axis, positive to the left (towards -X). The heading vector is
+  ``(-sin psi, cos psi)``; see FORMATS.md section 1.
+- Batches of states are ``(n, 3)`` float64 arrays with the batch axis first.
+- A ray that hits nothing reads ``inf``; the controller masks such rays explicitly.
+- Polynomial barriers and models use normalised states ``z = (s - center) / half_width``
+  of the domain box, so ``z`` lies in ``[-1, 1]^3`` on the domain.
+"""
+
+from uavcert.controller import range_weight as range_weight
+from uavcert.controller import reactive_yaw_rate as reactive_yaw_rate
+from uavcert.errors import CertificateError as CertificateError
+from uavcert.errors import ScenarioError as ScenarioError
+from uavcert.errors import SolverError as SolverError
+from uavcert.errors import UavcertError as UavcertError
+from uavcert.polynomial import Normalization as Normalization
+from uavcert.polynomial import Polynomial as Polynomial
+from uavcert.scenario import Scenario as Scenario
+from uavcert.scenario import builtin_names as builtin_names
+from uavcert.scenario import load_scenario as load_scenario
+from uavcert.scenario import random_forest as random_forest
+from uavcert.scenario import scenario_from_dict as scenario_from_dict
+from uavcert.sensing import cast_rays as cast_rays
+from uavcert.simulate import Outcome as Outcome
+from uavcert.simulate import SafeSetEstimate as SafeSetEstimate
+from uavcert.simulate import SimulateOptions as SimulateOptions
+from uavcert.simulate import SimulationResult as SimulationResult
+from uavcert.simulate import closed_loop_field as closed_loop_field
+from uavcert.simulate import estimate_safe_fraction as estimate_safe_fraction
+from uavcert.simulate import simulate as simulate
+
+
+__all__ = [
+    "CertificateError",
+    "Normalization",
+    "Outcome",
+    "Polynomial",
+    "SafeSetEstimate",
+    "Scenario",
+    "ScenarioError",
+    "SimulateOptions",
+    "SimulationResult",
+    "SolverError",
+    "UavcertError",
+    "builtin_names",
+    "cast_rays",
+    "closed_loop_field",
+    "estimate_safe_fraction",
+    "load_scenario",
+    "random_forest",
+    "range_weight",
+    "reactive_yaw_rate",
+    "scenario_from_dict",
+    "simulate",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,59 @@
+"""Exceptions raised by uavcert.
+
+Every error a user can cause derives from :class:`UavcertError`. Scenario problems
+carry the file, the field and the reason, and print as one line, for example
+``forest3.toml: obstacles[2].vertices: polygon is clockwise``.
+"""
+
+from __future__ import annotations
+
+__all__ = ["UavcertError", "ScenarioError", "SolverError", "CertificateError"]
+
+
+class UavcertError(Exception):
+    """Base class of every error uavcert raises on purpose."""
+
+
+class ScenarioError(UavcertError, ValueError):
+    """A scenario (file or dictionary) is malformed.
+
+    Parameters
+    ----------
+    path
+        The file name (or ``"<scenario>"`` for an in-memory dictionary).
+    field
+        Dotted path of the offending field, e.g. ``"obstacles[2].vertices"``.
+    reason
+        What is wrong, in a few words.
+
+    Examples
+    --------
+    >>> str(ScenarioError("f.toml", "sensor.rays", "must be >= 1, got 0"))
+    'f.toml: sensor.rays: must be >= 1, got 0'
+    """
+
+    def __init__(self, path: str, field: str, reason: str) -> None:
+        self.path = path
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{path}: {field}: {reason}" if field else f"{path}: {reason}")
+
+
+class SolverError(UavcertError, RuntimeError):
+    """An optimisation back end is missing, unusable or failed unexpectedly."""
+
+
+class CertificateError(UavcertError, ValueError):
+    """A certificate file is malformed (not a failed check: a file that cannot be read).
+
+    Examples
+    --------
+    >>> str(CertificateError("cert.json", "barriers[0].monomials", "ragged"))
+    'cert.json: barriers[0].monomials: ragged'
+    """
+
+    def __init__(self, path: str, field: str, reason: str) -> None:
+        self.path = path
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{path}: {field}: {reason}" if field else f"{path}: {reason}")

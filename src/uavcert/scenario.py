@@ -1,0 +1,569 @@
+"""Scenarios: frozen dataclasses, TOML loading and validation, built-ins, random forests.
+
+The file format is ``uavcert.scenario/1`` (see ``FORMATS.md`` section 2). Every problem in
+a file raises :class:`~uavcert.errors.ScenarioError` naming the file, the field and the
+fault. Unknown keys are rejected so that a misspelt gain cannot be silently ignored.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.errors import ScenarioError
+from uavcert.geometry import (
+    ConvexPolygon,
+    box_problem,
+    polygon_intersects_box,
+    polygon_problem,
+    polygons_overlap,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "FORMAT",
+    "Aircraft",
+    "Sensor",
+    "ControllerParams",
+    "Box",
+    "Obstacle",
+    "Scenario",
+    "load_scenario",
+    "scenario_from_dict",
+    "builtin_names",
+    "random_forest",
+    "dump_scenario_toml",
+    "write_scenario",
+]
+
+FORMAT = "uavcert.scenario/1"
+CONTROLLER_KINDS = ("reactive",)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Aircraft:
+    """Dubins-style aircraft. ``speed`` is the constant forward speed v [m/s]."""
+
+    speed: float = 10.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Sensor:
+    """Range sensor: ``rays`` readings spread evenly over ``fov_deg`` [deg], up to ``max_range`` [m]."""
+
+    rays: int = 101
+    fov_deg: float = 100.0
+    max_range: float = 25.0
+
+    @property
+    def ray_angles(self) -> NDArray[np.float64]:
+        """Angles theta_k [rad] of the rays from the heading, positive to the left.
+
+        Examples
+        --------
+        >>> Sensor(rays=3, fov_deg=90.0).ray_angles.round(4).tolist()
+        [-0.7854, 0.0, 0.7854]
+        """
+        fov = math.radians(self.fov_deg)
+        if self.rays == 1:
+            return np.zeros(1)
+        return -fov / 2 + np.arange(self.rays) * fov / (self.rays - 1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerParams:
+    """Gains of the reactive controller (the seed's Listing 1, FORMATS.md section 1).
+
+    Attributes
+    ----------
+    kind
+        ``"reactive"``.
+    c1
+        Obstacle gain [rad/s per unit of ``g``].
+    c2
+        Goal gain [rad/s].
+    c3
+        Range scale of ``g(r) = (1 - r/c3)^2 / (1 + (r/c3)^3)`` [m].
+    goal_heading
+        psi of the goal direction [rad].
+    u_max
+        Optional yaw-rate saturation [rad/s]; None for none.
+    """
+
+    kind: str = "reactive"
+    c1: float = 1.0
+    c2: float = 1.0
+    c3: float = 12.0
+    goal_heading: float = 0.0
+    u_max: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Box:
+    """Axis-aligned box in state space: intervals ``x`` [m], ``y`` [m], ``psi`` [rad]."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    psi: tuple[float, float]
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        """Lower corner ``(3,)``."""
+        return np.array([self.x[0], self.y[0], self.psi[0]])
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        """Upper corner ``(3,)``."""
+        return np.array([self.x[1], self.y[1], self.psi[1]])
+
+    @property
+    def center(self) -> NDArray[np.float64]:
+        """Centre ``(3,)``."""
+        return (self.lower + self.upper) / 2
+
+    @property
+    def half_width(self) -> NDArray[np.float64]:
+        """Half widths ``(3,)``."""
+        return (self.upper - self.lower) / 2
+
+    @property
+    def volume(self) -> float:
+        """Volume [m^2 rad]."""
+        return float(np.prod(self.upper - self.lower))
+
+    def contains(self, states: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each of ``(n, 3)`` states lies in the closed box."""
+        s = np.asarray(states, dtype=float)
+        return np.all((s >= self.lower) & (s <= self.upper), axis=-1)
+
+    def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+        """``(n, 3)`` states drawn uniformly from the box."""
+        return rng.uniform(self.lower, self.upper, size=(n, 3))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Obstacle:
+    """A convex polygonal obstacle; ``vertices`` counter-clockwise [m]."""
+
+    vertices: tuple[tuple[float, float], ...]
+
+    @property
+    def polygon(self) -> ConvexPolygon:
+        """The obstacle in half-plane form."""
+        return ConvexPolygon.from_vertices(self.vertices)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """Everything that defines one verification problem (FORMATS.md section 2)."""
+
+    name: str
+    aircraft: Aircraft
+    sensor: Sensor
+    controller: ControllerParams
+    domain: Box
+    initial_set: Box
+    obstacles: tuple[Obstacle, ...]
+    source: str = field(default="<scenario>", compare=False)
+    polygons: tuple[ConvexPolygon, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # The half-plane form of every obstacle, computed once (the hot paths need it).
+        object.__setattr__(self, "polygons", tuple(o.polygon for o in self.obstacles))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as a dictionary with the keys of the TOML file."""
+        ctrl: dict[str, Any] = {
+            "kind": self.controller.kind,
+            "c1": self.controller.c1,
+            "c2": self.controller.c2,
+            "c3": self.controller.c3,
+            "goal_heading": self.controller.goal_heading,
+        }
+        if self.controller.u_max is not None:
+            ctrl["u_max"] = self.controller.u_max
+        return {
+            "format": FORMAT,
+            "name": self.name,
+            "aircraft": {"speed": self.aircraft.speed},
+            "sensor": {
+                "rays": self.sensor.rays,
+                "fov_deg": self.sensor.fov_deg,
+                "max_range": self.sensor.max_range,
+            },
+            "controller": ctrl,
+            "domain": {k: list(getattr(self.domain, k)) for k in ("x", "y", "psi")},
+            "initial_set": {k: list(getattr(self.initial_set, k)) for k in ("x", "y", "psi")},
+            "obstacles": [{"vertices": [list(v) for v in o.vertices]} for o in self.obstacles],
+        }
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some top-level fields changed, validated again."""
+        d = self.to_dict()
+        for key, value in changes.items():
+            d[key] = value
+        return scenario_from_dict(d, source=self.source)
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+class _Reader:
+    """Typed access to a nested dict that raises ScenarioError with the field path."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, reason: str) -> ScenarioError:
+        return ScenarioError(self.source, where, reason)
+
+    def table(self, d: dict[str, Any], key: str, where: str, required: bool = True) -> dict[str, Any]:
+        if key not in d:
+            if required:
+                raise self.fail(_join(where, key), "missing table")
+            return {}
+        value = d[key]
+        if not isinstance(value, dict):
+            raise self.fail(_join(where, key), f"must be a table, got {_kind(value)}")
+        return value
+
+    def number(
+        self,
+        d: dict[str, Any],
+        key: str,
+        where: str,
+        default: float | None = None,
+        required: bool = False,
+    ) -> float:
+        path = _join(where, key)
+        if key not in d:
+            if required or default is None:
+                raise self.fail(path, "missing number")
+            return default
+        value = d[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(path, f"must be a number, got {_kind(value)}")
+        if not math.isfinite(value):
+            raise self.fail(path, f"must be a finite number, got {value}")
+        return float(value)
+
+    def integer(self, d: dict[str, Any], key: str, where: str, default: int) -> int:
+        path = _join(where, key)
+        if key not in d:
+            return default
+        value = d[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise self.fail(path, f"must be an integer, got {_kind(value)}")
+        return value
+
+    def interval(self, d: dict[str, Any], key: str, where: str) -> tuple[float, float]:
+        path = _join(where, key)
+        if key not in d:
+            raise self.fail(path, "missing interval [lo, hi]")
+        value = d[key]
+        problem = box_problem(value)
+        if problem is not None:
+            raise self.fail(path, problem)
+        return (float(value[0]), float(value[1]))
+
+    def no_unknown(self, d: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
+        for key in d:
+            if key not in allowed:
+                raise self.fail(_join(where, key), f"unknown key (allowed: {', '.join(allowed)})")
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _kind(value: object) -> str:
+    names = {bool: "a boolean", str: "a string", list: "a list", dict: "a table", int: "an integer"}
+    return names.get(type(value), f"{type(value).__name__}")
+
+
+def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Validate a scenario dictionary (the parsed TOML) and build a :class:`Scenario`.
+
+    Parameters
+    ----------
+    d
+        The parsed file, keys as in FORMATS.md section 2.
+    source
+        Name used in error messages (usually the file name).
+
+    Raises
+    ------
+    ScenarioError
+        On the first problem found, naming the field.
+    """
+    r = _Reader(source)
+    if not isinstance(d, dict):
+        raise r.fail("", "scenario must be a table")
+    r.no_unknown(
+        d,
+        ("format", "name", "aircraft", "sensor", "controller", "domain", "initial_set", "obstacles"),
+        "",
+    )
+    fmt = d.get("format")
+    if fmt is None:
+        raise r.fail("format", f'missing (expected "{FORMAT}")')
+    if fmt != FORMAT:
+        raise r.fail("format", f'unknown format {fmt!r} (expected "{FORMAT}")')
+    name = d.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise r.fail("name", f"must be a non-empty string, got {_kind(name)}")
+
+    a = r.table(d, "aircraft", "", required=True)
+    r.no_unknown(a, ("speed",), "aircraft")
+    speed = r.number(a, "speed", "aircraft", required=True)
+    if speed <= 0:
+        raise r.fail("aircraft.speed", f"must be positive, got {speed}")
+
+    s = r.table(d, "sensor", "", required=True)
+    r.no_unknown(s, ("rays", "fov_deg", "max_range"), "sensor")
+    rays = r.integer(s, "rays", "sensor", 101)
+    if rays < 1:
+        raise r.fail("sensor.rays", f"must be >= 1, got {rays}")
+    fov = r.number(s, "fov_deg", "sensor", 100.0)
+    if not 0 < fov < 360:
+        raise r.fail("sensor.fov_deg", f"must be in (0, 360), got {fov}")
+    max_range = r.number(s, "max_range", "sensor", 25.0)
+    if max_range <= 0:
+        raise r.fail("sensor.max_range", f"must be positive, got {max_range}")
+
+    c = r.table(d, "controller", "", required=True)
+    r.no_unknown(c, ("kind", "c1", "c2", "c3", "goal_heading", "u_max"), "controller")
+    kind = c.get("kind", "reactive")
+    if kind not in CONTROLLER_KINDS:
+        raise r.fail("controller.kind", f"unknown controller {kind!r} (known: {', '.join(CONTROLLER_KINDS)})")
+    c1 = r.number(c, "c1", "controller", required=True)
+    c2 = r.number(c, "c2", "controller", required=True)
+    c3 = r.number(c, "c3", "controller", required=True)
+    for key, val in (("c1", c1), ("c2", c2)):
+        if val < 0:
+            raise r.fail(f"controller.{key}", f"must be >= 0, got {val}")
+    if c3 <= 0:
+        raise r.fail("controller.c3", f"must be positive, got {c3}")
+    goal = r.number(c, "goal_heading", "controller", 0.0)
+    u_max: float | None = None
+    if "u_max" in c:
+        u_max = r.number(c, "u_max", "controller", required=True)
+        if u_max <= 0:
+            raise r.fail("controller.u_max", f"must be positive, got {u_max}")
+
+    boxes = {}
+    for key in ("domain", "initial_set"):
+        t = r.table(d, key, "", required=True)
+        r.no_unknown(t, ("x", "y", "psi"), key)
+        boxes[key] = Box(x=r.interval(t, "x", key), y=r.interval(t, "y", key), psi=r.interval(t, "psi", key))
+    domain, initial = boxes["domain"], boxes["initial_set"]
+    for k in ("x", "y", "psi"):
+        lo, hi = getattr(initial, k)
+        dlo, dhi = getattr(domain, k)
+        if lo < dlo or hi > dhi:
+            raise r.fail(f"initial_set.{k}", f"[{lo}, {hi}] is not inside the domain's [{dlo}, {dhi}]")
+
+    raw_obs = d.get("obstacles", [])
+    if not isinstance(raw_obs, list):
+        raise r.fail("obstacles", f"must be an array of tables, got {_kind(raw_obs)}")
+    obstacles = []
+    for i, o in enumerate(raw_obs):
+        where = f"obstacles[{i}]"
+        if not isinstance(o, dict):
+            raise r.fail(where, f"must be a table, got {_kind(o)}")
+        r.no_unknown(o, ("vertices",), where)
+        if "vertices" not in o:
+            raise r.fail(f"{where}.vertices", "missing list of [x, y] vertices")
+        verts = o["vertices"]
+        if not isinstance(verts, list) or not all(
+            isinstance(v, list)
+            and len(v) == 2
+            and all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v)
+            for v in verts
+        ):
+            raise r.fail(f"{where}.vertices", "must be a list of [x, y] pairs of numbers")
+        problem = polygon_problem(verts)
+        if problem is not None:
+            raise r.fail(f"{where}.vertices", problem)
+        obstacle = Obstacle(vertices=tuple((float(v[0]), float(v[1])) for v in verts))
+        if polygon_intersects_box(obstacle.polygon, initial.x, initial.y):
+            raise r.fail(f"{where}.vertices", "obstacle touches the initial set")
+        obstacles.append(obstacle)
+
+    return Scenario(
+        name=name,
+        aircraft=Aircraft(speed=speed),
+        sensor=Sensor(rays=rays, fov_deg=fov, max_range=max_range),
+        controller=ControllerParams(kind=kind, c1=c1, c2=c2, c3=c3, goal_heading=goal, u_max=u_max),
+        domain=domain,
+        initial_set=initial,
+        obstacles=tuple(obstacles),
+        source=source,
+    )
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped with uavcert (``forest3``, ``corridor``, ...)."""
+    files = resources.files("uavcert").joinpath("scenarios")
+    return sorted(p.name[: -len(".toml")] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load a scenario from a TOML file, or a built-in one by name.
+
+    Parameters
+    ----------
+    path_or_name
+        A path to a ``.toml`` file, or a built-in name such as ``"forest3"``.
+
+    Examples
+    --------
+    >>> s = load_scenario("forest3")
+    >>> s.sensor.rays, len(s.obstacles)
+    (101, 3)
+    """
+    text_source = str(path_or_name)
+    p = Path(path_or_name)
+    if not p.exists() and str(path_or_name) in builtin_names():
+        res = resources.files("uavcert").joinpath("scenarios", f"{path_or_name}.toml")
+        text = res.read_text(encoding="utf-8")
+        text_source = f"{path_or_name}.toml"
+    else:
+        if not p.exists():
+            names = ", ".join(builtin_names())
+            raise ScenarioError(text_source, "", f"no such file or built-in scenario (built-ins: {names})")
+        if p.is_dir():
+            raise ScenarioError(text_source, "", "is a directory, not a scenario file")
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(text_source, "", f"cannot read file ({exc.__class__.__name__})") from None
+        text_source = p.name
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(text_source, "", f"not valid TOML ({exc})") from None
+    return scenario_from_dict(data, source=text_source)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(a) for a in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def dump_scenario_toml(scenario: Scenario) -> str:
+    """The scenario as ``uavcert.scenario/1`` TOML text (loads back to an equal scenario)."""
+    d = scenario.to_dict()
+    lines = [f"format = {_toml_value(d['format'])}", f"name = {_toml_value(d['name'])}", ""]
+    for table in ("aircraft", "sensor", "controller", "domain", "initial_set"):
+        lines.append(f"[{table}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in d[table].items()]
+        lines.append("")
+    for o in d["obstacles"]:
+        lines += ["[[obstacles]]", f"vertices = {_toml_value(o['vertices'])}", ""]
+    return "\n".join(lines)
+
+
+def write_scenario(scenario: Scenario, path: str | Path) -> Path:
+    """Write the scenario as a TOML file (parent folders are created)."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(dump_scenario_toml(scenario), encoding="utf-8")
+    return out
+
+
+def random_forest(
+    n_obstacles: int,
+    seed: int,
+    *,
+    base: Scenario | None = None,
+    radius: tuple[float, float] = (1.0, 2.5),
+    gap: float = 1.0,
+) -> Scenario:
+    """A reproducible random forest of non-overlapping convex polygons.
+
+    Each obstacle has 3 to 8 vertices at sorted random angles on a circle of random
+    radius, so it is convex by construction; circumscribed circles stay ``gap`` metres
+    apart and clear of the initial set, and centres lie in the domain ahead of it.
+
+    Parameters
+    ----------
+    n_obstacles
+        Number of obstacles K (>= 0).
+    seed
+        Seed of ``numpy.random.default_rng``; the same seed gives the same forest.
+    base
+        Scenario whose aircraft, sensor, controller, domain and initial set are kept
+        (default: the built-in ``forest3``).
+    radius
+        Range of circumradii [m].
+    gap
+        Clearance between obstacles and around the initial set [m].
+
+    Examples
+    --------
+    >>> f = random_forest(4, seed=1)
+    >>> len(f.obstacles), f.name
+    (4, 'random-k4-s1')
+    >>> random_forest(4, seed=1) == f
+    True
+    """
+    if n_obstacles < 0:
+        raise ValueError(f"n_obstacles must be >= 0, got {n_obstacles}")
+    base = base if base is not None else load_scenario("forest3")
+    rng = np.random.default_rng(seed)
+    dom, ini = base.domain, base.initial_set
+    x_lo, x_hi = dom.x[0] + 1.0, dom.x[1] - 1.0
+    y_lo, y_hi = ini.y[1] + radius[1] + gap, dom.y[1] - 1.0
+    circles: list[tuple[float, float, float]] = []
+    obstacles: list[dict[str, Any]] = []
+    tries = 0
+    while len(obstacles) < n_obstacles:
+        tries += 1
+        if tries > 20000:
+            raise ValueError(f"could not place {n_obstacles} obstacles in the domain (try fewer)")
+        cx, cy = rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)
+        rad = rng.uniform(*radius)
+        if any(math.hypot(cx - ox, cy - oy) < rad + orad + gap for ox, oy, orad in circles):
+            continue
+        m = int(rng.integers(3, 9))
+        angles = np.sort(rng.uniform(0, 2 * np.pi, size=m))
+        gaps = np.diff(np.append(angles, angles[0] + 2 * np.pi))
+        if np.min(gaps) < 0.35 or np.max(gaps) > np.pi * 0.9:
+            continue
+        verts = [[round(cx + rad * math.cos(t), 4), round(cy + rad * math.sin(t), 4)] for t in angles]
+        if polygon_problem(verts) is not None:
+            continue
+        poly = ConvexPolygon.from_vertices(verts)
+        grown = ConvexPolygon.from_vertices(
+            [[ini.x[0] - gap, ini.y[0] - gap], [ini.x[1] + gap, ini.y[0] - gap],
+             [ini.x[1] + gap, ini.y[1] + gap], [ini.x[0] - gap, ini.y[1] + gap]]
+        )
+        if polygons_overlap(poly, grown):
+            continue
+        circles.append((cx, cy, rad))
+        obstacles.append({"vertices": verts})
+    d = base.to_dict()
+    d["name"] = f"random-k{n_obstacles}-s{seed}"
+    d["obstacles"] = obstacles
+    return scenario_from_dict(d, source=f"{d['name']}.toml")

@@ -1,0 +1,195 @@
+"""The range sensor: batched ray casting against convex polygons.
+
+Ray ``k`` of a state ``(x, y, psi)`` starts at ``(x, y)`` and points at angle
+``psi + theta_k`` (``theta_k`` from :attr:`Sensor.ray_angles`), i.e. along
+``(-sin(psi + theta_k), cos(psi + theta_k))``. Its reading is
+
+    r_k = min { t in [0, max_range] : (x, y) + t * d_k lies in some closed obstacle },
+
+or ``inf`` when that set is empty. For a state outside every obstacle this is the
+distance to the first edge hit. A state inside an obstacle, or on its boundary, reads
+0 m on every ray (the ray starts in the obstacle); a ray that only grazes a vertex or
+runs along an edge counts as a hit.
+
+The kernel is compiled with numba. Per state and obstacle it rejects obstacles farther
+than ``max_range`` (a half-plane lower bound), finds the rays inside the obstacle's
+angular span of each front-facing edge, and intersects only those rays with that edge,
+so the cost grows with the number of rays that actually see an obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.scenario import Scenario
+
+__all__ = ["cast_rays", "pack_obstacles", "ray_directions"]
+
+FloatArray = NDArray[np.float64]
+
+
+def pack_obstacles(scenario: Scenario) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+    """Stack the obstacles' half-plane forms for the kernel.
+
+    Returns
+    -------
+    normals, offsets, vertices, starts
+        ``(E, 2)``, ``(E,)``, ``(E, 2)`` for all E edges, and ``(P + 1,)`` with the
+        edges of obstacle ``j`` at ``starts[j]:starts[j + 1]``.
+    """
+    polys = scenario.polygons
+    if not polys:
+        empty = np.zeros((0, 2))
+        return empty, np.zeros(0), empty, np.zeros(1, dtype=np.int64)
+    normals = np.ascontiguousarray(np.concatenate([p.normals for p in polys]))
+    offsets = np.ascontiguousarray(np.concatenate([p.offsets for p in polys]))
+    vertices = np.ascontiguousarray(np.concatenate([p.vertices for p in polys]))
+    starts = np.cumsum([0] + [len(p.offsets) for p in polys]).astype(np.int64)
+    return normals, offsets, vertices, starts
+
+
+def ray_directions(scenario: Scenario, states: FloatArray) -> FloatArray:
+    """Unit ray directions ``(n, rays, 2)`` of ``(n, 3)`` states."""
+    s = np.asarray(states, dtype=float).reshape(-1, 3)
+    phi = s[:, 2:3] + scenario.sensor.ray_angles[None, :]
+    return np.stack([-np.sin(phi), np.cos(phi)], axis=-1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrap(a: float) -> float:  # pragma: no cover - compiled
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def _cast_kernel(  # pragma: no cover - compiled
+    states: FloatArray,
+    theta0: float,
+    dtheta: float,
+    cos_t: FloatArray,
+    sin_t: FloatArray,
+    normals: FloatArray,
+    offsets: FloatArray,
+    vertices: FloatArray,
+    starts: NDArray[np.int64],
+    max_range: float,
+    out: FloatArray,
+) -> None:
+    """Fill ``out`` (n, rays), pre-set to inf, with the first-hit distances.
+
+    From a point outside a convex polygon every ray that meets it first meets a
+    front-facing edge (one whose outer half-plane holds the point). So each such
+    edge is intersected with the rays inside its angular span (one ray of slack
+    each side), and a ray counts only where it meets the closed edge segment.
+    """
+    n = states.shape[0]
+    n_rays = cos_t.shape[0]
+    n_obs = starts.shape[0] - 1
+    two_pi = 2.0 * math.pi
+    tol = 1e-9
+    ang = np.empty(vertices.shape[0])
+    for i in range(n):
+        ox = states[i, 0]
+        oy = states[i, 1]
+        psi = states[i, 2]
+        hx = -math.sin(psi)
+        hy = math.cos(psi)
+        for j in range(n_obs):
+            e0 = starts[j]
+            e1 = starts[j + 1]
+            inside = True
+            lower_bound = 0.0
+            for e in range(e0, e1):
+                num = offsets[e] - (normals[e, 0] * ox + normals[e, 1] * oy)
+                if num < 0.0:
+                    inside = False
+                    if -num > lower_bound:
+                        lower_bound = -num
+            if inside:
+                for k in range(n_rays):
+                    out[i, k] = 0.0
+                continue
+            if lower_bound > max_range:
+                continue
+            for e in range(e0, e1):
+                vx = vertices[e, 0] - ox
+                vy = vertices[e, 1] - oy
+                ang[e] = math.atan2(hx * vy - hy * vx, hx * vx + hy * vy)
+            for e in range(e0, e1):
+                num = offsets[e] - (normals[e, 0] * ox + normals[e, 1] * oy)
+                if num >= 0.0:
+                    continue  # not front-facing
+                f = e + 1 if e + 1 < e1 else e0
+                ax = vertices[e, 0]
+                ay = vertices[e, 1]
+                ex = vertices[f, 0] - ax
+                ey = vertices[f, 1] - ay
+                wx = ox - ax
+                wy = oy - ay
+                a = ang[e]
+                b = a + _wrap(ang[f] - a)
+                lo = a if a < b else b
+                hi = b if a < b else a
+                for shift in (-two_pi, 0.0, two_pi):
+                    k_lo = int(math.floor((lo + shift - theta0) / dtheta)) - 1
+                    k_hi = int(math.ceil((hi + shift - theta0) / dtheta)) + 1
+                    if k_lo < 0:
+                        k_lo = 0
+                    if k_hi > n_rays - 1:
+                        k_hi = n_rays - 1
+                    for k in range(k_lo, k_hi + 1):
+                        dx = hx * cos_t[k] - hy * sin_t[k]
+                        dy = hx * sin_t[k] + hy * cos_t[k]
+                        den = normals[e, 0] * dx + normals[e, 1] * dy
+                        if den >= 0.0:
+                            continue
+                        t = num / den
+                        if t > max_range or t >= out[i, k]:
+                            continue
+                        cr = ex * dy - ey * dx
+                        s = (wx * dy - wy * dx) / cr
+                        if s < -tol or s > 1.0 + tol:
+                            continue
+                        out[i, k] = t
+
+
+def cast_rays(scenario: Scenario, states: FloatArray) -> FloatArray:
+    """Range readings of the sensor at each state.
+
+    Parameters
+    ----------
+    scenario
+        Supplies the sensor (rays, field of view, range) and the obstacles.
+    states
+        ``(n, 3)`` states ``(x [m], y [m], psi [rad])``; a single ``(3,)`` state is accepted.
+
+    Returns
+    -------
+    ndarray
+        ``(n, rays)`` ranges [m]; ``inf`` where a ray hits nothing within ``max_range``;
+        0 on every ray of a state inside or on an obstacle.
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> s = load_scenario("forest3")
+    >>> r = cast_rays(s, [[0.0, 0.0, 0.0]])   # the square obstacle starts 4 m ahead
+    >>> r.shape, float(r[0, 50])
+    ((1, 101), 4.0)
+    """
+    s = np.ascontiguousarray(np.asarray(states, dtype=np.float64).reshape(-1, 3))
+    theta = scenario.sensor.ray_angles
+    n_rays = theta.shape[0]
+    theta0 = float(theta[0])
+    dtheta = float(theta[1] - theta[0]) if n_rays > 1 else 1.0
+    normals, offsets, vertices, starts = pack_obstacles(scenario)
+    out = np.full((s.shape[0], n_rays), np.inf)
+    _cast_kernel(
+        s, theta0, dtheta, np.cos(theta), np.sin(theta),
+        normals, offsets, vertices, starts, float(scenario.sensor.max_range), out,
+    )
+    return out

@@ -1,0 +1,432 @@
+"""The true closed loop: vector field, batched RK4 simulation with exact stop events.
+
+The closed-loop field of a state ``s = (x, y, psi)`` is
+
+    ds/dt = (-v sin psi, v cos psi, u(s, ranges(s)))
+
+with ``u`` the reactive controller fed by the ray-casting sensor. It is not smooth:
+``u`` jumps when a ray makes or breaks contact with an obstacle.
+
+:func:`simulate` integrates it with fixed-step RK4 and stops each trajectory
+
+- on **collision**: the chord of each step is clipped against every obstacle
+  (segment-polygon intersection), so a step that jumps over a corner is still caught
+  and the hit point is exact along the chord (the arc differs from the chord by at most
+  ``v dt |u| dt / 8``, about 1 mm at 10 m/s, dt = 0.01 s and |u| = 10 rad/s);
+- on **leaving the domain** (the box in x, y and, unless ``exit_through_heading`` is off,
+  psi; the crossing is interpolated linearly along the step);
+- at the **horizon**.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.controller import reactive_yaw_rate
+from uavcert.geometry import points_in_polygon, segment_polygon_entry
+from uavcert.scenario import Scenario
+from uavcert.sensing import cast_rays
+
+__all__ = [
+    "Outcome",
+    "SimulateOptions",
+    "SimulationResult",
+    "SafeSetEstimate",
+    "closed_loop_field",
+    "simulate",
+    "estimate_safe_fraction",
+    "wilson_interval",
+    "in_any_obstacle",
+]
+
+FloatArray = NDArray[np.float64]
+
+FIELD_CHUNK = 4096
+
+
+class Outcome(enum.IntEnum):
+    """How a trajectory ended."""
+
+    EXITED = 0
+    """Left the domain without touching an obstacle."""
+    COLLIDED = 1
+    """Touched an obstacle (or started in one)."""
+    HORIZON = 2
+    """Still in the domain, clear of obstacles, when the horizon was reached."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulateOptions:
+    """Settings of :func:`simulate`.
+
+    Attributes
+    ----------
+    dt
+        RK4 step [s].
+    horizon
+        Longest simulated time [s]; None means 4 times the domain's x-y diagonal
+        divided by the speed.
+    exit_through_heading
+        If True a trajectory also ends when psi leaves the domain's psi interval
+        (the domain box reading of FORMATS.md); if False only the x-y box counts.
+    record
+        Keep every step's state in :attr:`SimulationResult.trajectories`.
+    chunk
+        Trajectories integrated together (bounds memory).
+    """
+
+    dt: float = 0.01
+    horizon: float | None = None
+    exit_through_heading: bool = True
+    record: bool = False
+    chunk: int = 4096
+
+    def __post_init__(self) -> None:
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise ValueError(f"dt must be a positive number of seconds, got {self.dt}")
+        if self.horizon is not None and not self.horizon > 0:
+            raise ValueError(f"horizon must be positive, got {self.horizon}")
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Outcome of a batch of true closed-loop trajectories.
+
+    Attributes
+    ----------
+    starts
+        ``(n, 3)`` initial states.
+    outcome
+        ``(n,)`` :class:`Outcome` codes.
+    end_state
+        ``(n, 3)`` state where the trajectory stopped (the hit point or exit point).
+    hit_point
+        ``(n, 2)`` first contact with an obstacle [m]; NaN where there was none.
+    obstacle
+        ``(n,)`` index of the obstacle hit, -1 where none.
+    end_time
+        ``(n,)`` time [s] at which the trajectory stopped.
+    trajectories
+        ``(n, steps + 1, 3)`` states (NaN after the stop) if recorded, else None.
+    """
+
+    starts: FloatArray
+    outcome: NDArray[np.int8]
+    end_state: FloatArray
+    hit_point: FloatArray
+    obstacle: NDArray[np.int64]
+    end_time: FloatArray
+    trajectories: FloatArray | None = None
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Number of trajectories per outcome name."""
+        return {o.name.lower(): int(np.sum(self.outcome == o)) for o in Outcome}
+
+    @property
+    def collided(self) -> NDArray[np.bool_]:
+        """``(n,)`` True where the trajectory touched an obstacle."""
+        return self.outcome == Outcome.COLLIDED
+
+
+def closed_loop_field(scenario: Scenario, states: FloatArray) -> FloatArray:
+    """The true closed-loop vector field ds/dt, batched (chunked, memory bounded).
+
+    Parameters
+    ----------
+    scenario
+        Aircraft, sensor, controller and obstacles.
+    states
+        ``(n, 3)`` states ``(x [m], y [m], psi [rad])``.
+
+    Returns
+    -------
+    ndarray
+        ``(n, 3)``: ``x'`` [m/s], ``y'`` [m/s], ``psi'`` [rad/s].
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> s = load_scenario("corridor")
+    >>> f = closed_loop_field(s, [[0.0, 0.0, 0.0]])
+    >>> f[0, :2].tolist(), abs(float(f[0, 2])) < 1e-9   # centred: the walls balance
+    ([-0.0, 10.0], True)
+    """
+    s = np.asarray(states, dtype=float).reshape(-1, 3)
+    out = np.empty_like(s)
+    v = scenario.aircraft.speed
+    for a in range(0, s.shape[0], FIELD_CHUNK):
+        part = s[a : a + FIELD_CHUNK]
+        ranges = cast_rays(scenario, part)
+        out[a : a + FIELD_CHUNK, 0] = -v * np.sin(part[:, 2])
+        out[a : a + FIELD_CHUNK, 1] = v * np.cos(part[:, 2])
+        out[a : a + FIELD_CHUNK, 2] = reactive_yaw_rate(part, ranges, scenario.controller, scenario.sensor)
+    return out
+
+
+def in_any_obstacle(scenario: Scenario, points: FloatArray) -> NDArray[np.bool_]:
+    """Whether each of ``(n, >=2)`` points (x, y first) lies in some closed obstacle."""
+    p = np.asarray(points, dtype=float).reshape(-1, np.shape(points)[-1])[:, :2]
+    inside = np.zeros(p.shape[0], dtype=bool)
+    for poly in scenario.polygons:
+        inside |= points_in_polygon(p, poly)
+    return inside
+
+
+def _default_horizon(scenario: Scenario) -> float:
+    d = scenario.domain
+    return 4.0 * math.hypot(d.x[1] - d.x[0], d.y[1] - d.y[0]) / scenario.aircraft.speed
+
+
+def simulate(
+    scenario: Scenario,
+    states: FloatArray,
+    options: SimulateOptions | None = None,
+    *,
+    progress: Callable[[int], None] | None = None,
+) -> SimulationResult:
+    """Simulate the true closed loop from each state until collision, exit or horizon.
+
+    Parameters
+    ----------
+    scenario
+        The scenario.
+    states
+        ``(n, 3)`` initial states.
+    options
+        Step, horizon, exit reading, recording; defaults to :class:`SimulateOptions`.
+    progress
+        Called with the number of trajectories just finished (for progress bars).
+
+    Returns
+    -------
+    SimulationResult
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> s = load_scenario("forest3")
+    >>> r = simulate(s, [[0.0, 0.0, 0.0], [0.0, 10.0, 0.0]])
+    >>> r.counts["collided"] + r.counts["exited"]
+    2
+    """
+    opts = options or SimulateOptions()
+    s = np.asarray(states, dtype=float).reshape(-1, 3)
+    parts = [
+        _simulate_chunk(scenario, s[a : a + opts.chunk], opts, progress)
+        for a in range(0, s.shape[0], opts.chunk)
+    ]
+    if not parts:
+        parts = [_simulate_chunk(scenario, s, opts, progress)]
+    trajectories = None
+    if opts.record:
+        longest = max(p.trajectories.shape[1] for p in parts if p.trajectories is not None)
+        padded = []
+        for p in parts:
+            t = p.trajectories
+            assert t is not None
+            pad = np.full((t.shape[0], longest - t.shape[1], 3), np.nan)
+            padded.append(np.concatenate([t, pad], axis=1))
+        trajectories = np.concatenate(padded)
+    return SimulationResult(
+        starts=s.copy(),
+        outcome=np.concatenate([p.outcome for p in parts]),
+        end_state=np.concatenate([p.end_state for p in parts]),
+        hit_point=np.concatenate([p.hit_point for p in parts]),
+        obstacle=np.concatenate([p.obstacle for p in parts]),
+        end_time=np.concatenate([p.end_time for p in parts]),
+        trajectories=trajectories,
+    )
+
+
+def _simulate_chunk(
+    scenario: Scenario,
+    s: FloatArray,
+    opts: SimulateOptions,
+    progress: Callable[[int], None] | None,
+) -> SimulationResult:
+    n = s.shape[0]
+    dt = opts.dt
+    horizon = opts.horizon if opts.horizon is not None else _default_horizon(scenario)
+    n_steps = int(math.ceil(horizon / dt - 1e-9))
+    lo, hi = scenario.domain.lower.copy(), scenario.domain.upper.copy()
+    if not opts.exit_through_heading:
+        lo[2], hi[2] = -np.inf, np.inf
+    outcome = np.full(n, Outcome.HORIZON, dtype=np.int8)
+    end_state = s.copy()
+    hit_point = np.full((n, 2), np.nan)
+    obstacle = np.full(n, -1, dtype=np.int64)
+    end_time = np.full(n, n_steps * dt)
+    traj = np.full((n, n_steps + 1, 3), np.nan) if opts.record else None
+    if traj is not None:
+        traj[:, 0] = s
+
+    # Trajectories that start in an obstacle have collided; outside the domain, exited.
+    active = np.ones(n, dtype=bool)
+    for j, poly in enumerate(scenario.polygons):
+        inside = active & points_in_polygon(s[:, :2], poly)
+        outcome[inside], hit_point[inside], obstacle[inside] = Outcome.COLLIDED, s[inside, :2], j
+        end_time[inside] = 0.0
+        active &= ~inside
+    outside = active & ~np.all((s >= lo) & (s <= hi), axis=1)
+    outcome[outside], end_time[outside] = Outcome.EXITED, 0.0
+    active &= ~outside
+    if progress is not None and n - int(active.sum()):
+        progress(n - int(active.sum()))
+
+    idx = np.flatnonzero(active)
+    cur = s[idx].copy()
+    for step in range(n_steps):
+        if idx.size == 0:
+            break
+        k1 = closed_loop_field(scenario, cur)
+        k2 = closed_loop_field(scenario, cur + 0.5 * dt * k1)
+        k3 = closed_loop_field(scenario, cur + 0.5 * dt * k2)
+        k4 = closed_loop_field(scenario, cur + dt * k3)
+        nxt = cur + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+        # First contact along the chord, per obstacle.
+        t_col = np.full(idx.size, np.inf)
+        which = np.full(idx.size, -1, dtype=np.int64)
+        for j, poly in enumerate(scenario.polygons):
+            t = segment_polygon_entry(cur[:, :2], nxt[:, :2], poly)
+            closer = t < t_col
+            t_col[closer], which[closer] = t[closer], j
+        # Exit fraction: where the linear interpolation leaves the box.
+        delta = nxt - cur
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_hi = np.where(nxt > hi, (hi - cur) / delta, np.inf)
+            t_lo = np.where(nxt < lo, (lo - cur) / delta, np.inf)
+        t_exit = np.min(np.minimum(t_hi, t_lo), axis=1)
+
+        collided = np.isfinite(t_col) & (t_col <= t_exit)
+        exited = ~collided & np.isfinite(t_exit)
+        if traj is not None:
+            traj[idx, step + 1] = nxt
+        if np.any(collided):
+            g = idx[collided]
+            p = cur[collided] + t_col[collided, None] * delta[collided]
+            outcome[g], obstacle[g] = Outcome.COLLIDED, which[collided]
+            hit_point[g], end_state[g] = p[:, :2], p
+            end_time[g] = step * dt + t_col[collided] * dt
+            if traj is not None:
+                traj[g, step + 1] = p
+        if np.any(exited):
+            g = idx[exited]
+            p = cur[exited] + t_exit[exited, None] * delta[exited]
+            outcome[g], end_state[g] = Outcome.EXITED, p
+            end_time[g] = step * dt + t_exit[exited] * dt
+            if traj is not None:
+                traj[g, step + 1] = p
+        keep = ~(collided | exited)
+        if progress is not None and idx.size - int(keep.sum()):
+            progress(idx.size - int(keep.sum()))
+        idx, cur = idx[keep], nxt[keep]
+        if step == n_steps - 1:
+            end_state[idx] = cur
+            if progress is not None and idx.size:
+                progress(idx.size)
+    return SimulationResult(
+        starts=s, outcome=outcome, end_state=end_state, hit_point=hit_point,
+        obstacle=obstacle, end_time=end_time, trajectories=traj,
+    )
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95 % by default).
+
+    Examples
+    --------
+    >>> lo, hi = wilson_interval(50, 100)
+    >>> round(lo, 4), round(hi, 4)
+    (0.4038, 0.5962)
+    """
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass(frozen=True)
+class SafeSetEstimate:
+    """Monte Carlo estimate of the truly safe part of the domain.
+
+    A state is *safe* if its true closed-loop trajectory leaves the domain (or reaches
+    the horizon) without touching an obstacle; states inside obstacles are unsafe.
+
+    Attributes
+    ----------
+    fraction
+        Safe states / all sampled states of the domain box (the yardstick for the
+        certified volume fraction).
+    interval
+        95 % Wilson interval of ``fraction``.
+    fraction_of_free
+        Safe states / sampled states outside obstacles.
+    n, n_safe, n_in_obstacles, n_horizon
+        Sample count, safe count, samples inside obstacles, safe ones that reached the horizon.
+    seed
+        Seed of the sample.
+    """
+
+    fraction: float
+    interval: tuple[float, float]
+    fraction_of_free: float
+    n: int
+    n_safe: int
+    n_in_obstacles: int
+    n_horizon: int
+    seed: int
+    result: SimulationResult
+
+
+def estimate_safe_fraction(
+    scenario: Scenario,
+    n: int = 2000,
+    seed: int = 0,
+    options: SimulateOptions | None = None,
+    *,
+    progress: Callable[[int], None] | None = None,
+) -> SafeSetEstimate:
+    """Estimate the fraction of the domain whose true trajectories never collide.
+
+    States are drawn uniformly from the domain box with ``numpy.random.default_rng(seed)``.
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> e = estimate_safe_fraction(load_scenario("corridor"), n=50, seed=1)
+    >>> 0.0 <= e.interval[0] <= e.fraction <= e.interval[1] <= 1.0
+    True
+    """
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    rng = np.random.default_rng(seed)
+    starts = scenario.domain.sample(rng, n)
+    res = simulate(scenario, starts, options, progress=progress)
+    safe = res.outcome != Outcome.COLLIDED
+    in_obs = in_any_obstacle(scenario, starts)
+    n_safe = int(safe.sum())
+    free = int((~in_obs).sum())
+    return SafeSetEstimate(
+        fraction=n_safe / n,
+        interval=wilson_interval(n_safe, n),
+        fraction_of_free=n_safe / free if free else 0.0,
+        n=n,
+        n_safe=n_safe,
+        n_in_obstacles=int(in_obs.sum()),
+        n_horizon=int(np.sum(res.outcome == Outcome.HORIZON)),
+        seed=seed,
+        result=res,
+    )
