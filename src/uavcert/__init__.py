@@ -11,12 +11,25 @@ Conventions used throughout the package:
   of the domain box, so ``z`` lies in ``[-1, 1]^3`` on the domain.
 """
 
+from uavcert.certificate import check_certificate as check_certificate
+from uavcert.certificate import read_certificate as read_certificate
+from uavcert.certificate import write_certificate as write_certificate
 from uavcert.controller import range_weight as range_weight
 from uavcert.controller import reactive_yaw_rate as reactive_yaw_rate
 from uavcert.errors import CertificateError as CertificateError
 from uavcert.errors import ScenarioError as ScenarioError
 from uavcert.errors import SolverError as SolverError
 from uavcert.errors import UavcertError as UavcertError
+from uavcert.fit import FitOptions as FitOptions
+from uavcert.fit import RationalModel as RationalModel
+from uavcert.fit import fit_closed_loop as fit_closed_loop
+from uavcert.pipeline import BarrierResult as BarrierResult
+from uavcert.pipeline import BarrierStatus as BarrierStatus
+from uavcert.pipeline import Verification as Verification
+from uavcert.pipeline import VerifyOptions as VerifyOptions
+from uavcert.pipeline import VerifyStatus as VerifyStatus
+from uavcert.pipeline import find_barrier as find_barrier
+from uavcert.pipeline import verify as verify
 from uavcert.polynomial import Normalization as Normalization
 from uavcert.polynomial import Polynomial as Polynomial
 from uavcert.scenario import Scenario as Scenario
@@ -33,9 +46,21 @@ from uavcert.simulate import closed_loop_field as closed_loop_field
 from uavcert.simulate import estimate_safe_fraction as estimate_safe_fraction
 from uavcert.simulate import simulate as simulate
 
-
 __all__ = [
+    "BarrierResult",
+    "BarrierStatus",
     "CertificateError",
+    "FitOptions",
+    "RationalModel",
+    "Verification",
+    "VerifyOptions",
+    "VerifyStatus",
+    "check_certificate",
+    "find_barrier",
+    "fit_closed_loop",
+    "read_certificate",
+    "verify",
+    "write_certificate",
     "Normalization",
     "Outcome",
     "Polynomial",

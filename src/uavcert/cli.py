@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError
+from uavcert.fit import SOLVERS, FitOptions
+from uavcert.pipeline import VerifyOptions
 from uavcert.scenario import builtin_names, load_scenario, random_forest, write_scenario
 from uavcert.simulate import (
     Outcome,
@@ -85,6 +87,28 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--trajectories", type=_nonneg_int, default=30, help="trajectories drawn in the figure")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    ver = sub.add_parser("verify", help="fit the closed loop, search SOS barriers, check, write a certificate")
+    ver.add_argument("scenario", help="scenario TOML file or built-in name")
+    ver.add_argument("--out", type=Path, default=None, help="output folder (default out/<scenario name>)")
+    ver.add_argument("--degree", type=_positive_int, default=_default(VerifyOptions, "barrier_degree"),
+                     help="barrier degree (even; default %(default)s)")
+    ver.add_argument("--p-degree", type=_nonneg_int, default=_default(FitOptions, "p_degree"),
+                     help="numerator degree of the fit (default %(default)s)")
+    ver.add_argument("--q-degree", type=_nonneg_int, default=_default(FitOptions, "q_degree"),
+                     help="denominator degree of the fit (even; default %(default)s)")
+    ver.add_argument("--samples", type=_positive_int, default=_default(FitOptions, "samples"),
+                     help="samples of the true field for the fit (default %(default)s)")
+    ver.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
+    ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
+    ver.add_argument("--true-loop", type=_nonneg_int, default=_default(VerifyOptions, "true_loop_samples"),
+                     help="true-loop simulations from the certified set (default %(default)s)")
+    ver.add_argument("--safe-samples", type=_nonneg_int, default=_default(VerifyOptions, "safe_set_samples"),
+                     help="Monte Carlo states for the empirical safe fraction (0: skip; default %(default)s)")
+    ver.add_argument("--no-figures", action="store_true", help="write only certificate.json")
+
+    chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
+    chk.add_argument("certificate", type=Path, help="certificate.json")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
     sc = sub.add_parser("scenario", help="make scenarios")
@@ -132,6 +156,74 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from uavcert.certificate import write_certificate
+
+    scenario = load_scenario(args.scenario)
+    try:
+        opts = VerifyOptions(
+            fit=FitOptions(samples=args.samples, seed=args.seed, p_degree=args.p_degree, q_degree=args.q_degree,
+                           solver=args.solver),
+            barrier_degree=args.degree,
+            solver=args.solver,
+            seed=args.seed,
+            true_loop_samples=args.true_loop,
+            safe_set_samples=args.safe_samples,
+        )
+    except ValueError as exc:
+        print(f"uavcert verify: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = args.out if args.out is not None else Path("out") / scenario.name
+    from uavcert.pipeline import verify
+
+    v = verify(scenario, opts, progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
+    path = write_certificate(v, out / "certificate.json")
+    fr = v.fit_report
+    print(f"scenario {scenario.name}: {len(scenario.obstacles)} obstacles; fit p{opts.fit.p_degree}/"
+          f"q{opts.fit.q_degree} on {opts.fit.samples} samples, psi' RMS error {fr.rms[2]:.3f} rad/s "
+          f"(signal {fr.signal_rms[2]:.3f})")
+    q_rep = v.q_check[1]
+    print(f"  q > 0 on the domain: {'proved' if q_rep['ok'] else 'NOT proved'} (q >= {q_rep['lower_bound']:.3g})")
+    for o in v.obstacles:
+        word = "certified" if o.certified else "NOT certified"
+        why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"
+        print(f"  obstacle {o.obstacle}: {word} (degree {opts.barrier_degree}, {o.solution.solver}: "
+              f"{o.solution.solver_status}, {o.solution.seconds:.1f} s){why}")
+    lo, hi = v.certified_interval
+    print(f"  certified fraction of the domain: {v.certified_fraction:.3f} (95% {lo:.3f} - {hi:.3f})")
+    if v.safe is not None:
+        tight = "n/a" if v.tightness is None else f"{v.tightness:.3f}"
+        print(f"  empirical safe fraction (true loop): {v.safe.fraction:.3f}; tightness {tight}")
+    tl = v.true_loop
+    if tl["n"]:
+        print(f"  true ray-casting loop from the certified set: {tl['collisions']} of {tl['n']} simulations "
+              "collided (the certificate is a proof about the fitted model p/q, which only approximates the true loop)")
+    print("  time [s]: " + ", ".join(f"{k} {t:.2f}" for k, t in v.seconds.items()))
+    if not args.no_figures:
+        from uavcert.report import write_report
+
+        figs = write_report(v, out)
+        print(f"  report: {figs['html']}")
+    print(f"  certificate: {path}")
+    why = "" if v.verified else f" ({'; '.join(v.reasons)[:300]})"
+    print(f"status: {'verified' if v.verified else 'failed'}{why}")
+    return EXIT_OK if v.verified else EXIT_FAILED
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from uavcert.certificate import check_certificate
+
+    res = check_certificate(args.certificate)
+    print(f"{args.certificate}: file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s")
+    for idx, chk in sorted(res.obstacles.items()):
+        print(f"  obstacle {idx}: {'proved' if chk.ok else 'NOT proved'}")
+    if res.ok:
+        print("status: verified (every SOS identity and q > 0 re-proved from the file)")
+        return EXIT_OK
+    print(f"status: failed ({'; '.join(res.reasons)[:500]})")
+    return EXIT_FAILED
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     for name in builtin_names():
         s = load_scenario(name)
@@ -154,7 +246,13 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"simulate": _cmd_simulate, "scenarios": _cmd_scenarios, "scenario": _cmd_scenario}
+COMMANDS = {
+    "verify": _cmd_verify,
+    "check": _cmd_check,
+    "simulate": _cmd_simulate,
+    "scenarios": _cmd_scenarios,
+    "scenario": _cmd_scenario,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -64,7 +64,7 @@ def reactive_yaw_rate(
 
     >>> p = ControllerParams(c1=1.0, c2=2.0, c3=6.0)
     >>> s = Sensor(rays=1, fov_deg=10.0)
-    >>> float(reactive_yaw_rate(np.array([[0, 0, 0.1]]), np.array([[3.0]]), p, s)[0]) == -2 * np.sin(0.1)
+    >>> float(reactive_yaw_rate(np.array([[0, 0, 0.1]]), np.array([[3.0]]), p, s)[0]) == -2 * float(np.sin(0.1))
     True
     """
     s = np.asarray(states, dtype=float).reshape(-1, 3)

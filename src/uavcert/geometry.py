@@ -46,6 +46,8 @@ def polygon_problem(vertices: object) -> str | None:
         v = np.asarray(vertices, dtype=float)
     except (TypeError, ValueError):
         return "must be a list of [x, y] pairs of numbers"
+    if v.shape == (0,):  # an empty list: no vertices at all
+        v = v.reshape(0, 2)
     if v.ndim != 2 or v.shape[1] != 2:
         return "must be a list of [x, y] pairs of numbers"
     m = v.shape[0]
@@ -60,10 +62,13 @@ def polygon_problem(vertices: object) -> str | None:
                 return f"vertex {j} repeats vertex {i}"
     e = np.roll(v, -1, axis=0) - v
     turn = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-    tol = 1e-9 * scale * scale
+    # Turns scale with the polygon's size, not with its distance from the origin.
+    extent = float(np.max(np.ptp(v, axis=0)))
+    tol = 1e-9 * extent * extent
     if np.all(np.abs(turn) <= tol):
         return "vertices are all collinear"
-    area2 = float(np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1]))
+    w = v - v[0]  # shoelace about a vertex: no cancellation far from the origin
+    area2 = float(np.sum(w[:, 0] * np.roll(w, -1, axis=0)[:, 1] - np.roll(w, -1, axis=0)[:, 0] * w[:, 1]))
     if np.all(turn <= tol) and area2 < 0:
         return "polygon is clockwise (vertices must be counter-clockwise)"
     if np.any(turn < -tol) or area2 <= 0:

@@ -1,7 +1,14 @@
 """Figures and the HTML report. matplotlib is imported inside the functions only.
 
-- :func:`plot_simulation`: the seed paper's Fig. 1 style (obstacles, aircraft with
-  their whiskers drawn to the hit points, sample trajectories coloured by outcome).
+- :func:`plot_simulation`: the seed paper's Fig. 1 (obstacles, aircraft with their
+  whiskers drawn to the hit points, sample trajectories coloured by outcome).
+- :func:`plot_field_comparison`: Fig. 2, true vs fitted field on the psi = 0 slice.
+- :func:`plot_level_sets`: Fig. 3 / 4, zero-level sets of each B_i and of max_i B_i.
+- :func:`plot_level_set_field`: Fig. 5, the psi-x plane at one y with the field along
+  the zero-level set.
+- :func:`plot_fit_quality`: Fig. 6, psi' true, fitted and their difference, and the
+  error by distance to the nearest obstacle.
+- :func:`write_report`: all of these and ``report.html`` for a verification.
 """
 
 from __future__ import annotations
@@ -12,14 +19,25 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uavcert.pipeline import Verification, certified_value
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays, ray_directions
-from uavcert.simulate import Outcome, SimulationResult
+from uavcert.simulate import Outcome, SimulationResult, closed_loop_field, in_any_obstacle
+
+FloatArray = NDArray[np.float64]
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
-__all__ = ["plot_simulation", "draw_scene"]
+__all__ = [
+    "plot_simulation",
+    "draw_scene",
+    "plot_field_comparison",
+    "plot_level_sets",
+    "plot_level_set_field",
+    "plot_fit_quality",
+    "write_report",
+]
 
 OUTCOME_COLOURS = {Outcome.EXITED: "tab:green", Outcome.COLLIDED: "tab:red", Outcome.HORIZON: "tab:gray"}
 
@@ -132,3 +150,206 @@ def plot_simulation(
     fig.savefig(out, dpi=130)
     plt.close(fig)
     return out
+
+
+def _slice_grid(scenario: Scenario, n: int, psi: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
+    d = scenario.domain
+    xs = np.linspace(d.x[0], d.x[1], n)
+    ys = np.linspace(d.y[0], d.y[1], int(n * (d.y[1] - d.y[0]) / (d.x[1] - d.x[0])) + 1)
+    gx, gy = np.meshgrid(xs, ys)
+    states = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, psi)], axis=1)
+    return gx, gy, states
+
+
+def _forward_displacement(field: FloatArray, psi: FloatArray, speed: float, tau: float) -> FloatArray:
+    """Displacement after ``tau`` seconds with psi' held constant (the Fig. 2 trick) [m]."""
+    w = field[:, 2]
+    small = np.abs(w * tau) < 1e-9
+    safe_w = np.where(small, 1.0, w)
+    # x' = -v sin(psi + w t), y' = v cos(psi + w t), integrated from 0 to tau.
+    dx = np.where(small, -speed * np.sin(psi) * tau, speed * (np.cos(psi + w * tau) - np.cos(psi)) / safe_w)
+    dy = np.where(small, speed * np.cos(psi) * tau, speed * (np.sin(psi + w * tau) - np.sin(psi)) / safe_w)
+    return np.stack([dx, dy], axis=1)
+
+
+def plot_field_comparison(v: Verification, path: str | Path, *, grid: int = 17, tau: float = 0.1) -> Path:
+    """Fig. 2: true (blue) and fitted (red) field on the psi = 0 slice.
+
+    At psi = 0 every arrow of ``(x', y')`` would point straight up, so (as in the paper)
+    each arrow is the displacement after ``tau`` seconds with psi' held at its value at
+    the sample point.
+    """
+    plt = _pyplot()
+    sc = v.scenario
+    _, _, states = _slice_grid(sc, grid)
+    states = states[~in_any_obstacle(sc, states)]
+    true_d = _forward_displacement(closed_loop_field(sc, states), states[:, 2], sc.aircraft.speed, tau)
+    model_d = _forward_displacement(v.model.field(states), states[:, 2], sc.aircraft.speed, tau)
+    fig, ax = plt.subplots(figsize=(7, 9))
+    draw_scene(ax, sc)
+    kw = {"angles": "xy", "scale_units": "xy", "scale": 1.0, "width": 0.0025}
+    ax.quiver(states[:, 0], states[:, 1], true_d[:, 0], true_d[:, 1], color="tab:blue", label="true", **kw)
+    ax.quiver(states[:, 0], states[:, 1], model_d[:, 0], model_d[:, 1], color="tab:red", label="fitted p/q", **kw)
+    ax.legend(loc="lower right")
+    ax.set_title(f"{sc.name}: true vs fitted field at psi = 0 ({tau:g} s forward, psi' held)")
+    return _save(fig, plt, path)
+
+
+def _save(fig: Any, plt: Any, path: str | Path) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+LEVEL_COLOURS = ("tab:cyan", "tab:green", "tab:purple", "tab:orange", "tab:pink", "tab:olive", "tab:brown")
+
+
+def plot_level_sets(
+    v: Verification, path: str | Path, *, psi: float = 0.0, grid: int = 241, others: Verification | None = None
+) -> Path:
+    """Fig. 3 / 4: zero-level sets of each B_i (colours) and of max_i B_i (black) at ``psi``.
+
+    The certified set ``{max_i B_i <= 0}`` is shaded. With ``others``, a second
+    verification is drawn beside it (for side-by-side comparisons).
+    """
+    plt = _pyplot()
+    items = [v] if others is None else [v, others]
+    fig, axes = plt.subplots(1, len(items), figsize=(7 * len(items), 9), squeeze=False)
+    for ax, ver in zip(axes[0], items, strict=True):
+        sc = ver.scenario
+        gx, gy, states = _slice_grid(sc, grid, psi)
+        z = ver.model.normalization.to_z(states)
+        draw_scene(ax, sc)
+        found = [(o.obstacle, o.solution.barrier) for o in ver.obstacles if o.solution.barrier is not None]
+        for i, b in found:
+            ax.contour(gx, gy, b.evaluate(z).reshape(gx.shape), levels=[0.0],
+                       colors=[LEVEL_COLOURS[i % len(LEVEL_COLOURS)]], linewidths=1.2)
+        if found and len(found) == len(sc.obstacles):
+            bmax = certified_value([b for _, b in found], ver.model.normalization, states).reshape(gx.shape)
+            ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=["#ffe08a"], alpha=0.5)
+            ax.contour(gx, gy, bmax, levels=[0.0], colors=["k"], linewidths=2.0)
+        ax.set_title(f"{sc.name}: {ver.status.name.lower()}, certified {ver.certified_fraction:.1%} of domain"
+                     f"\nzero-level sets at psi = {psi:g} (black: max_i B_i, shaded: certified)")
+    return _save(fig, plt, path)
+
+
+def plot_level_set_field(v: Verification, path: str | Path, *, y: float | None = None, grid: int = 201) -> Path:
+    """Fig. 5: the psi-x plane at one ``y`` [m]: zero-level set of max_i B_i and the model field on it."""
+    plt = _pyplot()
+    sc = v.scenario
+    d = sc.domain
+    y0 = float(np.mean(sc.initial_set.y)) if y is None else float(y)
+    xs = np.linspace(d.x[0], d.x[1], grid)
+    ps = np.linspace(d.psi[0], d.psi[1], grid)
+    gx, gp = np.meshgrid(xs, ps)
+    states = np.stack([gx.ravel(), np.full(gx.size, y0), gp.ravel()], axis=1)
+    fig, ax = plt.subplots(figsize=(8, 6))
+    barriers = v.barriers
+    if all(b is not None for b in barriers) and barriers:
+        bmax = certified_value(barriers, v.model.normalization, states).reshape(gx.shape)
+        ax.contourf(gx, gp, bmax, levels=[-np.inf, 0.0], colors=["#ffe08a"], alpha=0.6)
+        cs = ax.contour(gx, gp, bmax, levels=[0.0], colors=["k"], linewidths=1.8)
+        segs = [seg for level in cs.allsegs for seg in level]
+        pts = np.concatenate(segs) if segs else np.zeros((0, 2))
+        if len(pts):
+            pts = pts[:: max(1, len(pts) // 60)]
+            on = np.stack([pts[:, 0], np.full(len(pts), y0), pts[:, 1]], axis=1)
+            f = v.model.field(on)
+            wx, wp = d.x[1] - d.x[0], d.psi[1] - d.psi[0]
+            norm = np.hypot(f[:, 0] / wx, f[:, 2] / wp) + 1e-12
+            ux, up = 0.035 * (f[:, 0] / wx) / norm, 0.035 * (f[:, 2] / wp) / norm
+            ax.quiver(pts[:, 0], pts[:, 1], ux * wx, up * wp, color="tab:red", angles="xy", scale_units="xy",
+                      scale=1.0, width=0.003, label="model field (x', psi') on the zero-level set (direction)")
+            ax.legend(loc="upper right", fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no certified set", transform=ax.transAxes, ha="center")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("psi [rad]")
+    ax.set_title(f"{sc.name}: psi-x plane at y = {y0:g} m")
+    return _save(fig, plt, path)
+
+
+def plot_fit_quality(v: Verification, path: str | Path, *, grid: int = 121) -> Path:
+    """Fig. 6: psi' true, fitted and difference on the psi = 0 slice, and error by distance band."""
+    plt = _pyplot()
+    sc = v.scenario
+    gx, gy, states = _slice_grid(sc, grid)
+    true = closed_loop_field(sc, states)[:, 2]
+    model = v.model.field(states)[:, 2]
+    mask = in_any_obstacle(sc, states)
+    true[mask] = np.nan
+    model[mask] = np.nan
+    lim = float(np.nanpercentile(np.abs(true), 99)) or 1.0
+    fig, axes = plt.subplots(1, 4, figsize=(20, 7), gridspec_kw={"width_ratios": [1, 1, 1, 1.2]})
+    err_lim = float(np.nanpercentile(np.abs(model - true), 99)) or 1.0
+    for ax, data, title, c in ((axes[0], true, "true psi' [rad/s]", lim), (axes[1], model, "fitted psi' [rad/s]", lim),
+                               (axes[2], model - true, "fitted - true [rad/s]", err_lim)):
+        im = ax.pcolormesh(gx, gy, data.reshape(gx.shape), cmap="coolwarm", vmin=-c, vmax=c, shading="auto")
+        draw_scene(ax, sc, initial_set=False)
+        ax.set_title(f"{title}, psi = 0")
+        fig.colorbar(im, ax=ax, shrink=0.6)
+    bands = v.fit_report.bands
+    labels = [f"{b['lo']:g}-{b['hi']:g} m" for b in bands]
+    rms = [b["rms"][2] if b["rms"] is not None else 0.0 for b in bands]
+    mx = [b["max"][2] if b["max"] is not None else 0.0 for b in bands]
+    pos = np.arange(len(bands))
+    axes[3].bar(pos - 0.2, rms, 0.4, label="RMS")
+    axes[3].bar(pos + 0.2, mx, 0.4, label="max")
+    axes[3].axhline(float(v.fit_report.signal_rms[2]), color="k", ls="--", label="signal RMS")
+    axes[3].set_xticks(pos, labels)
+    axes[3].set_xlabel("distance to the nearest obstacle")
+    axes[3].set_ylabel("psi' error [rad/s] (held-out samples)")
+    axes[3].set_yscale("log")
+    axes[3].legend()
+    axes[3].set_title("fit error by distance band")
+    return _save(fig, plt, path)
+
+
+def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
+    """Write Fig. 2, 3/4, 5, 6 and ``report.html`` for a verification into ``out_dir``."""
+    import html
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figs = {
+        "field": plot_field_comparison(v, out / "field.png"),
+        "level_sets": plot_level_sets(v, out / "level_sets.png"),
+        "psi_x": plot_level_set_field(v, out / "psi_x.png"),
+        "fit": plot_fit_quality(v, out / "fit.png"),
+    }
+    rows = "".join(
+        f"<tr><td>{o.obstacle}</td><td>{'certified' if o.certified else 'not certified'}</td>"
+        f"<td>{html.escape(o.solution.solver)} / {html.escape(o.solution.solver_status)}</td>"
+        f"<td>{o.solution.seconds:.2f}</td><td>{html.escape('; '.join(o.check.reasons))}</td></tr>"
+        for o in v.obstacles
+    )
+    tl = v.true_loop
+    safe = "" if v.safe is None else (
+        f"<li>empirical safe fraction of the true loop: {v.safe.fraction:.3f} "
+        f"(95% {v.safe.interval[0]:.3f}-{v.safe.interval[1]:.3f}); tightness "
+        f"{'n/a' if v.tightness is None else f'{v.tightness:.3f}'}</li>"
+    )
+    fr = v.fit_report
+    body = f"""<!doctype html><html><head><meta charset="utf-8"><title>uavcert: {html.escape(v.scenario.name)}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} img{{max-width:100%}}
+td,th{{border:1px solid #ccc;padding:3px 8px}} table{{border-collapse:collapse}}</style></head><body>
+<h1>uavcert verification: {html.escape(v.scenario.name)}</h1>
+<p><b>{html.escape(v.status.value)}</b></p>
+<p>What this means: every state with max_i B_i &le; 0 is safe for the <i>fitted model</i> p/q until it leaves the
+domain. The true ray-casting loop is only approximated by the model: {tl.get('collisions', 0)} of {tl.get('n', 0)}
+true-loop simulations started in the certified set collided.</p>
+<ul><li>certified fraction of the domain: {v.certified_fraction:.3f}
+(95% {v.certified_interval[0]:.3f}-{v.certified_interval[1]:.3f})</li>{safe}
+<li>fit: psi' RMS error {fr.rms[2]:.3f} rad/s against a signal RMS of {fr.signal_rms[2]:.3f}; q &ge;
+{fr.q_min_sampled:.3g} on samples</li>
+<li>time per stage [s]: {html.escape(', '.join(f'{k} {t:.2f}' for k, t in v.seconds.items()))}</li></ul>
+<table><tr><th>obstacle</th><th>result</th><th>solver / status</th><th>seconds</th><th>reasons</th></tr>{rows}</table>
+{''.join(f'<h2>{k}</h2><img src="{p.name}">' for k, p in figs.items())}
+</body></html>"""
+    report = out / "report.html"
+    report.write_text(body, encoding="utf-8")
+    figs["html"] = report
+    return figs

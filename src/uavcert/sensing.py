@@ -150,8 +150,10 @@ def _cast_kernel(  # pragma: no cover - compiled
                         t = num / den
                         if t > max_range or t >= out[i, k]:
                             continue
-                        cr = ex * dy - ey * dx
-                        s = (wx * dy - wy * dx) / cr
+                        # Edge parameter of the hit point o + t d itself, so that t and s
+                        # agree even when the ray is (nearly) along the edge's line, where
+                        # num / den is 0 / 0 up to rounding.
+                        s = ((wx + t * dx) * ex + (wy + t * dy) * ey) / (ex * ex + ey * ey)
                         if s < -tol or s > 1.0 + tol:
                             continue
                         out[i, k] = t

@@ -1,0 +1,628 @@
+"""Search for a polynomial barrier certificate with one SOS program (paper section IV-B).
+
+For ``z' = p(z) / q(z)`` (``q > 0``, proved elsewhere) the program looks for a polynomial
+``B`` of a given degree and SOS multipliers ``L`` such that each of
+
+* initial:    ``-B - initial_margin           - sum_j L0_j g0_j``   (``g0`` in ``initial``)
+* unsafe:     `` B - unsafe_margin            - sum_j Lu_j gu_j``   (``gu`` in ``unsafe``)
+* derivative: ``-grad B . p - rate * B * q    - sum_j Ld_j gd_j``   (one per domain piece)
+
+is a sum of squares ``m^T G m`` with ``G >= gram_margin * I`` (multiplier Grams too). That
+gives ``B <= -initial_margin`` on X0, ``B >= unsafe_margin`` on Xu and
+``dB/dt <= -rate * B`` on the domain. This module only *searches*: a returned candidate is
+no certificate until the separate checker has re-verified it with numpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import numbers
+import re
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydrake.solvers import MathematicalProgram
+from pydrake.symbolic import Polynomial as DrakePolynomial
+from pydrake.symbolic import Variable, Variables
+
+from . import _sos
+from .polynomial import Polynomial, monomial_exponents
+
+__all__ = [
+    "BarrierProblem",
+    "SosCertificate",
+    "SearchStatus",
+    "BarrierSolution",
+    "search_barrier",
+    "parse_polynomial",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z_0-9]*\Z")
+
+
+# ----------------------------------------------------------------------------- problem
+
+
+def _check_polys(name: str, polys: Any, k: int) -> tuple[Polynomial, ...]:
+    if isinstance(polys, Polynomial) or isinstance(polys, str):
+        raise ValueError(f"{name}: expected a sequence of Polynomials, got one {type(polys).__name__}")
+    out = tuple(polys)
+    for i, p in enumerate(out):
+        if not isinstance(p, Polynomial):
+            raise ValueError(
+                f"{name}[{i}]: expected a uavcert Polynomial, got {type(p).__name__} "
+                "(convert it with parse_polynomial or BarrierProblem.from_expressions)"
+            )
+        if p.n_vars != k:
+            raise ValueError(f"{name}[{i}]: polynomial in {p.n_vars} variables, expected {k}")
+        if not np.all(np.isfinite(p.coefficients)):
+            raise ValueError(f"{name}[{i}]: coefficients must be finite")
+    return out
+
+
+def _check_number(name: str, value: Any, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name}: must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
+        raise ValueError(f"{name}: must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, kw_only=True)
+class BarrierProblem:
+    """One barrier search: the field, the three sets and the program's degrees and margins.
+
+    Sets are semi-algebraic: ``initial`` is X0 = {z : g(z) >= 0 for every g in initial},
+    likewise ``unsafe``; ``domain`` is a union of pieces, each an intersection of the same
+    kind (an empty piece ``()`` is all of R^k). The derivative condition
+    ``grad B . p + derivative_rate * B * q <= 0`` is imposed on every piece.
+
+    Parameters
+    ----------
+    variables
+        Names of the ``k`` variables, in the column order of every polynomial.
+    field
+        ``p``: ``k`` polynomials, the numerator of ``z' = p / q`` (``f`` if no denominator).
+    denominator
+        ``q`` (positive, proved elsewhere) or ``None`` for ``q = 1``.
+    initial, unsafe, domain
+        The sets, as above.
+    degree
+        Total degree of ``B``.
+    multiplier_degree
+        Degree of every multiplier (even), or ``None``: each condition's degree ``d`` is
+        rounded up to even ``D`` and each multiplier of set polynomial ``g`` gets the
+        largest even degree with ``deg L + deg g <= D``.
+    unsafe_margin
+        ``B >= unsafe_margin`` on Xu; also fixes the scale of ``B``.
+    initial_margin
+        ``B <= -initial_margin`` on X0.
+    derivative_rate
+        ``lambda >= 0`` in ``dB/dt <= -lambda B``.
+    gram_margin
+        Every Gram matrix is constrained ``>= gram_margin * I``.
+
+    Examples
+    --------
+    >>> prob = BarrierProblem.from_expressions(
+    ...     variables=("x",), field=("-x",), initial=("0.25 - x^2",),
+    ...     unsafe=("x - 2",), domain=((),), degree=2)
+    >>> prob.degree, len(prob.unsafe)
+    (2, 1)
+    """
+
+    variables: tuple[str, ...]
+    field: tuple[Polynomial, ...]
+    denominator: Polynomial | None = None
+    initial: tuple[Polynomial, ...]
+    unsafe: tuple[Polynomial, ...]
+    domain: tuple[tuple[Polynomial, ...], ...]
+    degree: int = 4
+    multiplier_degree: int | None = None
+    unsafe_margin: float = 1.0
+    initial_margin: float = 0.0
+    derivative_rate: float = 0.0
+    gram_margin: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if isinstance(self.variables, str):
+            raise ValueError(f"variables: expected a tuple of names, got the string {self.variables!r}")
+        names = tuple(self.variables)
+        if not names:
+            raise ValueError("variables: at least one variable is needed")
+        for n in names:
+            if not isinstance(n, str) or not _NAME.match(n):
+                raise ValueError(f"variables: {n!r} is not a valid name (letters, digits, _)")
+        if len(set(names)) != len(names):
+            raise ValueError(f"variables: names must be distinct, got {names}")
+        k = len(names)
+        fld = _check_polys("field", self.field, k)
+        if len(fld) != k:
+            raise ValueError(f"field: {len(fld)} polynomials for {k} variables {names}")
+        if self.denominator is not None:
+            (den,) = _check_polys("denominator", (self.denominator,), k)
+        if isinstance(self.domain, (str, Polynomial)):
+            raise ValueError("domain: expected a tuple of pieces, each a tuple of Polynomials")
+        domain = tuple(self.domain)
+        if not domain:
+            raise ValueError("domain: needs at least one piece; use ((),) for all of R^k")
+        pieces = tuple(_check_polys(f"domain[{i}]", piece, k) for i, piece in enumerate(domain))
+        for fname, value in (("degree", self.degree), ("multiplier_degree", self.multiplier_degree)):
+            if value is None and fname == "multiplier_degree":
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+                raise ValueError(f"{fname}: must be an integer >= 0, got {value!r}")
+        if self.multiplier_degree is not None and self.multiplier_degree % 2:
+            raise ValueError(
+                f"multiplier_degree: must be even (an SOS polynomial has even degree), got {self.multiplier_degree}"
+            )
+        set_ = object.__setattr__
+        set_(self, "variables", names)
+        set_(self, "field", fld)
+        set_(self, "initial", _check_polys("initial", self.initial, k))
+        set_(self, "unsafe", _check_polys("unsafe", self.unsafe, k))
+        set_(self, "domain", pieces)
+        set_(self, "degree", int(self.degree))
+        if self.multiplier_degree is not None:
+            set_(self, "multiplier_degree", int(self.multiplier_degree))
+        for fname in ("unsafe_margin", "initial_margin", "derivative_rate", "gram_margin"):
+            set_(self, fname, _check_number(fname, getattr(self, fname)))
+
+    @classmethod
+    def from_expressions(cls, **kwargs: Any) -> BarrierProblem:
+        """Build from strings or sympy expressions, each read by :func:`parse_polynomial`."""
+        names = tuple(kwargs["variables"])
+
+        def one(e: Any) -> Polynomial:
+            return parse_polynomial(e, names)
+
+        for key in ("field", "initial", "unsafe"):
+            if key in kwargs:
+                kwargs[key] = tuple(one(e) for e in kwargs[key])
+        if kwargs.get("denominator") is not None:
+            kwargs["denominator"] = one(kwargs["denominator"])
+        if "domain" in kwargs:
+            kwargs["domain"] = tuple(tuple(one(e) for e in piece) for piece in kwargs["domain"])
+        return cls(**kwargs)
+
+    @property
+    def n_vars(self) -> int:
+        """Number of variables ``k``."""
+        return len(self.variables)
+
+
+# ----------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True, kw_only=True)
+class SosCertificate:
+    """One SOS identity: target - sum_k multipliers[k] * sets[k] == basis^T gram basis, each multiplier SOS.
+
+    ``multipliers[k] == multiplier_bases[k]^T multiplier_grams[k] multiplier_bases[k]``
+    exactly (the polynomial is built from the stored Gram). The main identity holds up to
+    the solver's equality tolerance. Every stored Gram already includes the
+    ``gram_margin * I`` shift, so ``eigvalsh(gram) >= gram_margin`` up to solver tolerance.
+    """
+
+    condition: str
+    piece: int
+    multipliers: tuple[Polynomial, ...]
+    multiplier_grams: tuple[np.ndarray, ...]
+    multiplier_bases: tuple[np.ndarray, ...]
+    gram: np.ndarray
+    basis: np.ndarray
+
+
+class SearchStatus(enum.Enum):
+    """Outcome of :func:`search_barrier`; each value is the message for the user."""
+
+    FOUND = "the solver returned a candidate barrier (not yet checked)"
+    INFEASIBLE = "the solver reports the SOS program infeasible: no barrier of this form and degree"
+    NUMERICAL = "the solver stopped on a numerical problem (often infeasibility in disguise)"
+    ERROR = "the solver failed"
+
+
+_STATUS = {
+    "solved": SearchStatus.FOUND,
+    "infeasible": SearchStatus.INFEASIBLE,
+    "numerical": SearchStatus.NUMERICAL,
+    "error": SearchStatus.ERROR,
+}
+
+
+@dataclass(frozen=True)
+class BarrierSolution:
+    """What the solver returned for one :class:`BarrierProblem` (a candidate, unchecked).
+
+    ``seconds`` is solver time (all attempts); ``build_seconds`` the time spent building
+    the program. ``solver`` is the solver name, ``"clarabel+csdp"`` after a fallback.
+    """
+
+    status: SearchStatus
+    problem: BarrierProblem
+    barrier: Polynomial | None
+    sos: tuple[SosCertificate, ...]
+    solver: str
+    solver_status: str
+    seconds: float
+    build_seconds: float = dataclasses.field(default=0.0)
+
+    def evaluate(self, points: ArrayLike) -> FloatArray:
+        """``B`` at ``(n, k)`` points, shape ``(n,)``.
+
+        Raises
+        ------
+        ValueError
+            No barrier was returned (``status`` is not ``FOUND``).
+        """
+        if self.barrier is None:
+            raise ValueError(f"no barrier to evaluate: {self.status.value}")
+        return self.barrier.evaluate(points)
+
+
+# ----------------------------------------------------------------------------- search
+
+
+def _even_up(d: int) -> int:
+    return d + (d % 2)
+
+
+@dataclass
+class _Condition:
+    name: str
+    piece: int
+    target: DrakePolynomial
+    sets: tuple[Polynomial, ...]
+    degree: int  # degree of the target (from the problem's degrees, not the solution)
+    mult_grams: list[Any] = dataclasses.field(default_factory=list)
+    mult_bases: list[IntArray] = dataclasses.field(default_factory=list)
+    gram: Any = None
+    basis: IntArray | None = None
+
+
+def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomial, list[_Condition], list[Variable]]:
+    k = problem.n_vars
+    eps = problem.gram_margin
+    prog = MathematicalProgram()
+    x = _sos.make_variables(problem.variables)
+    prog.AddIndeterminates(np.array(x, dtype=object))
+    xs = Variables(np.array(x, dtype=object))
+    bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
+
+    conds = [
+        _Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree),
+        _Condition("unsafe", 0, bar - problem.unsafe_margin, problem.unsafe, problem.degree),
+    ]
+    field_deg = max((p.degree for p in problem.field), default=-1)
+    deriv = DrakePolynomial()
+    for j, pj in enumerate(problem.field):
+        if pj.degree >= 0:
+            deriv -= bar.Differentiate(x[j]) * _sos.to_drake(pj, x)
+    dd = problem.degree - 1 + field_deg if (problem.degree >= 1 and field_deg >= 0) else 0
+    if problem.derivative_rate > 0:
+        q = problem.denominator
+        if q is None:
+            deriv -= problem.derivative_rate * bar
+            dd = max(dd, problem.degree)
+        else:
+            deriv -= problem.derivative_rate * bar * _sos.to_drake(q, x)
+            dd = max(dd, problem.degree + max(q.degree, 0))
+    for i, piece in enumerate(problem.domain):
+        conds.append(_Condition("derivative", i, deriv, piece, dd))
+
+    for cond in conds:
+        top = _even_up(max(cond.degree, 0))
+        remainder = cond.target
+        reach = top
+        for j, g in enumerate(cond.sets):
+            gdeg = max(g.degree, 0)
+            if problem.multiplier_degree is not None:
+                mdeg = problem.multiplier_degree
+            else:
+                mdeg = max(0, 2 * ((top - gdeg) // 2))
+            mb = monomial_exponents(k, mdeg // 2)
+            mpoly, mgram = prog.NewSosPolynomial(_sos.monomial_basis(x, mb), gram_name=f"L_{cond.name}{cond.piece}_{j}")
+            mult = mpoly + _sos.to_drake(_sos.gram_polynomial(mb, eps * np.eye(len(mb))), x)
+            remainder = remainder - mult * _sos.to_drake(g, x)
+            cond.mult_grams.append(mgram)
+            cond.mult_bases.append(mb)
+            reach = max(reach, mdeg + gdeg)
+        basis = monomial_exponents(k, _even_up(reach) // 2)
+        shift = _sos.to_drake(_sos.gram_polynomial(basis, eps * np.eye(len(basis))), x)
+        cond.gram = prog.AddSosConstraint(
+            remainder - shift, _sos.monomial_basis(x, basis), gram_name=f"G_{cond.name}{cond.piece}"
+        )
+        cond.basis = basis
+    return prog, bar, conds, x
+
+
+def _gram_value(result: Any, gram_vars: Any, eps: float) -> FloatArray:
+    g = np.asarray(result.GetSolution(np.asarray(gram_vars)), dtype=float)
+    g = g.reshape(len(gram_vars), len(gram_vars))
+    return 0.5 * (g + g.T) + eps * np.eye(g.shape[0])
+
+
+def search_barrier(
+    problem: BarrierProblem, solver: str | None = None, *, fallback: str | None = None
+) -> BarrierSolution:
+    """Build and solve the SOS program of ``problem``; never claims verification.
+
+    Parameters
+    ----------
+    problem
+        The search.
+    solver
+        One of :data:`uavcert._sos.SOLVERS`; ``None`` is Clarabel.
+    fallback
+        A second solver tried once if the first stops on a numerical problem
+        (e.g. ``"csdp"``, which gives a clean infeasibility verdict where Clarabel often
+        does not). ``None``: no retry.
+
+    Returns
+    -------
+    BarrierSolution
+        ``status`` FOUND with ``barrier`` and every SOS identity, or another status with
+        ``barrier=None`` and ``sos=()``.
+
+    Raises
+    ------
+    SolverError
+        ``solver`` or ``fallback`` is unknown or unusable here.
+
+    Examples
+    --------
+    >>> prob = BarrierProblem.from_expressions(
+    ...     variables=("x",), field=("-x",), initial=("0.25 - x^2",),
+    ...     unsafe=("x - 2",), domain=((),), degree=2, derivative_rate=0.5)
+    >>> sol = search_barrier(prob)
+    >>> sol.status is SearchStatus.FOUND, bool(sol.evaluate([[0.0]])[0] <= 0)
+    (True, True)
+    """
+    first = "clarabel" if solver is None else str(solver).strip().lower()
+    _sos.make_solver(first)
+    if fallback is not None:
+        _sos.make_solver(fallback)
+    t0 = time.perf_counter()
+    prog, bar, conds, x = _build(problem)
+    build_seconds = time.perf_counter() - t0
+    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, fallback)
+    names = "+".join(a[0] for a in attempts)
+    own = "; ".join(f"{a[0]}: {a[2]}" for a in attempts) if len(attempts) > 1 else attempts[0][2]
+
+    def failed(st: SearchStatus, why: str = "") -> BarrierSolution:
+        return BarrierSolution(st, problem, None, (), names, own + why, seconds, build_seconds)
+
+    if status != "solved" or result is None:
+        return failed(_STATUS[status])
+    eps = problem.gram_margin
+    b_poly = _sos.from_drake(result.GetSolution(bar), x)
+    certs = []
+    for cond in conds:
+        grams = tuple(_gram_value(result, g, eps) for g in cond.mult_grams)
+        mults = tuple(_sos.gram_polynomial(b, g) for b, g in zip(cond.mult_bases, grams, strict=True))
+        gram = _gram_value(result, cond.gram, eps)
+        certs.append(
+            SosCertificate(
+                condition=cond.name,
+                piece=cond.piece,
+                multipliers=mults,
+                multiplier_grams=grams,
+                multiplier_bases=tuple(cond.mult_bases),
+                gram=gram,
+                basis=np.asarray(cond.basis),
+            )
+        )
+    values = [b_poly.coefficients] + [c.gram for c in certs]
+    values += [g for c in certs for g in c.multiplier_grams]
+    if not all(np.all(np.isfinite(v)) for v in values):
+        return failed(SearchStatus.NUMERICAL, " (non-finite values in the solution)")
+    return BarrierSolution(SearchStatus.FOUND, problem, b_poly, tuple(certs), names, own, seconds, build_seconds)
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+_TOKEN = re.compile(
+    r"\s*(?:(?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|(?P<name>[A-Za-z_][A-Za-z_0-9]*)"
+    r"|(?P<op>\*\*|[-+*/^()]))"
+)
+_MAX_POWER = 64
+
+
+class _Parser:
+    """Recursive descent over ``+ - * / ^ ** ( )``, numbers and variable names."""
+
+    def __init__(self, text: str, variables: tuple[str, ...]) -> None:
+        self.text = text
+        self.index = {n: i for i, n in enumerate(variables)}
+        self.k = len(variables)
+        self.tokens: list[tuple[str, str, int]] = []
+        pos = 0
+        stripped = text.rstrip()
+        while pos < len(stripped):
+            m = _TOKEN.match(stripped, pos)
+            if m is None or m.end() == pos:
+                at = pos + len(stripped[pos:]) - len(stripped[pos:].lstrip())
+                raise self.error(f"unexpected character {stripped[at]!r} at position {at}")
+            kind = m.lastgroup or ""
+            self.tokens.append((kind, m.group(kind), m.start(kind)))
+            pos = m.end()
+        self.pos = 0
+
+    def error(self, why: str) -> ValueError:
+        shown = self.text if len(self.text) <= 80 else self.text[:77] + "..."
+        return ValueError(f"cannot read polynomial {shown!r}: {why}")
+
+    def peek(self) -> tuple[str, str, int] | None:
+        return self.tokens[self.pos] if self.pos < len(self.tokens) else None
+
+    def take(self, *ops: str) -> str | None:
+        tok = self.peek()
+        if tok is not None and tok[0] == "op" and tok[1] in ops:
+            self.pos += 1
+            return tok[1]
+        return None
+
+    def parse(self) -> Polynomial:
+        if not self.tokens:
+            raise self.error("empty expression")
+        out = self.expr()
+        tok = self.peek()
+        if tok is not None:
+            raise self.error(f"unexpected {tok[1]!r} at position {tok[2]}")
+        return out
+
+    def expr(self) -> Polynomial:
+        out = self.term()
+        while (op := self.take("+", "-")) is not None:
+            rhs = self.term()
+            out = out + rhs if op == "+" else out - rhs
+        return out
+
+    def term(self) -> Polynomial:
+        out = self.unary()
+        while (op := self.take("*", "/")) is not None:
+            rhs = self.unary()
+            if op == "*":
+                out = out * rhs
+            else:
+                c = self.constant(rhs, "division is only by a nonzero constant")
+                if c == 0.0:
+                    raise self.error("division by zero")
+                out = out * (1.0 / c)
+        return out
+
+    def unary(self) -> Polynomial:
+        if self.take("-") is not None:
+            return -self.unary()
+        if self.take("+") is not None:
+            return self.unary()
+        return self.power()
+
+    def power(self) -> Polynomial:
+        base = self.atom()
+        if self.take("^", "**") is None:
+            return base
+        e = self.constant(self.unary(), "exponents must be constant")
+        if e != int(e) or e < 0:
+            raise self.error(f"exponent must be a non-negative integer, got {e:g}")
+        if e > _MAX_POWER:
+            raise self.error(f"exponent {int(e)} exceeds {_MAX_POWER}")
+        out = Polynomial.constant(1.0, self.k)
+        for _ in range(int(e)):
+            out = out * base
+        return out
+
+    def atom(self) -> Polynomial:
+        tok = self.peek()
+        if tok is None:
+            raise self.error("unexpected end of expression")
+        kind, text, at = tok
+        self.pos += 1
+        if kind == "num":
+            value = float(text)
+            if not math.isfinite(value):
+                raise self.error(f"number {text} at position {at} is not finite in double precision")
+            return Polynomial.constant(value, self.k)
+        if kind == "name":
+            if text not in self.index:
+                known = ", ".join(self.index)
+                raise self.error(f"unknown name {text!r} at position {at} (variables: {known})")
+            return Polynomial.variable(self.index[text], self.k)
+        if text == "(":
+            out = self.expr()
+            if self.take(")") is None:
+                raise self.error(f"missing ')' for '(' at position {at}")
+            return out
+        raise self.error(f"unexpected {text!r} at position {at}")
+
+    def constant(self, p: Polynomial, why: str) -> float:
+        p = p.simplified()
+        if p.degree > 0:
+            raise self.error(why)
+        return float(p.coefficients.sum()) if p.coefficients.size else 0.0
+
+
+def _from_sympy(expr: Any, variables: tuple[str, ...]) -> Polynomial:
+    import sympy
+
+    k = len(variables)
+    by_name: dict[str, Any] = {}
+    for s in expr.free_symbols:
+        name = str(s)
+        if name not in variables:
+            raise ValueError(
+                f"cannot read polynomial {expr}: unknown name {name!r} (variables: {', '.join(variables)})"
+            )
+        if name in by_name and by_name[name] != s:
+            raise ValueError(f"cannot read polynomial {expr}: two different symbols named {name!r}")
+        by_name[name] = s
+    gens = [by_name.get(n, sympy.Symbol(n)) for n in variables]
+    try:
+        poly = sympy.Poly(expr, *gens)
+    except sympy.PolynomialError as exc:
+        raise ValueError(f"cannot read polynomial {expr}: not a polynomial in {variables} ({exc})") from None
+    terms: dict[tuple[int, ...], float] = {}
+    for mono, coef in poly.terms():
+        try:
+            c = float(coef)
+        except (TypeError, ValueError):
+            raise ValueError(f"cannot read polynomial {expr}: coefficient {coef} is not a number") from None
+        if c != 0.0:
+            terms[tuple(int(e) for e in mono)] = c
+    return Polynomial.from_terms(terms, k) if terms else Polynomial.zero(k)
+
+
+def parse_polynomial(expr: Any, variables: tuple[str, ...]) -> Polynomial:
+    """Read ``expr`` as a polynomial in ``variables`` (column ``j`` is ``variables[j]``).
+
+    ``expr`` is a uavcert :class:`Polynomial` (returned as is), a real number, a sympy
+    expression, or a string over numbers, the variable names, ``+ - * / ^ **`` and
+    parentheses. Strings are read by a small parser that evaluates nothing else
+    (no ``eval``); division is only by a nonzero constant, powers only by non-negative
+    integer constants.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, a non-polynomial (``1/x``, ``sqrt(x)``), a syntax error, or a
+        Polynomial with the wrong number of variables.
+
+    Examples
+    --------
+    >>> sorted(parse_polynomial("(x - 1)^2 + 3*y/2", ("x", "y")).terms().items())
+    [((0, 0), 1.0), ((0, 1), 1.5), ((1, 0), -2.0), ((2, 0), 1.0)]
+    >>> parse_polynomial("1/x", ("x",))
+    Traceback (most recent call last):
+    ...
+    ValueError: cannot read polynomial '1/x': division is only by a nonzero constant
+    """
+    names = tuple(variables)
+    k = len(names)
+    if isinstance(expr, Polynomial):
+        if expr.n_vars != k:
+            raise ValueError(f"polynomial has {expr.n_vars} variables, expected {k} {names}")
+        return expr
+    if isinstance(expr, str):
+        parser = _Parser(expr, names)
+        try:
+            return parser.parse().simplified()
+        except RecursionError:
+            raise parser.error("nested too deeply") from None
+    if isinstance(expr, numbers.Real) and not isinstance(expr, bool):
+        return Polynomial.constant(float(expr), k).simplified()
+    if type(expr).__module__.split(".")[0] == "sympy":
+        return _from_sympy(expr, names)
+    raise ValueError(
+        f"cannot read polynomial {expr!r}: expected a Polynomial, a number, a string or a "
+        f"sympy expression, got {type(expr).__name__}"
+    )

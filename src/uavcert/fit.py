@@ -1,0 +1,682 @@
+"""Fit a rational model ``dz/dt = p(z) / q(z)`` of the closed loop, with ``q`` SOS-positive.
+
+The seed paper (section IV-A) replaces the discontinuous closed loop by its best smooth
+approximation: ``p`` a vector of polynomials, ``q`` one sums-of-squares polynomial, the
+coefficients minimising ``sum_i (q(z_i) zdot_i - p(z_i))^2`` over sampled states.
+
+How the fit is posed here (see NOTES.md, "Fitting the closed loop"):
+
+- ``q = b(z)^T Q b(z)`` with ``b`` all monomials of degree ``<= q_degree / 2`` and
+  ``Q >= q_margin * I``. Since ``b`` contains the monomial 1, ``q(z) >= q_margin`` for
+  *every* real ``z``, whatever the solver's tolerance (only the eigenvalues of ``Q`` matter,
+  and those are checked and, if need be, clipped after the solve).
+- ``p = q = 0`` is ruled out by the linear normalisation ``mean_i q(z_i) = 1``.
+- For fixed ``q`` the best ``p`` is a weighted least-squares projection, so ``p`` is
+  eliminated in closed form: the cost becomes ``|F c_q|^2`` with ``c_q`` the coefficients of
+  ``q`` and ``F`` a small triangular factor (one row per monomial of ``q``), obtained by QR
+  from the samples. The SDP then has only the entries of ``Q`` and one second-order cone,
+  whatever the number of samples.
+- Sanathanan-Koerner re-weighting: pass ``k + 1`` uses weights ``w_i / q_k(z_i)^2``, so that
+  the minimised quantity approaches the error of ``p/q`` itself rather than of ``q zdot - p``.
+
+Nothing here verifies anything: this module fits and reports fit errors.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uavcert.errors import SolverError
+from uavcert.geometry import distance_to_polygon
+from uavcert.polynomial import Normalization, Polynomial, monomial_exponents, vandermonde
+from uavcert.scenario import Scenario
+from uavcert.simulate import closed_loop_field, in_any_obstacle
+
+__all__ = [
+    "SOLVERS",
+    "FitOptions",
+    "RationalModel",
+    "FitReport",
+    "sample_field",
+    "fit_rational",
+    "fit_closed_loop",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Solver names accepted by :class:`FitOptions` and :func:`fit_rational`.
+SOLVERS = ("clarabel", "scs", "csdp", "mosek")
+
+_Q_CHECK_SAMPLES = 100_000  # random points of [-1, 1]^k on which q_min_sampled is taken
+_Q_CHECK_GRID = 11  # plus a regular grid with this many points per axis (k <= 4)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FitOptions:
+    """Settings of :func:`fit_closed_loop`.
+
+    Attributes
+    ----------
+    samples
+        Number of samples of the true field used for the fit (states inside obstacles are
+        left out and replaced).
+    seed
+        Seed of the fitting sample; the held-out sample uses ``[seed, 1]``.
+    p_degree
+        Total degree of each numerator ``p_j``.
+    q_degree
+        Total degree of the denominator ``q`` (even: ``q`` is a sum of squares).
+    passes
+        Sanathanan-Koerner passes (1 = plain least squares on ``q zdot - p``).
+    q_margin
+        ``Q >= q_margin * I`` for the Gram matrix of ``q``, hence ``q(z) >= q_margin`` for all
+        ``z`` (``q`` is normalised to mean 1 on the samples). In ``(0, 1)``.
+    solver
+        ``"clarabel"`` (default when None), ``"scs"``, ``"csdp"`` or ``"mosek"``.
+    band_edges
+        Distances [m] to the nearest obstacle that split the error report into bands
+        ``[0, e_0), [e_0, e_1), ..., [e_last, inf)``; positive, increasing.
+    holdout
+        Number of held-out samples for the error report; None means ``samples``.
+    component_weights
+        Weights of the squared errors of ``x'``, ``y'``, ``psi'``, each relative to that
+        component's mean square on the sample (so (1, 1, 1) weighs relative errors
+        equally). One ``q`` is shared: weighting ``x', y'`` more keeps them close to the
+        true ``v (-sin psi, cos psi)`` at some cost in ``psi'``.
+
+    Examples
+    --------
+    >>> FitOptions(samples=3000).q_degree
+    4
+    >>> FitOptions(q_degree=3)
+    Traceback (most recent call last):
+    ...
+    ValueError: q_degree must be even (q is a sum of squares), got 3
+    """
+
+    samples: int = 20000
+    seed: int = 0
+    p_degree: int = 5
+    q_degree: int = 4
+    passes: int = 3
+    q_margin: float = 1e-3
+    solver: str | None = None
+    band_edges: tuple[float, ...] = (1.0, 3.0)
+    holdout: int | None = None
+    component_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        _check_degrees(self.p_degree, self.q_degree, self.passes, self.q_margin, self.solver)
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
+            raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
+        if self.holdout is not None and (
+            isinstance(self.holdout, bool) or not isinstance(self.holdout, int) or self.holdout < 1
+        ):
+            raise ValueError(f"holdout must be a positive integer or None, got {self.holdout!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        edges = tuple(self.band_edges)
+        if not all(isinstance(e, (int, float)) and not isinstance(e, bool) for e in edges):
+            raise ValueError(f"band_edges must be numbers [m], got {self.band_edges!r}")
+        if any(not (math.isfinite(e) and e > 0) for e in edges) or any(
+            b <= a for a, b in zip(edges, edges[1:])
+        ):
+            raise ValueError(
+                f"band_edges must be finite, positive and strictly increasing [m], got {edges}"
+            )
+        object.__setattr__(self, "band_edges", tuple(float(e) for e in edges))
+        cw = tuple(self.component_weights)
+        if (
+            len(cw) != 3
+            or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in cw)
+            or not all(math.isfinite(c) and c >= 0 for c in cw)
+            or not any(c > 0 for c in cw)
+        ):
+            raise ValueError(
+                "component_weights must be 3 finite numbers >= 0, not all zero, "
+                f"got {self.component_weights!r}"
+            )
+        object.__setattr__(self, "component_weights", tuple(float(c) for c in cw))
+
+
+def _check_degrees(
+    p_degree: object, q_degree: object, passes: object, q_margin: object, solver: object
+) -> None:
+    for name, value in (("p_degree", p_degree), ("q_degree", q_degree), ("passes", passes)):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+    assert isinstance(p_degree, int) and isinstance(q_degree, int) and isinstance(passes, int)
+    if p_degree < 0:
+        raise ValueError(f"p_degree must be >= 0, got {p_degree}")
+    if q_degree < 0:
+        raise ValueError(f"q_degree must be >= 0, got {q_degree}")
+    if q_degree % 2:
+        raise ValueError(f"q_degree must be even (q is a sum of squares), got {q_degree}")
+    if passes < 1:
+        raise ValueError(f"passes must be >= 1, got {passes}")
+    if (
+        isinstance(q_margin, bool)
+        or not isinstance(q_margin, (int, float))
+        or not (0.0 < q_margin < 1.0)
+    ):
+        raise ValueError(f"q_margin must be a number in (0, 1), got {q_margin!r}")
+    if solver is not None and solver not in SOLVERS:
+        raise ValueError(f"solver must be None or one of {', '.join(SOLVERS)}; got {solver!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class RationalModel:
+    """The fitted closed loop ``dz/dt = p(z) / q(z)`` in normalised coordinates.
+
+    Attributes
+    ----------
+    p
+        Numerators, one per state component; ``p_j / q`` is ``dz_j/dt`` [1/s].
+    q
+        Common denominator, ``q = b^T Q b`` with ``Q = q_gram``.
+    q_gram
+        ``(nb, nb)`` Gram matrix ``Q`` of ``q``, as solved (eigenvalues >= the margin).
+    q_basis
+        ``(nb, k)`` exponents of the Gram basis ``b``.
+    normalization
+        ``z = (s - center) / half_width``.
+    """
+
+    p: tuple[Polynomial, ...]
+    q: Polynomial
+    q_gram: FloatArray
+    q_basis: IntArray
+    normalization: Normalization
+
+    def rate(self, z: ArrayLike) -> FloatArray:
+        """``dz/dt = p(z) / q(z)`` at ``(n, k)`` normalised states, shape ``(n, k)`` [1/s]."""
+        zz = np.asarray(z, dtype=float).reshape(-1, len(self.p))
+        qz = self.q.evaluate(zz)
+        return np.stack([pj.evaluate(zz) for pj in self.p], axis=1) / qz[:, None]
+
+    def field(self, states: ArrayLike) -> FloatArray:
+        """Model ``ds/dt`` at ``(n, 3)`` states: ``x'`` [m/s], ``y'`` [m/s], ``psi'`` [rad/s]."""
+        s = np.asarray(states, dtype=float).reshape(-1, len(self.p))
+        return self.rate(self.normalization.to_z(s)) * self.normalization.half_width
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``model`` entry of the certificate file (FORMATS.md section 3)."""
+        return {
+            "p": [pj.to_dict() for pj in self.p],
+            "q": self.q.to_dict(),
+            "note": "dz/dt = p(z)/q(z), in the normalized variables z",
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class FitReport:
+    """Quality of a fit, measured on held-out samples of the true field.
+
+    Attributes
+    ----------
+    rms, max_abs
+        ``(3,)`` RMS and largest absolute error of the model's ``ds/dt`` against the true
+        one: ``x'`` [m/s], ``y'`` [m/s], ``psi'`` [rad/s].
+    signal_rms
+        ``(3,)`` RMS of the true ``ds/dt`` on the same samples (the yardstick).
+    bands
+        One dict per distance band to the nearest obstacle: ``{"lo": m, "hi": m (inf for
+        the last), "n": count, "rms": [3] or None when empty, "max": [3] or None}``.
+    q_min_sampled
+        Smallest ``q`` on a dense sample of ``[-1, 1]^k`` (random points plus a grid).
+    passes
+        Sanathanan-Koerner passes run.
+    kept_pass
+        The pass whose model is returned (1-based; the one with the smallest weighted
+        training error of ``p/q``, see :func:`fit_rational`).
+    seconds
+        Wall time [s] of the whole :func:`fit_closed_loop` (sampling, solves, report).
+    solver, solver_status
+        Solver name and the status of its last solve.
+    samples, holdout
+        Sizes of the fitting and held-out samples.
+    """
+
+    rms: FloatArray
+    max_abs: FloatArray
+    signal_rms: FloatArray
+    bands: list[dict[str, Any]]
+    q_min_sampled: float
+    passes: int
+    seconds: float
+    solver: str
+    solver_status: str
+    samples: int = 0
+    holdout: int = 0
+    kept_pass: int = 0
+
+
+def sample_field(scenario: Scenario, n: int, seed: Any) -> tuple[FloatArray, FloatArray]:
+    """Sample the true closed-loop field at ``n`` states of the free part of the domain.
+
+    States are drawn uniformly (independently) from the domain box with
+    ``numpy.random.default_rng(seed)``; those whose ``(x, y)`` lies in a closed obstacle are
+    discarded and more are drawn until ``n`` are kept, so the kept states are uniform on the
+    domain minus the obstacles.
+
+    Parameters
+    ----------
+    scenario
+        The scenario.
+    n
+        Number of states kept (>= 1).
+    seed
+        Anything ``numpy.random.default_rng`` accepts (an int, or a list of ints).
+
+    Returns
+    -------
+    states : ndarray
+        ``(n, 3)`` states ``(x [m], y [m], psi [rad])``.
+    ds_dt : ndarray
+        ``(n, 3)`` true field: ``x'`` [m/s], ``y'`` [m/s], ``psi'`` [rad/s].
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> s, f = sample_field(load_scenario("corridor"), 5, seed=0)
+    >>> s.shape, f.shape, bool(np.all(np.abs(s[:, 0]) < 5.0))
+    ((5, 3), (5, 3), True)
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    rng = np.random.default_rng(seed)
+    kept: list[FloatArray] = []
+    count, empty_rounds = 0, 0
+    while count < n:
+        draw = scenario.domain.sample(rng, max(2 * (n - count), 256))
+        free = draw[~in_any_obstacle(scenario, draw)]
+        if free.shape[0] == 0:
+            empty_rounds += 1
+            if empty_rounds >= 50:
+                raise ValueError(f"{scenario.name}: obstacles cover the domain; nothing to sample")
+            continue
+        kept.append(free[: n - count])
+        count += kept[-1].shape[0]
+    states = np.concatenate(kept)
+    return states, closed_loop_field(scenario, states)
+
+
+def _gram_map(basis: IntArray, monomials: IntArray) -> tuple[IntArray, IntArray, FloatArray]:
+    """Upper-triangle index pairs of a Gram matrix and their map to polynomial coefficients.
+
+    Returns ``(rows, cols, A)`` with ``A[m, t]`` the coefficient of ``z^monomials[m]`` in
+    ``b^T Q b`` per unit of ``Q[rows[t], cols[t]]`` (1 on the diagonal, 2 off it).
+    """
+    rows, cols = np.triu_indices(basis.shape[0])
+    sums = basis[rows] + basis[cols]
+    index = {tuple(m): i for i, m in enumerate(monomials.tolist())}
+    a = np.zeros((monomials.shape[0], rows.size))
+    for t, m in enumerate(sums.tolist()):
+        a[index[tuple(m)], t] += 1.0 if rows[t] == cols[t] else 2.0
+    return rows, cols, a
+
+
+def _make_solver(name: str | None) -> Any:
+    from pydrake.solvers import ClarabelSolver, CsdpSolver, MosekSolver, ScsSolver
+
+    name = name or "clarabel"
+    cls = {"clarabel": ClarabelSolver, "scs": ScsSolver, "csdp": CsdpSolver, "mosek": MosekSolver}[
+        name
+    ]
+    solver = cls()
+    if not solver.available():
+        raise SolverError(f"solver {name!r} is not available in this pydrake build")
+    if not solver.enabled():
+        raise SolverError(f"solver {name!r} is not enabled (no licence?); try solver='clarabel'")
+    return solver
+
+
+def _status_text(result: Any) -> str:
+    """The solver's own status word where pydrake exposes it, else Drake's SolutionResult."""
+    drake_status = result.get_solution_result().name
+    try:
+        details = result.get_solver_details()
+    except Exception:  # pragma: no cover - depends on pydrake's bindings
+        return drake_status
+    for attr in ("status", "scs_status", "return_code", "solution_status"):
+        if hasattr(details, attr):
+            return f"{drake_status} ({attr}={getattr(details, attr)})"
+    return drake_status
+
+
+def _solve_gram(
+    f: FloatArray,
+    a: FloatArray,
+    rows: IntArray,
+    cols: IntArray,
+    nb: int,
+    g_mean: FloatArray,
+    q_margin: float,
+    solver: Any,
+) -> tuple[FloatArray, str]:
+    """Minimise ``|F A s|`` over ``Q = q_margin I + S``, ``S >= 0``, ``<Q, G> = 1``.
+
+    ``s`` are the upper-triangle entries of ``Q``; ``G`` is the sample mean of ``b b^T``.
+    Returns ``(Q, status text)``.
+    """
+    from pydrake.solvers import MathematicalProgram
+
+    prog = MathematicalProgram()
+    s_mat = prog.NewSymmetricContinuousVariables(nb, "S")
+    t = prog.NewContinuousVariables(1, "t")
+    prog.AddPositiveSemidefiniteConstraint(s_mat)
+    s_vars = np.array([s_mat[i, j] for i, j in zip(rows, cols)])
+    # <Q, G> = sum_t s_t * G[r, c] * (1 or 2) = 1, with Q = q_margin I + S.
+    mult = np.where(rows == cols, 1.0, 2.0)
+    g_row = g_mean[rows, cols] * mult
+    prog.AddLinearEqualityConstraint(
+        g_row[None, :], np.array([1.0 - q_margin * float(np.trace(g_mean))]), s_vars
+    )
+    # Cost t >= |F (c0 + A s)|, c0 = coefficients of q_margin * |b|^2.
+    diag = np.zeros(rows.size)
+    diag[rows == cols] = q_margin
+    c0 = a @ diag
+    fa = f @ a
+    r = fa.shape[0]
+    lhs = np.zeros((r + 1, rows.size + 1))
+    lhs[0, 0] = 1.0
+    lhs[1:, 1:] = fa
+    rhs = np.concatenate([[0.0], f @ c0])
+    prog.AddLorentzConeConstraint(lhs, rhs, np.concatenate([t, s_vars]))
+    prog.AddLinearCost(np.array([1.0]), 0.0, t)
+    prog.AddBoundingBoxConstraint(0.0, np.inf, t)  # implied by the cone; spares CSDP a free variable
+    result = solver.Solve(prog)
+    status = _status_text(result)
+    if not result.is_success():
+        raise SolverError(
+            f"fit of q: solver {solver.solver_id().name()} failed with status {status}"
+        )
+    s_val = result.GetSolution(s_mat)
+    q = q_margin * np.eye(nb) + 0.5 * (s_val + s_val.T)
+    # The solver's S may be PSD only to its tolerance: clip so that Q >= q_margin I holds.
+    lam, vec = np.linalg.eigh(q - q_margin * np.eye(nb))
+    if lam.min() < 0:
+        q = q_margin * np.eye(nb) + (vec * np.maximum(lam, 0.0)) @ vec.T
+    return q, status
+
+
+def fit_rational(
+    z: ArrayLike,
+    zdot: ArrayLike,
+    *,
+    p_degree: int,
+    q_degree: int,
+    passes: int,
+    q_margin: float,
+    weights: ArrayLike | None = None,
+    component_weights: ArrayLike | None = None,
+    solver: str | None = None,
+) -> tuple[tuple[Polynomial, ...], Polynomial, FloatArray, IntArray, dict[str, Any]]:
+    """Fit ``zdot ~ p(z) / q(z)`` with one SOS denominator ``q``, in any dimension ``k``.
+
+    Each pass minimises ``sum_i w_i sum_j c_j (q(z_i) zdot_ij - p_j(z_i))^2`` subject to
+    ``q = b^T Q b``, ``Q >= q_margin I`` and ``mean_i q(z_i) = 1`` (an SDP with one
+    second-order cone; ``p`` is eliminated by least squares first). Pass ``k + 1``
+    re-weights with ``w_i / q_k(z_i)^2`` (Sanathanan-Koerner). After each pass's ``q``,
+    ``p`` is refitted to minimise the error of the ratio itself,
+    ``sum_i w_i (p_j(z_i) / q(z_i) - zdot_ij)^2`` (linear in ``p`` for fixed ``q``), and the
+    pass with the smallest ``sum_j c_j`` of that error is returned: re-weighting does not
+    always lower it.
+
+    Parameters
+    ----------
+    z
+        ``(n, k)`` points (best scaled to about ``[-1, 1]^k``).
+    zdot
+        ``(n, k)`` values to fit.
+    p_degree, q_degree
+        Total degrees of ``p_j`` and of ``q`` (even).
+    passes
+        Number of weighted solves (>= 1).
+    q_margin
+        Lower bound on the eigenvalues of ``Q``; then ``q(z) >= q_margin`` for all ``z``.
+    weights
+        ``(n,)`` non-negative sample weights ``w_i``; None for all ones.
+    component_weights
+        ``(k,)`` non-negative weights ``c_j`` of the components; None for all ones.
+    solver
+        ``"clarabel"`` (None), ``"scs"``, ``"csdp"`` or ``"mosek"``.
+
+    Returns
+    -------
+    p : tuple of Polynomial
+        ``k`` numerators.
+    q : Polynomial
+        Denominator, coefficients ``b^T Q b`` of the returned ``Q``.
+    q_gram : ndarray
+        ``(nb, nb)`` Gram matrix ``Q``.
+    q_basis : ndarray
+        ``(nb, k)`` exponents of ``b``.
+    info : dict
+        ``solver``, ``solver_status`` (last pass), ``passes``, ``seconds`` (solver time
+        summed), ``weighted_rms`` (per pass: root of the pass's own weighted
+        ``sum_j c_j (q zdot_j - p_j)^2``, mean over samples), ``fit_rms`` (per pass: root
+        of the mean ``w``-weighted ``sum_j c_j (p_j/q - zdot_j)^2``), ``kept_pass``
+        (1-based index of the pass returned).
+
+    Raises
+    ------
+    SolverError
+        If the solver is unusable or a solve fails (the message has its status).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> z = rng.uniform(-1, 1, (400, 1))
+    >>> p, q, Q, b, info = fit_rational(z, 2 * z / (1 + z**2), p_degree=1, q_degree=2,
+    ...                                 passes=1, q_margin=1e-3)
+    >>> zt = np.array([[0.3]])
+    >>> round(float(p[0].evaluate(zt)[0] / q.evaluate(zt)[0]), 6)
+    0.550459
+    """
+    _check_degrees(p_degree, q_degree, passes, q_margin, solver)
+    zz = np.asarray(z, dtype=float)
+    zd = np.asarray(zdot, dtype=float)
+    if zz.ndim != 2 or zd.shape != zz.shape:
+        raise ValueError(f"z and zdot must both be (n, k); got {zz.shape} and {zd.shape}")
+    n, k = zz.shape
+    if not (np.all(np.isfinite(zz)) and np.all(np.isfinite(zd))):
+        raise ValueError("z and zdot must be finite")
+    w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if w0.shape != (n,) or np.any(~np.isfinite(w0)) or np.any(w0 < 0) or not np.any(w0 > 0):
+        raise ValueError(f"weights must be ({n},), finite, >= 0 and not all zero")
+    cw = np.ones(k) if component_weights is None else np.asarray(component_weights, dtype=float)
+    if cw.shape != (k,) or np.any(~np.isfinite(cw)) or np.any(cw < 0) or not np.any(cw > 0):
+        raise ValueError(f"component_weights must be ({k},), finite, >= 0 and not all zero")
+    sqrt_cw = np.sqrt(cw)
+
+    p_mons = monomial_exponents(k, p_degree)
+    q_mons = monomial_exponents(k, q_degree)
+    basis = monomial_exponents(k, q_degree // 2)
+    nb = basis.shape[0]
+    if n < p_mons.shape[0] + q_mons.shape[0]:
+        raise ValueError(
+            f"{n} samples are too few for {p_mons.shape[0]} + {q_mons.shape[0]} coefficients"
+        )
+    rows, cols, a_map = _gram_map(basis, q_mons)
+    vp = vandermonde(zz, p_mons)
+    vq = vandermonde(zz, q_mons)
+    vb = vandermonde(zz, basis)
+    g_mean = vb.T @ vb / n  # mean of b b^T: <Q, G> = mean q
+    if q_margin * float(np.trace(g_mean)) >= 1.0:
+        raise ValueError(
+            f"q_margin {q_margin} is infeasible with mean q = 1: need q_margin < "
+            f"{1.0 / float(np.trace(g_mean)):.3g} for these samples"
+        )
+    # Column scaling for conditioning (the fit is invariant to it).
+    p_scale = np.sqrt(np.mean(vp**2, axis=0))
+    p_scale[p_scale == 0] = 1.0
+    vp_s = vp / p_scale
+    q_scale = np.sqrt(np.mean(vq**2, axis=0))
+    q_scale[q_scale == 0] = 1.0
+    vq_s = vq / q_scale
+
+    drake_solver = _make_solver(solver)
+    w = w0 / np.mean(w0)
+    solve_seconds = 0.0
+    status = ""
+    weighted_rms: list[float] = []
+    fit_rms: list[float] = []
+    best: tuple[float, int, FloatArray, FloatArray, FloatArray] | None = None
+    sw0 = np.sqrt(w0 / np.mean(w0))[:, None]
+    for k_pass in range(passes):
+        sw = np.sqrt(w)[:, None]
+        qp, _r = np.linalg.qr(sw * vp_s)
+        # Residual of sw * zdot_j * vq after projecting out the span of sw * vp, per j:
+        # min over p of the weighted cost is |F c_q|^2 with F the R factor of the stack.
+        stacked = []
+        for j in range(k):
+            x = (sqrt_cw[j] * sw) * zd[:, j : j + 1] * vq_s
+            stacked.append(x - qp @ (qp.T @ x))
+        r_fac = np.linalg.qr(np.concatenate(stacked), mode="r")
+        f = r_fac * q_scale[None, :]  # acts on unscaled q coefficients (vq_s = vq / q_scale)
+        norm = np.linalg.norm(f, 2)
+        f = f / (norm if norm > 0 else 1.0)
+        t0 = time.perf_counter()
+        q_gram, status = _solve_gram(f, a_map, rows, cols, nb, g_mean, q_margin, drake_solver)
+        solve_seconds += time.perf_counter() - t0
+        q_coef = a_map @ q_gram[rows, cols]
+        qz = vq @ q_coef
+        qmin = float(qz.min())
+        if qmin <= 0:  # impossible with Q >= q_margin I; guards against a broken solve
+            raise SolverError(f"fit of q: q <= 0 at a sample ({qmin:.3g}) after the solve")
+        resid_lin = qz[:, None] * zd
+        # Given q, p_j minimises sum_i w_i (p_j(z_i)/q(z_i) - zdot_ij)^2 exactly (linear in p).
+        sol, *_ = np.linalg.lstsq(sw0 * vp_s / qz[:, None], sw0 * zd, rcond=None)
+        p_coef = (sol / p_scale[:, None]).T
+        pz = vp @ p_coef.T
+        weighted_rms.append(
+            float(np.sqrt(np.mean(w[:, None] * cw * (resid_lin - pz) ** 2) * k))
+        )
+        err = float(np.sqrt(np.mean(sw0**2 * cw * (pz / qz[:, None] - zd) ** 2) * k))
+        fit_rms.append(err)
+        if best is None or err < best[0]:
+            best = (err, k_pass, q_gram, q_coef, p_coef)
+        w = w0 / qz**2
+        w = w / np.mean(w)
+    assert best is not None
+    _, kept, q_gram, q_coef, p_coef = best
+
+    p = tuple(Polynomial(p_mons, p_coef[j]) for j in range(k))
+    q = Polynomial(q_mons, q_coef)
+    info = {
+        "solver": drake_solver.solver_id().name(),
+        "solver_status": status,
+        "passes": passes,
+        "seconds": solve_seconds,
+        "weighted_rms": weighted_rms,
+        "fit_rms": fit_rms,
+        "kept_pass": kept + 1,
+    }
+    return p, q, q_gram, basis.copy(), info
+
+
+def _dense_min(q: Polynomial, k: int) -> float:
+    """Smallest value of ``q`` on random points and a grid of ``[-1, 1]^k``."""
+    rng = np.random.default_rng(20240917)
+    pts = [rng.uniform(-1.0, 1.0, size=(_Q_CHECK_SAMPLES, k))]
+    if k <= 4:
+        axis = np.linspace(-1.0, 1.0, _Q_CHECK_GRID)
+        pts.append(np.stack(np.meshgrid(*([axis] * k), indexing="ij"), axis=-1).reshape(-1, k))
+    return float(min(q.evaluate(x).min() for x in pts))
+
+
+def _errors(err: FloatArray) -> tuple[list[float], list[float]]:
+    return np.sqrt(np.mean(err**2, axis=0)).tolist(), np.max(np.abs(err), axis=0).tolist()
+
+
+def fit_closed_loop(
+    scenario: Scenario, options: FitOptions | None = None
+) -> tuple[RationalModel, FitReport]:
+    """Fit ``p/q`` to the true closed-loop field of a scenario and measure the fit.
+
+    Samples the true field (:func:`sample_field`, seed ``options.seed``), normalises with
+    the domain box (``z = (s - center) / half_width``, ``dz/dt = (ds/dt) / half_width``),
+    fits with :func:`fit_rational`, then measures the error of ``ds/dt`` on a separate
+    held-out sample (seed ``[options.seed, 1]``), also by distance to the nearest obstacle.
+
+    Parameters
+    ----------
+    scenario
+        The scenario.
+    options
+        Degrees, sample sizes, margin, solver; :class:`FitOptions` by default.
+
+    Returns
+    -------
+    model : RationalModel
+    report : FitReport
+
+    Raises
+    ------
+    SolverError
+        If the solver fails.
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> m, r = fit_closed_loop(load_scenario("corridor"), FitOptions(samples=500, p_degree=2,
+    ...                        q_degree=2, passes=1))
+    >>> len(m.p), r.q_min_sampled >= 1e-3
+    (3, True)
+    """
+    opts = options or FitOptions()
+    t0 = time.perf_counter()
+    norm = Normalization(center=scenario.domain.center, half_width=scenario.domain.half_width)
+    states, ds = sample_field(scenario, opts.samples, opts.seed)
+    zdot = norm.rate_to_z(ds)
+    mean_sq = np.mean(zdot**2, axis=0)
+    relative = np.array(opts.component_weights) / np.where(mean_sq > 0, mean_sq, 1.0)
+    p, q, q_gram, q_basis, info = fit_rational(
+        norm.to_z(states),
+        zdot,
+        p_degree=opts.p_degree,
+        q_degree=opts.q_degree,
+        passes=opts.passes,
+        q_margin=opts.q_margin,
+        component_weights=relative,
+        solver=opts.solver,
+    )
+    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm)
+
+    n_test = opts.holdout if opts.holdout is not None else opts.samples
+    test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1])
+    err = model.field(test_states) - test_ds
+    rms, max_abs = _errors(err)
+    dist = np.full(n_test, np.inf)
+    for poly in scenario.polygons:
+        dist = np.minimum(dist, distance_to_polygon(test_states[:, :2], poly))
+    edges = (0.0, *opts.band_edges, math.inf)
+    bands = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (dist >= lo) & (dist < hi)
+        b_rms, b_max = _errors(err[sel]) if np.any(sel) else (None, None)
+        bands.append({"lo": lo, "hi": hi, "n": int(sel.sum()), "rms": b_rms, "max": b_max})
+    report = FitReport(
+        rms=np.array(rms),
+        max_abs=np.array(max_abs),
+        signal_rms=np.sqrt(np.mean(test_ds**2, axis=0)),
+        bands=bands,
+        q_min_sampled=_dense_min(q, states.shape[1]),
+        passes=opts.passes,
+        seconds=time.perf_counter() - t0,
+        solver=str(info["solver"]),
+        solver_status=str(info["solver_status"]),
+        samples=opts.samples,
+        holdout=n_test,
+        kept_pass=int(info["kept_pass"]),
+    )
+    return model, report
+

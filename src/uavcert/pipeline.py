@@ -1,0 +1,612 @@
+"""The verification pipeline: sample -> fit p/q -> one SOS barrier per obstacle -> checks.
+
+:func:`verify` runs the seed paper's method (sections IV-A, IV-B) on a scenario and
+returns a :class:`Verification`. Its status is ``VERIFIED`` only when every obstacle has
+a barrier and :mod:`uavcert.check` proved every SOS identity and the positivity of q
+after the solve. The meaning (FORMATS.md section 3): every state of the domain with
+``max_i B_i(z(s)) <= 0`` is safe *for the fitted model* until it leaves the domain. How
+the certificate fares against the true ray-casting loop is measured separately
+(``true_loop``): the model only approximates it.
+
+:func:`find_barrier` is the same engine for any polynomial or rational vector field with
+sets given as polynomial inequalities.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.barrier import BarrierProblem, BarrierSolution, SearchStatus, parse_polynomial, search_barrier
+from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
+from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop
+from uavcert.geometry import points_in_polygon
+from uavcert.polynomial import Normalization, Polynomial
+from uavcert.scenario import Scenario
+from uavcert.simulate import (
+    Outcome,
+    SafeSetEstimate,
+    SimulateOptions,
+    estimate_safe_fraction,
+    simulate,
+    wilson_interval,
+)
+
+__all__ = [
+    "VerifyOptions",
+    "VerifyStatus",
+    "ObstacleResult",
+    "Verification",
+    "verify",
+    "obstacle_problem",
+    "model_problems",
+    "find_barrier",
+    "BarrierResult",
+    "BarrierStatus",
+    "certified_mask",
+    "certified_value",
+    "sample_obstacle_sets",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True)
+class VerifyOptions:
+    """Settings of :func:`verify`.
+
+    Attributes
+    ----------
+    fit
+        Sampling and rational-fit settings (degrees 5 / 4 as in the paper).
+    barrier_degree
+        Degree of each barrier B_i (even).
+    multiplier_degree
+        Degree of the SOS multipliers; None chooses it from the condition's degree.
+    solver
+        ``"clarabel"``, ``"scs"``, ``"csdp"`` or ``"mosek"``; None: Clarabel.
+    unsafe_margin
+        B_i >= unsafe_margin on obstacle i (this also fixes the scale of B_i).
+    initial_margin
+        B_i <= -initial_margin on the initial set.
+    gram_margin
+        Every Gram matrix >= gram_margin * I in the program, so that the solution lies
+        strictly inside the SOS cone and survives the checks.
+    check_samples
+        Points per set for the sample checks.
+    volume_samples
+        Monte Carlo points for the certified volume fraction.
+    true_loop_samples
+        True closed-loop simulations started in the certified set.
+    safe_set_samples
+        Monte Carlo states for the empirical safe fraction (0: skip; no tightness then).
+    seed
+        Seed of every random sample after the fit.
+    simulate
+        Settings of the true-loop simulations.
+    """
+
+    fit: FitOptions = field(default_factory=FitOptions)
+    barrier_degree: int = 4
+    multiplier_degree: int | None = None
+    solver: str | None = None
+    unsafe_margin: float = 1.0
+    initial_margin: float = 0.0
+    gram_margin: float = 1e-6
+    check_samples: int = 20000
+    volume_samples: int = 200_000
+    true_loop_samples: int = 2000
+    safe_set_samples: int = 2000
+    seed: int = 0
+    simulate: SimulateOptions = field(default_factory=SimulateOptions)
+
+    def __post_init__(self) -> None:
+        if self.barrier_degree < 2 or self.barrier_degree % 2:
+            raise ValueError(f"barrier_degree must be even and >= 2, got {self.barrier_degree}")
+        if self.multiplier_degree is not None and (self.multiplier_degree < 0 or self.multiplier_degree % 2):
+            raise ValueError(f"multiplier_degree must be even and >= 0, got {self.multiplier_degree}")
+        for name in ("unsafe_margin", "gram_margin"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.initial_margin < 0:
+            raise ValueError(f"initial_margin must be >= 0, got {self.initial_margin}")
+        for name in ("check_samples", "volume_samples", "true_loop_samples", "safe_set_samples", "seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+
+class VerifyStatus(enum.Enum):
+    """Outcome of :func:`verify`; the value is the message for the user."""
+
+    VERIFIED = "verified: every obstacle has a barrier and every check after the solve passed"
+    FAILED = "failed: not every obstacle could be certified (see the reasons)"
+
+
+@dataclass(frozen=True)
+class ObstacleResult:
+    """Barrier search and checks for one obstacle."""
+
+    obstacle: int
+    problem: BarrierProblem
+    solution: BarrierSolution
+    check: BarrierCheck
+    seconds_check: float
+
+    @property
+    def certified(self) -> bool:
+        """Whether this obstacle's barrier passed every check."""
+        return self.check.ok
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Everything :func:`verify` found.
+
+    Attributes
+    ----------
+    status
+        ``VERIFIED`` or ``FAILED``.
+    reasons
+        Why not verified (empty when verified).
+    scenario, options, model, fit_report
+        Inputs and the fitted closed loop.
+    obstacles
+        One :class:`ObstacleResult` per obstacle.
+    q_check
+        Gram check of the denominator and its sample report.
+    certified_fraction, certified_interval
+        Fraction of the domain box with ``max_i B_i <= 0`` (Monte Carlo, 95 % interval);
+        0 unless every obstacle has a barrier.
+    safe
+        Empirical safe fraction of the true loop (None if skipped).
+    tightness
+        ``certified_fraction / safe.fraction`` (None without ``safe``).
+    true_loop
+        True-loop simulations from the certified set: ``{"n", "collisions",
+        "counterexamples": [[x, y, psi], ...]}``.
+    seconds
+        Wall time per stage [s].
+    """
+
+    status: VerifyStatus
+    reasons: tuple[str, ...]
+    scenario: Scenario
+    options: VerifyOptions
+    model: RationalModel
+    fit_report: FitReport
+    obstacles: tuple[ObstacleResult, ...]
+    q_check: tuple[GramCheck, dict[str, Any]]
+    certified_fraction: float
+    certified_interval: tuple[float, float]
+    safe: SafeSetEstimate | None
+    tightness: float | None
+    true_loop: dict[str, Any]
+    seconds: dict[str, float]
+
+    @property
+    def verified(self) -> bool:
+        """True only when :attr:`status` is ``VERIFIED``."""
+        return self.status is VerifyStatus.VERIFIED
+
+    @property
+    def barriers(self) -> tuple[Polynomial | None, ...]:
+        """Barrier B_i per obstacle (normalised coordinates), None where none was found."""
+        return tuple(o.solution.barrier for o in self.obstacles)
+
+    def barrier_max(self, states: FloatArray) -> FloatArray:
+        """``max_i B_i(z(s))`` at ``(n, 3)`` states (inf if some obstacle has no barrier)."""
+        return certified_value(self.barriers, self.model.normalization, states)
+
+
+def certified_value(
+    barriers: Sequence[Polynomial | None], normalization: Normalization, states: FloatArray
+) -> FloatArray:
+    """``max_i B_i(z(s))`` at ``(n, 3)`` states; ``inf`` where any barrier is missing."""
+    s = np.asarray(states, dtype=float).reshape(-1, 3)
+    if not barriers or any(b is None for b in barriers):
+        return np.full(s.shape[0], np.inf)
+    z = normalization.to_z(s)
+    return np.max(np.stack([b.evaluate(z) for b in barriers if b is not None]), axis=0)
+
+
+def certified_mask(
+    barriers: Sequence[Polynomial | None], normalization: Normalization, states: FloatArray
+) -> NDArray[np.bool_]:
+    """Whether each of ``(n, 3)`` states is in the certified set ``{max_i B_i <= 0}``."""
+    return certified_value(barriers, normalization, states) <= 0.0
+
+
+# ------------------------------------------------------------------ sets in z coordinates
+
+
+def _linear(coeffs: Sequence[float], const: float) -> Polynomial:
+    """``const + sum_j coeffs[j] z_j``."""
+    k = len(coeffs)
+    terms: dict[tuple[int, ...], float] = {(0,) * k: float(const)}
+    for j, c in enumerate(coeffs):
+        if c != 0.0:
+            e = [0] * k
+            e[j] = 1
+            terms[tuple(e)] = float(c)
+    return Polynomial.from_terms(terms, k)
+
+
+def _interval(j: int, lo: float, hi: float, k: int = 3) -> Polynomial:
+    """``(z_j - lo)(hi - z_j) / ((hi - lo)/2)^2 >= 0``, i.e. ``lo <= z_j <= hi``, scaled to peak 1."""
+    zj = Polynomial.variable(j, k)
+    scale = ((hi - lo) / 2.0) ** 2
+    return ((zj - lo) * (hi - zj)) * (1.0 / scale)
+
+
+def _box_sets(normalization: Normalization, lower: FloatArray, upper: FloatArray) -> tuple[Polynomial, ...]:
+    zl = normalization.to_z(lower[None])[0]
+    zu = normalization.to_z(upper[None])[0]
+    return tuple(_interval(j, float(zl[j]), float(zu[j])) for j in range(3))
+
+
+def obstacle_problem(
+    scenario: Scenario,
+    model: RationalModel,
+    index: int,
+    options: VerifyOptions,
+) -> BarrierProblem:
+    """The SOS program data for obstacle ``index`` in normalised coordinates.
+
+    Initial set: the initial box, one product inequality per coordinate. Unsafe set: the
+    polygon as the intersection of its edge half-planes, with psi in the domain's range
+    (and clipped to the domain's x-y box where the polygon reaches beyond it). Derivative
+    condition: on the whole domain box (the paper's convex form).
+    """
+    nz = model.normalization
+    dom, ini = scenario.domain, scenario.initial_set
+    poly = scenario.polygons[index]
+    h, c = nz.half_width, nz.center
+    unsafe: list[Polynomial] = []
+    for normal, offset in zip(poly.normals, poly.offsets, strict=True):
+        # offset - n . (c + h z) >= 0, scaled so that the linear part has unit 1-norm.
+        a = -np.array([normal[0] * h[0], normal[1] * h[1], 0.0])
+        b = float(offset - normal[0] * c[0] - normal[1] * c[1])
+        s = float(np.sum(np.abs(a)))
+        unsafe.append(_linear((a / s).tolist(), b / s))
+    v = poly.vertices
+    if v[:, 0].min() < dom.x[0] or v[:, 0].max() > dom.x[1]:
+        unsafe.append(_interval(0, -1.0, 1.0))
+    if v[:, 1].min() < dom.y[0] or v[:, 1].max() > dom.y[1]:
+        unsafe.append(_interval(1, -1.0, 1.0))
+    unsafe.append(_interval(2, -1.0, 1.0))
+    domain_box = tuple(_interval(j, -1.0, 1.0) for j in range(3))
+    return BarrierProblem(
+        variables=("z_x", "z_y", "z_psi"),
+        field=tuple(model.p),
+        denominator=model.q,
+        initial=_box_sets(nz, ini.lower, ini.upper),
+        unsafe=tuple(unsafe),
+        domain=(domain_box,),
+        degree=options.barrier_degree,
+        multiplier_degree=options.multiplier_degree,
+        unsafe_margin=options.unsafe_margin,
+        initial_margin=options.initial_margin,
+        gram_margin=options.gram_margin,
+    )
+
+
+def model_problems(scenario: Scenario, model: RationalModel, options: VerifyOptions) -> list[BarrierProblem]:
+    """:func:`obstacle_problem` for every obstacle."""
+    return [obstacle_problem(scenario, model, i, options) for i in range(len(scenario.obstacles))]
+
+
+def sample_obstacle_sets(
+    scenario: Scenario, nz: Normalization, index: int, n: int, rng: np.random.Generator
+) -> dict[str, FloatArray]:
+    """Normalised sample points of obstacle ``index``'s three sets, for the sample checks.
+
+    ``initial``: uniform in the initial box; ``unsafe``: uniform in the polygon (clipped to
+    the domain's x-y box) times the psi range; ``domain``: uniform in the domain box.
+    """
+    dom = scenario.domain
+    poly = scenario.polygons[index]
+    v = poly.vertices
+    lo = np.array([max(v[:, 0].min(), dom.x[0]), max(v[:, 1].min(), dom.y[0]), dom.psi[0]])
+    hi = np.array([min(v[:, 0].max(), dom.x[1]), min(v[:, 1].max(), dom.y[1]), dom.psi[1]])
+    unsafe = np.zeros((0, 3))
+    if np.all(hi > lo):
+        cand = rng.uniform(lo, hi, size=(4 * n, 3))
+        unsafe = cand[points_in_polygon(cand[:, :2], poly)][:n]
+    return {
+        "initial": nz.to_z(scenario.initial_set.sample(rng, n)),
+        "unsafe": nz.to_z(unsafe),
+        "domain": nz.to_z(dom.sample(rng, n)),
+    }
+
+
+def _volume(
+    barriers: Sequence[Polynomial | None], nz: Normalization, scenario: Scenario, n: int, seed: int
+) -> tuple[float, tuple[float, float]]:
+    if not barriers or any(b is None for b in barriers):
+        return 0.0, (0.0, 0.0)  # no certificate: the certified set is empty
+    if n == 0:
+        return float("nan"), (0.0, 1.0)
+    rng = np.random.default_rng([seed, 2])
+    inside = 0
+    for a in range(0, n, 50_000):
+        m = min(50_000, n - a)
+        inside += int(np.sum(certified_mask(barriers, nz, scenario.domain.sample(rng, m))))
+    return inside / n, wilson_interval(inside, n)
+
+
+def _true_loop(
+    barriers: Sequence[Polynomial | None],
+    nz: Normalization,
+    scenario: Scenario,
+    options: VerifyOptions,
+) -> dict[str, Any]:
+    n = options.true_loop_samples
+    if n == 0 or not barriers or any(b is None for b in barriers):
+        return {"n": 0, "collisions": 0, "counterexamples": [], "note": "no certified set to sample"}
+    rng = np.random.default_rng([options.seed, 3])
+    starts = np.zeros((0, 3))
+    for _ in range(200):
+        cand = scenario.domain.sample(rng, 20 * n)
+        starts = np.concatenate([starts, cand[certified_mask(barriers, nz, cand)]])
+        if len(starts) >= n:
+            break
+    starts = starts[:n]
+    if len(starts) == 0:
+        return {"n": 0, "collisions": 0, "counterexamples": [], "note": "certified set too small to sample"}
+    res = simulate(scenario, starts, options.simulate)
+    bad = res.outcome == Outcome.COLLIDED
+    return {
+        "n": int(len(starts)),
+        "collisions": int(bad.sum()),
+        "counterexamples": starts[bad].tolist(),
+        "hit_points": res.hit_point[bad].tolist(),
+        "note": "true ray-casting closed loop simulated from states sampled uniformly in {max_i B_i <= 0}",
+    }
+
+
+def verify(
+    scenario: Scenario,
+    options: VerifyOptions | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> Verification:
+    """Verify a scenario with the seed paper's method and check the result independently.
+
+    Parameters
+    ----------
+    scenario
+        The scenario.
+    options
+        :class:`VerifyOptions` (defaults as in the paper: p degree 5, q degree 4, B degree 4).
+    progress
+        Called with a short message as each stage starts.
+
+    Returns
+    -------
+    Verification
+    """
+    opts = options or VerifyOptions()
+    say = progress or (lambda msg: None)
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    say("fitting the closed loop")
+    model, fit_report = fit_closed_loop(scenario, opts.fit)
+    seconds["fit"] = time.perf_counter() - t0
+    nz = model.normalization
+    rng = np.random.default_rng([opts.seed, 1])
+    cube = rng.uniform(-1, 1, size=(max(opts.check_samples, 1), 3))
+    q_check = check_positive("q", model.q, model.q_gram, model.q_basis, cube)
+
+    results: list[ObstacleResult] = []
+    reasons: list[str] = []
+    if not q_check[1]["ok"]:
+        reasons.append(f"q > 0 not proved (lower bound {q_check[1]['lower_bound']:.3g})")
+    for i in range(len(scenario.obstacles)):
+        say(f"barrier for obstacle {i}")
+        problem = obstacle_problem(scenario, model, i, opts)
+        solution = search_barrier(problem, solver=opts.solver)
+        seconds[f"barrier[{i}]"] = solution.seconds
+        t1 = time.perf_counter()
+        chk = check_barrier(solution, sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng))
+        results.append(ObstacleResult(i, problem, solution, chk, time.perf_counter() - t1))
+        if not chk.ok:
+            reasons.append(f"obstacle {i}: " + "; ".join(chk.reasons))
+    seconds["checks"] = sum(r.seconds_check for r in results)
+    barriers = [r.solution.barrier if r.check.ok else None for r in results]
+
+    t1 = time.perf_counter()
+    say("certified volume")
+    frac, interval = _volume(barriers, nz, scenario, opts.volume_samples, opts.seed)
+    seconds["volume"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    say("true closed loop from the certified set")
+    true_loop = _true_loop(barriers, nz, scenario, opts)
+    seconds["true_loop"] = time.perf_counter() - t1
+    safe = None
+    if opts.safe_set_samples:
+        t1 = time.perf_counter()
+        say("empirical safe set")
+        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, opts.simulate)
+        seconds["safe_set"] = time.perf_counter() - t1
+    tightness = frac / safe.fraction if safe is not None and safe.fraction > 0 else None
+    seconds["total"] = time.perf_counter() - t0
+    status = VerifyStatus.VERIFIED if not reasons and results else VerifyStatus.FAILED
+    if not results:
+        reasons.append("the scenario has no obstacles: nothing to certify")
+    return Verification(
+        status=status,
+        reasons=tuple(reasons),
+        scenario=scenario,
+        options=opts,
+        model=model,
+        fit_report=fit_report,
+        obstacles=tuple(results),
+        q_check=q_check,
+        certified_fraction=frac,
+        certified_interval=interval,
+        safe=safe,
+        tightness=tightness,
+        true_loop=true_loop,
+        seconds=seconds,
+    )
+
+
+# ------------------------------------------------------------------ the general engine
+
+
+class BarrierStatus(enum.Enum):
+    """Outcome of :func:`find_barrier`; the value is the message for the user."""
+
+    VERIFIED = "verified: a barrier was found and every check after the solve passed"
+    FAILED_CHECK = "failed: the solver returned a barrier but the independent checks rejected it"
+    INFEASIBLE = "no barrier: the solver reports the SOS program infeasible"
+    NUMERICAL = "no barrier: the solver stopped on a numerical problem"
+    ERROR = "no barrier: the solver failed"
+
+
+@dataclass(frozen=True)
+class BarrierResult:
+    """What :func:`find_barrier` returns.
+
+    Attributes
+    ----------
+    status
+        :class:`BarrierStatus`.
+    barrier
+        The polynomial B (None when no candidate was found).
+    solution
+        The raw search result (solver status, Gram matrices).
+    checks
+        The independent checks.
+    """
+
+    status: BarrierStatus
+    barrier: Polynomial | None
+    solution: BarrierSolution
+    checks: BarrierCheck
+
+    @property
+    def verified(self) -> bool:
+        """True only when the status is VERIFIED."""
+        return self.status is BarrierStatus.VERIFIED
+
+    def evaluate(self, points: FloatArray) -> FloatArray:
+        """B at ``(n, k)`` points (NaN if there is no barrier)."""
+        p = np.asarray(points, dtype=float)
+        if self.barrier is None:
+            return np.full(p.reshape(-1, len(self.solution.problem.variables)).shape[0], np.nan)
+        return self.barrier.evaluate(p)
+
+
+def _rejection_sample(
+    sets: Sequence[Polynomial], bounds: FloatArray, n: int, rng: np.random.Generator
+) -> FloatArray:
+    k = bounds.shape[0]
+    keep = np.zeros((0, k))
+    for _ in range(50):
+        cand = rng.uniform(bounds[:, 0], bounds[:, 1], size=(20 * n, k))
+        ok = np.ones(len(cand), dtype=bool)
+        for g in sets:
+            ok &= g.evaluate(cand) >= 0
+        keep = np.concatenate([keep, cand[ok]])
+        if len(keep) >= n:
+            break
+    return keep[:n]
+
+
+def find_barrier(
+    f: Sequence[Any],
+    variables: Sequence[str],
+    initial: Sequence[Any],
+    unsafe: Sequence[Any],
+    domain: Sequence[Any] | None = None,
+    degree: int = 4,
+    denominator: Any | None = None,
+    *,
+    solver: str | None = None,
+    sample_bounds: Sequence[tuple[float, float]] | None = None,
+    samples: int = 5000,
+    seed: int = 0,
+    **problem_options: Any,
+) -> BarrierResult:
+    """Search and independently check a polynomial barrier certificate for ``x' = f(x) [/ q(x)]``.
+
+    The certificate proves: no trajectory starting in ``initial`` reaches ``unsafe`` while
+    it stays in ``domain``. Conditions (each an SOS program constraint with SOS
+    multipliers): ``B <= -initial_margin`` on ``initial``, ``B >= unsafe_margin`` on
+    ``unsafe``, and ``dB/dt <= -derivative_rate * B`` on ``domain``.
+
+    Parameters
+    ----------
+    f
+        Components of the vector field (with ``denominator``: its numerator p), as sympy
+        expressions, strings such as ``"x2"`` or ``"-x1 + x1^3/3 - x2"`` (read by a safe
+        parser, never ``eval``), or :class:`~uavcert.polynomial.Polynomial`.
+    variables
+        Names of the state variables, in order.
+    initial, unsafe, domain
+        Lists of polynomial inequalities ``g(x) >= 0``; ``domain`` None means all of R^k.
+    degree
+        Degree of B (even).
+    denominator
+        Optional q with q > 0 on the domain (the caller must ensure it; it is not proved here).
+    solver
+        ``"clarabel"`` (default), ``"scs"``, ``"csdp"`` or ``"mosek"``.
+    sample_bounds
+        Box ``[(lo, hi)] * k`` in which the sets are sampled for the sample checks
+        (default ``(-5, 5)`` per variable).
+    samples, seed
+        Size and seed of those samples.
+    **problem_options
+        Further :class:`~uavcert.barrier.BarrierProblem` fields: ``multiplier_degree``,
+        ``unsafe_margin``, ``initial_margin``, ``derivative_rate``, ``gram_margin``.
+
+    Returns
+    -------
+    BarrierResult
+    """
+    names = tuple(variables)
+    allowed = {f.name for f in dataclasses.fields(BarrierProblem)} - {
+        "variables", "field", "denominator", "initial", "unsafe", "domain", "degree"
+    }
+    unknown = set(problem_options) - allowed
+    if unknown:
+        raise TypeError(f"find_barrier() got unknown option(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+
+    def polys(items: Sequence[Any]) -> tuple[Polynomial, ...]:
+        return tuple(parse_polynomial(e, names) for e in items)
+
+    problem = BarrierProblem(
+        variables=names,
+        field=polys(f),
+        denominator=parse_polynomial(denominator, names) if denominator is not None else None,
+        initial=polys(initial),
+        unsafe=polys(unsafe),
+        domain=(polys(domain) if domain is not None else (),),
+        degree=degree,
+        **problem_options,
+    )
+    solution = search_barrier(problem, solver=solver)
+    bounds = np.array(sample_bounds if sample_bounds is not None else [(-5.0, 5.0)] * len(names), dtype=float)
+    rng = np.random.default_rng(seed)
+    pts = {
+        "initial": _rejection_sample(problem.initial, bounds, samples, rng),
+        "unsafe": _rejection_sample(problem.unsafe, bounds, samples, rng),
+        "domain": _rejection_sample(problem.domain[0], bounds, samples, rng),
+    }
+    checks = check_barrier(solution, pts)
+    if solution.status is SearchStatus.FOUND:
+        status = BarrierStatus.VERIFIED if checks.ok else BarrierStatus.FAILED_CHECK
+    else:
+        status = {
+            SearchStatus.INFEASIBLE: BarrierStatus.INFEASIBLE,
+            SearchStatus.NUMERICAL: BarrierStatus.NUMERICAL,
+        }.get(solution.status, BarrierStatus.ERROR)
+    return BarrierResult(status=status, barrier=solution.barrier, solution=solution, checks=checks)

@@ -1,0 +1,130 @@
+"""Canonical small scenarios shared by the tests.
+
+``scenario_dict(...)`` builds a valid ``uavcert.scenario/1`` dictionary (the parsed TOML)
+with every table present; keyword arguments replace whole tables or top-level keys, so a
+test can break exactly one field. The fixtures wrap the usual scenes built from it.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import pytest
+
+from uavcert.scenario import Scenario, scenario_from_dict
+
+# A 2 m x 2 m square 4 m straight ahead of the origin (the forest3 square).
+SQUARE = [[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]]
+
+BASE: dict[str, Any] = {
+    "format": "uavcert.scenario/1",
+    "name": "test",
+    "aircraft": {"speed": 10.0},
+    "sensor": {"rays": 101, "fov_deg": 100.0, "max_range": 25.0},
+    "controller": {"kind": "reactive", "c1": 1.0, "c2": 1.0, "c3": 12.0, "goal_heading": 0.0},
+    "domain": {"x": [-12.0, 12.0], "y": [-12.0, 30.0], "psi": [-1.3, 1.3]},
+    "initial_set": {"x": [-1.0, 1.0], "y": [-10.0, -8.0], "psi": [-0.1, 0.1]},
+    "obstacles": [],
+}
+
+
+def scenario_dict(
+    obstacles: list[list[list[float]]] | None = None,
+    **changes: Any,
+) -> dict[str, Any]:
+    """A valid scenario dictionary; ``obstacles`` is a list of vertex lists.
+
+    Every other keyword replaces a top-level key (``sensor={...}``) or, written as
+    ``table__key=value`` (``sensor__rays=3``), one key of a table.
+    """
+    d = copy.deepcopy(BASE)
+    if obstacles is not None:
+        d["obstacles"] = [{"vertices": [list(map(float, v)) for v in o]} for o in obstacles]
+    for key, value in changes.items():
+        if "__" in key:
+            table, sub = key.split("__", 1)
+            d[table][sub] = value
+        else:
+            d[key] = value
+    return d
+
+
+def make(obstacles: list[list[list[float]]] | None = None, **changes: Any) -> Scenario:
+    """``scenario_from_dict(scenario_dict(obstacles, **changes))``."""
+    return scenario_from_dict(scenario_dict(obstacles, **changes))
+
+
+def mirror_scenario(scenario: Scenario) -> Scenario:
+    """The scenario reflected in the y axis (x -> -x, psi -> -psi), vertices kept CCW."""
+    d = scenario.to_dict()
+    for box in ("domain", "initial_set"):
+        lo, hi = d[box]["x"]
+        d[box]["x"] = [-hi, -lo]
+        plo, phi = d[box]["psi"]
+        d[box]["psi"] = [-phi, -plo]
+    d["controller"]["goal_heading"] = -d["controller"]["goal_heading"]
+    d["obstacles"] = [{"vertices": [[-x, y] for x, y in reversed(o["vertices"])]} for o in d["obstacles"]]
+    return scenario_from_dict(d)
+
+
+@pytest.fixture
+def make_scenario_dict():
+    """The :func:`scenario_dict` helper, as a fixture."""
+    return scenario_dict
+
+
+@pytest.fixture
+def make_scenario():
+    """The :func:`make` helper, as a fixture."""
+    return make
+
+
+@pytest.fixture
+def mirror():
+    """The :func:`mirror_scenario` helper, as a fixture."""
+    return mirror_scenario
+
+
+@pytest.fixture
+def empty_scene() -> Scenario:
+    """No obstacles at all."""
+    return make([])
+
+
+@pytest.fixture
+def square_scene() -> Scenario:
+    """One 2 m square from y = 4 to y = 6, |x| <= 1."""
+    return make([SQUARE])
+
+
+@pytest.fixture
+def forest_scene() -> Scenario:
+    """The three forest3 obstacles (square, triangle, pentagon)."""
+    return make(
+        [
+            SQUARE,
+            [[-7.5, 13.0], [-4.0, 12.0], [-5.0, 16.0]],
+            [[4.0, 17.0], [6.5, 16.5], [7.5, 19.0], [5.5, 21.0], [3.5, 19.5]],
+        ]
+    )
+
+
+@pytest.fixture
+def corridor_scene() -> Scenario:
+    """Two long walls at |x| >= 5 m."""
+    return make(
+        [
+            [[-8.0, -100.0], [-5.0, -100.0], [-5.0, 100.0], [-8.0, 100.0]],
+            [[5.0, -100.0], [8.0, -100.0], [8.0, 100.0], [5.0, 100.0]],
+        ],
+        domain={"x": [-6.0, 6.0], "y": [-10.0, 10.0], "psi": [-1.3, 1.3]},
+        initial_set={"x": [-1.0, 1.0], "y": [-9.0, -7.0], "psi": [-0.2, 0.2]},
+    )
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A fixed-seed generator (each test gets a fresh one)."""
+    return np.random.default_rng(20240611)

@@ -1,0 +1,175 @@
+"""End-to-end verification, the certificate file, `uavcert check`, exit codes, find_barrier."""
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from uavcert import load_scenario
+from uavcert.certificate import check_certificate, read_certificate, write_certificate
+from uavcert.cli import main
+from uavcert.fit import FitOptions
+from uavcert.pipeline import BarrierStatus, VerifyOptions, find_barrier, verify
+from uavcert.polynomial import Polynomial
+
+FAST = VerifyOptions(
+    fit=FitOptions(samples=4000), check_samples=3000, volume_samples=20000, true_loop_samples=150, safe_set_samples=200
+)
+
+
+@pytest.fixture(scope="module")
+def corridor_run(tmp_path_factory):
+    v = verify(load_scenario("corridor"), FAST)
+    path = write_certificate(v, tmp_path_factory.mktemp("cert") / "certificate.json")
+    return v, path
+
+
+def test_corridor_verifies_and_file_follows_formats(corridor_run):
+    v, path = corridor_run
+    assert v.verified, v.reasons
+    data = json.loads(path.read_text())
+    assert data["format"] == "uavcert.certificate/1"
+    assert data["status"] == "verified"
+    assert data["variables"] == ["x", "y", "psi"]
+    assert data["normalization"] == {"center": [0.0, 0.0, 0.0], "half_width": [6.0, 10.0, 1.3]}
+    assert sorted(b["obstacle"] for b in data["barriers"]) == [0, 1]
+    assert len(data["model"]["p"]) == 3
+    assert data["scenario"]["name"] == "corridor"
+    assert set(data["solver"]) >= {"name", "seconds"}
+
+
+def test_exported_json_evaluates_to_the_in_memory_barrier(corridor_run):
+    v, path = corridor_run
+    data = json.loads(path.read_text())
+    rng = np.random.default_rng(5)
+    states = v.scenario.domain.sample(rng, 500)
+    c = np.array(data["normalization"]["center"])
+    h = np.array(data["normalization"]["half_width"])
+    z = (states - c) / h
+    for entry in data["barriers"]:
+        mons = np.array(entry["monomials"])
+        coef = np.array(entry["coefficients"])
+        by_hand = np.array([np.sum(coef * np.prod(zi ** mons, axis=1)) for zi in z])
+        in_memory = v.obstacles[entry["obstacle"]].solution.barrier.evaluate(z)
+        np.testing.assert_allclose(by_hand, in_memory, rtol=1e-12, atol=1e-12)
+
+
+def test_certified_set_contains_initial_set_and_excludes_obstacles(corridor_run):
+    v, _ = corridor_run
+    rng = np.random.default_rng(2)
+    assert np.all(v.barrier_max(v.scenario.initial_set.sample(rng, 2000)) <= 0)
+    wall = np.column_stack([rng.uniform(5, 6, 2000), rng.uniform(-10, 10, 2000), rng.uniform(-1.3, 1.3, 2000)])
+    assert np.all(v.barrier_max(wall) > 0)
+    assert 0 < v.certified_fraction < 1
+    assert v.true_loop["n"] > 0
+
+
+def test_check_accepts_the_file_and_rejects_a_nudged_coefficient(corridor_run, tmp_path):
+    _, path = corridor_run
+    assert check_certificate(path).ok
+    assert main(["check", str(path)]) == 0
+    data = read_certificate(path)
+    bad = copy.deepcopy(data)
+    # Nudge the largest coefficient of barrier 0 by a relative 1e-3.
+    coef = bad["barriers"][0]["coefficients"]
+    k = int(np.argmax(np.abs(coef)))
+    coef[k] *= 1 + 1e-3
+    nudged = tmp_path / "nudged.json"
+    nudged.write_text(json.dumps(bad))
+    res = check_certificate(nudged)
+    assert not res.ok
+    assert main(["check", str(nudged)]) == 1
+    # A Gram matrix made indefinite also fails.
+    bad2 = copy.deepcopy(data)
+    g = np.array(bad2["proof"]["barriers"][0]["sos"][0]["gram"])
+    g[0, 0] = -abs(g[0, 0]) - 1.0
+    bad2["proof"]["barriers"][0]["sos"][0]["gram"] = g.tolist()
+    f2 = tmp_path / "gram.json"
+    f2.write_text(json.dumps(bad2))
+    assert not check_certificate(f2).ok
+
+
+def test_check_rejects_a_missing_barrier(corridor_run, tmp_path):
+    _, path = corridor_run
+    data = read_certificate(path)
+    data["barriers"] = data["barriers"][:1]
+    f = tmp_path / "one.json"
+    f.write_text(json.dumps(data))
+    res = check_certificate(f)
+    assert not res.ok and any("no barrier" in r for r in res.reasons)
+
+
+def test_cli_verify_exit_codes(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["verify", "corridor", "--out", str(out), "--samples", "3000", "--true-loop", "50",
+                 "--safe-samples", "50", "--no-figures"])
+    assert code == 0
+    assert (out / "certificate.json").exists()
+    text = capsys.readouterr().out
+    assert "status: verified" in text and "true ray-casting loop" in text
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["verify", "corridor", "--degree", "3"],
+        ["verify", "corridor", "--solver", "gurobi"],
+        ["verify", "corridor", "--samples", "0"],
+        ["verify", "corridor", "--q-degree", "5"],
+        ["verify", "no-such-scenario"],
+        ["check", "/nonexistent/certificate.json"],
+        ["frobnicate"],
+    ],
+)
+def test_bad_options_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(argv))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.strip()
+
+
+def test_bad_scenario_file_exit_2(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text('format = "uavcert.scenario/1"\n[aircraft]\nspeed = -1\n')
+    assert main(["verify", str(f)]) == 2
+    assert "bad.toml: aircraft.speed: must be positive" in capsys.readouterr().err
+
+
+def test_find_barrier_prajna_example():
+    """Prajna & Jadbabaie (HSCC 2004), Example 1: a known safe system, strings parsed safely."""
+    res = find_barrier(
+        ["x2", "-x1 + x1^3/3 - x2"],
+        ["x1", "x2"],
+        initial=["0.25 - (x1 - 1.5)^2 - x2^2"],
+        unsafe=["0.16 - (x1 + 1)^2 - (x2 + 1)^2"],
+        domain=["9 - x1^2", "9 - x2^2"],
+        degree=4,
+        derivative_rate=0.1,
+        sample_bounds=[(-3, 3), (-3, 3)],
+        solver="csdp",
+    )
+    assert res.status is BarrierStatus.VERIFIED, res.checks.reasons
+    # Independent of the checker: signs on the two discs, by brute force.
+    t = np.linspace(0, 2 * np.pi, 200)
+    r = np.sqrt(np.random.default_rng(0).uniform(0, 1, 200))
+    x0 = np.column_stack([1.5 + 0.5 * r * np.cos(t), 0.5 * r * np.sin(t)])
+    xu = np.column_stack([-1 + 0.4 * r * np.cos(t), -1 + 0.4 * r * np.sin(t)])
+    assert np.all(res.evaluate(x0) <= 0) and np.all(res.evaluate(xu) > 0)
+
+
+def test_find_barrier_reachable_unsafe_set_is_not_verified():
+    res = find_barrier(
+        ["1", "0"], ["x", "y"],
+        initial=["0.01 - x^2 - y^2"], unsafe=["0.01 - (x - 1)^2 - y^2"],
+        domain=["4 - x^2", "4 - y^2"], degree=4, solver="csdp", sample_bounds=[(-2, 2), (-2, 2)],
+    )
+    assert res.status is not BarrierStatus.VERIFIED
+    assert not res.verified
+
+
+def test_find_barrier_rejects_unknown_option():
+    with pytest.raises(TypeError):
+        find_barrier(["1"], ["x"], ["1 - x^2"], ["x - 2"], frobnicate=1)
+    assert isinstance(Polynomial.constant(1.0, 1), Polynomial)
