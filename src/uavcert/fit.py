@@ -18,6 +18,9 @@ How the fit is posed here (see NOTES.md, "Fitting the closed loop"):
   whatever the number of samples.
 - Sanathanan-Koerner re-weighting: pass ``k + 1`` uses weights ``w_i / q_k(z_i)^2``, so that
   the minimised quantity approaches the error of ``p/q`` itself rather than of ``q zdot - p``.
+- After each pass, ``p`` is refitted for that pass's ``q`` to minimise the error of ``p/q``
+  itself (linear in ``p`` for fixed ``q``), and the pass with the smallest such error is
+  kept: on the built-in scenarios re-weighting does not lower it monotonically.
 
 Nothing here verifies anything: this module fits and reports fit errors.
 """
@@ -391,7 +394,6 @@ def _solve_gram(
     rhs = np.concatenate([[0.0], f @ c0])
     prog.AddLorentzConeConstraint(lhs, rhs, np.concatenate([t, s_vars]))
     prog.AddLinearCost(np.array([1.0]), 0.0, t)
-    prog.AddBoundingBoxConstraint(0.0, np.inf, t)  # implied by the cone; spares CSDP a free variable
     result = solver.Solve(prog)
     status = _status_text(result)
     if not result.is_success():
@@ -404,7 +406,7 @@ def _solve_gram(
     lam, vec = np.linalg.eigh(q - q_margin * np.eye(nb))
     if lam.min() < 0:
         q = q_margin * np.eye(nb) + (vec * np.maximum(lam, 0.0)) @ vec.T
-    return q, status
+    return 0.5 * (q + q.T), status
 
 
 def fit_rational(
