@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uavcert._sos import SOLVERS, make_solver, solver_status_name
 from uavcert.errors import SolverError
 from uavcert.geometry import distance_to_polygon
 from uavcert.polynomial import Normalization, Polynomial, monomial_exponents, vandermonde
@@ -54,8 +55,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: Solver names accepted by :class:`FitOptions` and :func:`fit_rational`.
-SOLVERS = ("clarabel", "scs", "csdp", "mosek")
 
 _Q_CHECK_SAMPLES = 100_000  # random points of [-1, 1]^k on which q_min_sampled is taken
 _Q_CHECK_GRID = 11  # plus a regular grid with this many points per axis (k <= 4)
@@ -326,34 +325,6 @@ def _gram_map(basis: IntArray, monomials: IntArray) -> tuple[IntArray, IntArray,
     return rows, cols, a
 
 
-def _make_solver(name: str | None) -> Any:
-    from pydrake.solvers import ClarabelSolver, CsdpSolver, MosekSolver, ScsSolver
-
-    name = name or "clarabel"
-    cls = {"clarabel": ClarabelSolver, "scs": ScsSolver, "csdp": CsdpSolver, "mosek": MosekSolver}[
-        name
-    ]
-    solver = cls()
-    if not solver.available():
-        raise SolverError(f"solver {name!r} is not available in this pydrake build")
-    if not solver.enabled():
-        raise SolverError(f"solver {name!r} is not enabled (no licence?); try solver='clarabel'")
-    return solver
-
-
-def _status_text(result: Any) -> str:
-    """The solver's own status word where pydrake exposes it, else Drake's SolutionResult."""
-    drake_status = result.get_solution_result().name
-    try:
-        details = result.get_solver_details()
-    except Exception:  # pragma: no cover - depends on pydrake's bindings
-        return drake_status
-    for attr in ("status", "scs_status", "return_code", "solution_status"):
-        if hasattr(details, attr):
-            return f"{drake_status} ({attr}={getattr(details, attr)})"
-    return drake_status
-
-
 def _solve_gram(
     f: FloatArray,
     a: FloatArray,
@@ -395,7 +366,7 @@ def _solve_gram(
     prog.AddLorentzConeConstraint(lhs, rhs, np.concatenate([t, s_vars]))
     prog.AddLinearCost(np.array([1.0]), 0.0, t)
     result = solver.Solve(prog)
-    status = _status_text(result)
+    status = solver_status_name(result)
     if not result.is_success():
         raise SolverError(
             f"fit of q: solver {solver.solver_id().name()} failed with status {status}"
@@ -525,7 +496,7 @@ def fit_rational(
     q_scale[q_scale == 0] = 1.0
     vq_s = vq / q_scale
 
-    drake_solver = _make_solver(solver)
+    drake_solver = make_solver(solver)
     w = w0 / np.mean(w0)
     solve_seconds = 0.0
     status = ""
