@@ -1,0 +1,55 @@
+"""The command line for the closed-loop stage: simulate, scenarios, scenario random."""
+
+import numpy as np
+
+from uavcert.cli import main
+from uavcert.scenario import load_scenario, random_forest
+
+
+def test_simulate_prints_counts_and_writes_the_figure(tmp_path, capsys):
+    assert main(["simulate", "corridor", "--n", "100", "--seed", "3", "--out", str(tmp_path), "--trajectories", "6",
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "safe fraction of the domain" in out and "95% interval" in out
+    png = tmp_path / "simulate.png"
+    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The counts printed add up to --n.
+    line = next(x for x in out.splitlines() if x.strip().startswith("exited"))
+    nums = [int(w.strip(",")) for w in line.replace("(", " ").split() if w.strip(",").isdigit()]
+    assert nums[0] + nums[1] + nums[3] == 100
+
+
+def test_scenarios_lists_builtins(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "forest3" in out and "corridor" in out
+
+
+def test_scenario_random_writes_a_loadable_reproducible_file(tmp_path, capsys):
+    f = tmp_path / "r.toml"
+    assert main(["scenario", "random", "--obstacles", "4", "--seed", "9", "--out", str(f)]) == 0
+    loaded = load_scenario(f)
+    assert loaded == random_forest(4, seed=9)
+    assert len(loaded.obstacles) == 4
+    assert np.all([3 <= len(o.vertices) <= 8 for o in loaded.obstacles])
+
+
+def test_bad_usage_and_bad_file_exit_2(tmp_path, capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "corridor", "--n", "-5"])
+    assert exc.value.code == 2
+    bad = tmp_path / "cw.toml"
+    text = (load_scenario("forest3").to_dict())
+    from uavcert.scenario import dump_scenario_toml
+
+    s = dump_scenario_toml(load_scenario("forest3")).replace(
+        "[[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]]", "[[-1.0, 4.0], [-1.0, 6.0], [1.0, 6.0], [1.0, 4.0]]"
+    )
+    assert text["name"] == "forest3"
+    bad.write_text(s)
+    assert main(["simulate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "cw.toml: obstacles[0].vertices: polygon is clockwise" in err
+    assert "Traceback" not in err
