@@ -1,6 +1,7 @@
 """Time of each stage of `verify` on a built-in scenario (default forest3), 2-core machine.
 
-Prints sampling + fit, each barrier, the checks and the rest, with each stage's ratio to
+Prints sampling + fit, each barrier (solved in worker processes on all cores, as the CLI
+does; ``barriers_wall`` is their wall time together), the checks and the rest, with each stage's ratio to
 the issue's budget (whole verification 30 s; fit and barriers together 10 s), and as an
 in-process baseline the time of one plain least-squares fit (1 pass, no re-weighting).
 
@@ -13,6 +14,7 @@ import sys
 import time
 
 from uavcert import load_scenario
+from uavcert.campaign import process_map
 from uavcert.fit import FitOptions, fit_closed_loop
 from uavcert.pipeline import VerifyOptions, verify
 
@@ -23,9 +25,9 @@ def main() -> None:
     t = time.perf_counter()
     fit_closed_loop(s, FitOptions(passes=1))
     baseline = time.perf_counter() - t
-    v = verify(s, VerifyOptions())
+    v = verify(s, VerifyOptions(), mapper=process_map())
     sec = v.seconds
-    barriers = sum(t for k, t in sec.items() if k.startswith("barrier"))
+    barriers = sec["barriers_wall"]  # the obstacles' programs run in worker processes
     print(f"{name}: status {v.status.name}, certified fraction {v.certified_fraction:.3f}, "
           f"true-loop collisions {v.true_loop['collisions']}/{v.true_loop['n']}")
     print(f"{'stage':22s} {'seconds':>8s} {'x baseline':>11s}")

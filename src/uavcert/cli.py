@@ -105,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--safe-samples", type=_nonneg_int, default=_default(VerifyOptions, "safe_set_samples"),
                      help="Monte Carlo states for the empirical safe fraction (0: skip; default %(default)s)")
     ver.add_argument("--no-figures", action="store_true", help="write only certificate.json")
+    ver.add_argument("--workers", type=_positive_int, default=None,
+                     help="worker processes for the per-obstacle SOS programs (default: all cores)")
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
@@ -176,7 +178,14 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("out") / scenario.name
     from uavcert.pipeline import verify
 
-    v = verify(scenario, opts, progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
+    from uavcert.campaign import process_map
+
+    v = verify(
+        scenario,
+        opts,
+        progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True),
+        mapper=process_map(args.workers),
+    )
     path = write_certificate(v, out / "certificate.json")
     fr = v.fit_report
     print(f"scenario {scenario.name}: {len(scenario.obstacles)} obstacles; fit p{opts.fit.p_degree}/"

@@ -371,11 +371,25 @@ def _true_loop(
     }
 
 
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Sequence[Any]]
+"""A function like the builtin ``map`` (``mapper(fn, items) -> results in order``); the
+campaign module supplies one backed by worker processes."""
+
+
+def _search(job: tuple[BarrierProblem, str | None]) -> BarrierSolution:
+    return search_barrier(job[0], solver=job[1])
+
+
+def _serial_map(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+    return [fn(x) for x in items]
+
+
 def verify(
     scenario: Scenario,
     options: VerifyOptions | None = None,
     *,
     progress: Callable[[str], None] | None = None,
+    mapper: Mapper | None = None,
 ) -> Verification:
     """Verify a scenario with the seed paper's method and check the result independently.
 
@@ -387,12 +401,17 @@ def verify(
         :class:`VerifyOptions` (defaults as in the paper: p degree 5, q degree 4, B degree 4).
     progress
         Called with a short message as each stage starts.
+    mapper
+        How the per-obstacle SOS programs are run: ``mapper(fn, jobs)`` like ``map``
+        (default: one after the other in this process). ``uavcert.campaign.process_map``
+        solves them in worker processes.
 
     Returns
     -------
     Verification
     """
     opts = options or VerifyOptions()
+    run = mapper or _serial_map
     say = progress or (lambda msg: None)
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -408,10 +427,12 @@ def verify(
     reasons: list[str] = []
     if not q_check[1]["ok"]:
         reasons.append(f"q > 0 not proved (lower bound {q_check[1]['lower_bound']:.3g})")
-    for i in range(len(scenario.obstacles)):
-        say(f"barrier for obstacle {i}")
-        problem = obstacle_problem(scenario, model, i, opts)
-        solution = search_barrier(problem, solver=opts.solver)
+    problems = model_problems(scenario, model, opts)
+    say(f"barriers for {len(problems)} obstacles")
+    t_b = time.perf_counter()
+    solutions = list(run(_search, [(p, opts.solver) for p in problems]))
+    seconds["barriers_wall"] = time.perf_counter() - t_b
+    for i, (problem, solution) in enumerate(zip(problems, solutions, strict=True)):
         seconds[f"barrier[{i}]"] = solution.seconds
         t1 = time.perf_counter()
         chk = check_barrier(solution, sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng))
