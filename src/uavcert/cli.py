@@ -176,9 +176,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     out = args.out if args.out is not None else Path("out") / scenario.name
-    from uavcert.pipeline import verify
-
     from uavcert.campaign import process_map
+    from uavcert.pipeline import verify
 
     v = verify(
         scenario,
