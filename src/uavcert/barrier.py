@@ -110,6 +110,15 @@ class BarrierProblem:
         ``lambda >= 0`` in ``dB/dt <= -lambda B``.
     gram_margin
         Every Gram matrix is constrained ``>= gram_margin * I``.
+    disturbance
+        Optional bounds ``delta_j >= 0``, one per variable: the derivative condition must
+        hold for every field ``z_j' = p_j / q + w_j`` with ``|w_j| <= delta_j`` (bounded
+        model error, the seed paper's section VI-C). Each ``delta_j > 0`` adds an
+        indeterminate ``w_j`` to the derivative condition, with the set
+        ``delta_j^2 - w_j^2 >= 0``; ``()`` (the default) or zeros: no disturbance.
+    disturbance_degree
+        Half-degree ``r`` of the Gram block ``w_j * m_r(z)`` that carries the terms linear
+        in ``w_j``; None: the smallest that covers them.
 
     Examples
     --------
@@ -132,6 +141,8 @@ class BarrierProblem:
     initial_margin: float = 0.0
     derivative_rate: float = 0.0
     gram_margin: float = 1e-6
+    disturbance: tuple[float, ...] = ()
+    disturbance_degree: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.variables, str):
@@ -176,6 +187,14 @@ class BarrierProblem:
             set_(self, "multiplier_degree", int(self.multiplier_degree))
         for fname in ("unsafe_margin", "initial_margin", "derivative_rate", "gram_margin"):
             set_(self, fname, _check_number(fname, getattr(self, fname)))
+        dist = tuple(_check_number("disturbance", d) for d in self.disturbance)
+        if dist and len(dist) != k:
+            raise ValueError(f"disturbance: {len(dist)} bounds for {k} variables {names}")
+        set_(self, "disturbance", dist)
+        if self.disturbance_degree is not None and (
+            isinstance(self.disturbance_degree, bool) or int(self.disturbance_degree) < 0
+        ):
+            raise ValueError(f"disturbance_degree: must be an integer >= 0, got {self.disturbance_degree!r}")
 
     @classmethod
     def from_expressions(cls, **kwargs: Any) -> BarrierProblem:
@@ -198,6 +217,50 @@ class BarrierProblem:
     def n_vars(self) -> int:
         """Number of variables ``k``."""
         return len(self.variables)
+
+    @property
+    def disturbed(self) -> tuple[int, ...]:
+        """Indices ``j`` of the variables whose rate carries a disturbance ``w_j``."""
+        return tuple(j for j, d in enumerate(self.disturbance) if d > 0)
+
+    @property
+    def derivative_variables(self) -> tuple[str, ...]:
+        """Variables of the derivative condition: ``variables`` then one ``w_<name>`` per disturbance."""
+        return self.variables + tuple(f"w_{self.variables[j]}" for j in self.disturbed)
+
+    def lift(self, poly: Polynomial) -> Polynomial:
+        """``poly`` (in the ``k`` variables) as a polynomial of :attr:`derivative_variables`."""
+        extra = len(self.disturbed)
+        if extra == 0:
+            return poly
+        pad = np.zeros((poly.monomials.shape[0], extra), dtype=np.int64)
+        return Polynomial(np.concatenate([poly.monomials, pad], axis=1), poly.coefficients)
+
+    def derivative_sets(self, piece: int) -> tuple[Polynomial, ...]:
+        """Set polynomials of derivative piece ``piece``: the domain piece, then ``delta_j^2 - w_j^2``."""
+        k, n = self.n_vars, len(self.derivative_variables)
+        sets = [self.lift(g) for g in self.domain[piece]]
+        for i, j in enumerate(self.disturbed):
+            w = Polynomial.variable(k + i, n)
+            sets.append(Polynomial.constant(self.disturbance[j] ** 2, n) - w * w)
+        return tuple(sets)
+
+    def derivative_target(self, barrier: Polynomial) -> Polynomial:
+        """``-(sum_j dB/dz_j (p_j + q w_j)) - derivative_rate * B * q`` in :attr:`derivative_variables`.
+
+        This is the polynomial the derivative condition requires to be nonnegative; it is
+        ``-q (dB/dt + rate * B)`` for the disturbed field, so with ``q > 0`` it says
+        ``dB/dt <= -rate * B`` for every disturbance in the box.
+        """
+        k, n = self.n_vars, len(self.derivative_variables)
+        q = self.denominator if self.denominator is not None else Polynomial.constant(1.0, k)
+        lie = Polynomial.zero(k)
+        for j, pj in enumerate(self.field):
+            lie = lie + barrier.derivative(j) * pj
+        out = self.lift(-lie - (barrier * q) * self.derivative_rate)
+        for i, j in enumerate(self.disturbed):
+            out = out - self.lift(barrier.derivative(j) * q) * Polynomial.variable(k + i, n)
+        return out
 
 
 # ----------------------------------------------------------------------------- results
@@ -289,6 +352,13 @@ class _Condition:
     basis: IntArray | None = None
 
 
+def _pad(exponents: IntArray, n: int) -> IntArray:
+    """Exponent rows padded with zero columns to ``n`` variables."""
+    out = np.zeros((exponents.shape[0], n), dtype=np.int64)
+    out[:, : exponents.shape[1]] = exponents
+    return out
+
+
 def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomial, list[_Condition], list[Variable]]:
     k = problem.n_vars
     eps = problem.gram_margin
@@ -303,6 +373,12 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
         _Condition("unsafe", 0, bar - problem.unsafe_margin, problem.unsafe, problem.degree),
     ]
     field_deg = max((p.degree for p in problem.field), default=-1)
+    q_deg = max(problem.denominator.degree, 0) if problem.denominator is not None else 0
+    n_all = len(problem.derivative_variables)
+    w = _sos.make_variables(problem.derivative_variables[k:])
+    if w:
+        prog.AddIndeterminates(np.array(w, dtype=object))
+    xw = x + w
     deriv = DrakePolynomial()
     for j, pj in enumerate(problem.field):
         if pj.degree >= 0:
@@ -316,30 +392,61 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
         else:
             deriv -= problem.derivative_rate * bar * _sos.to_drake(q, x)
             dd = max(dd, problem.degree + max(q.degree, 0))
-    for i, piece in enumerate(problem.domain):
-        conds.append(_Condition("derivative", i, deriv, piece, dd))
+    one = _sos.to_drake(Polynomial.constant(1.0, k), x)
+    q_drake = _sos.to_drake(problem.denominator, x) if problem.denominator is not None else one
+    for i, j in enumerate(problem.disturbed):
+        w_i = _sos.to_drake(Polynomial.variable(k + i, n_all), xw)
+        deriv -= bar.Differentiate(x[j]) * q_drake * w_i
+    for i in range(len(problem.domain)):
+        conds.append(_Condition("derivative", i, deriv, problem.derivative_sets(i), dd))
 
+    # Half-degree of the w_j * m_r(z) Gram blocks: cover the z-degree of q dB/dz_j.
+    r_w = problem.disturbance_degree
     for cond in conds:
+        lifted = cond.name == "derivative" and bool(w)
+        vars_ = xw if lifted else x
         top = _even_up(max(cond.degree, 0))
         remainder = cond.target
         reach = top
+        z_basis_half = None
         for j, g in enumerate(cond.sets):
             gdeg = max(g.degree, 0)
-            if problem.multiplier_degree is not None:
-                mdeg = problem.multiplier_degree
+            is_w_box = lifted and j >= len(problem.domain[cond.piece])
+            if is_w_box:
+                # delta^2 - w^2: its multiplier mu(z) carries the w^2 block of the Gram.
+                half_w = r_w if r_w is not None else max(0, q_deg + problem.degree - 1 - top // 2)
+                mb = _pad(monomial_exponents(k, half_w), n_all)
+                mdeg = 2 * half_w
             else:
-                mdeg = max(0, 2 * ((top - gdeg) // 2))
-            mb = monomial_exponents(k, mdeg // 2)
-            mpoly, mgram = prog.NewSosPolynomial(_sos.monomial_basis(x, mb), gram_name=f"L_{cond.name}{cond.piece}_{j}")
-            mult = mpoly + _sos.to_drake(_sos.gram_polynomial(mb, eps * np.eye(len(mb))), x)
-            remainder = remainder - mult * _sos.to_drake(g, x)
+                if problem.multiplier_degree is not None:
+                    mdeg = problem.multiplier_degree
+                else:
+                    mdeg = max(0, 2 * ((top - gdeg) // 2))
+                mb = monomial_exponents(k, mdeg // 2)
+                if lifted:
+                    mb = _pad(mb, n_all)
+            mpoly, mgram = prog.NewSosPolynomial(
+                _sos.monomial_basis(vars_, mb), gram_name=f"L_{cond.name}{cond.piece}_{j}"
+            )
+            mult = mpoly + _sos.to_drake(_sos.gram_polynomial(mb, eps * np.eye(len(mb))), vars_)
+            remainder = remainder - mult * _sos.to_drake(g, vars_)
             cond.mult_grams.append(mgram)
             cond.mult_bases.append(mb)
-            reach = max(reach, mdeg + gdeg)
-        basis = monomial_exponents(k, _even_up(reach) // 2)
-        shift = _sos.to_drake(_sos.gram_polynomial(basis, eps * np.eye(len(basis))), x)
+            if not is_w_box:
+                reach = max(reach, mdeg + gdeg)
+        z_basis_half = _even_up(reach) // 2
+        basis = monomial_exponents(k, z_basis_half)
+        if lifted:
+            half_w = r_w if r_w is not None else max(0, q_deg + problem.degree - 1 - z_basis_half)
+            blocks = [_pad(basis, n_all)]
+            for i in range(len(w)):
+                blk = _pad(monomial_exponents(k, half_w), n_all)
+                blk[:, k + i] = 1
+                blocks.append(blk)
+            basis = np.concatenate(blocks)
+        shift = _sos.to_drake(_sos.gram_polynomial(basis, eps * np.eye(len(basis))), vars_)
         cond.gram = prog.AddSosConstraint(
-            remainder - shift, _sos.monomial_basis(x, basis), gram_name=f"G_{cond.name}{cond.piece}"
+            remainder - shift, _sos.monomial_basis(vars_, basis), gram_name=f"G_{cond.name}{cond.piece}"
         )
         cond.basis = basis
     return prog, bar, conds, x

@@ -156,18 +156,15 @@ def barrier_targets(problem: BarrierProblem, barrier: Polynomial) -> dict[str, P
     """The polynomial that each condition requires to be nonnegative on its set.
 
     ``initial``: ``-B - initial_margin``; ``unsafe``: ``B - unsafe_margin``;
-    ``derivative``: ``-(grad B . p) - derivative_rate * B * q`` (q = 1 without a denominator).
+    ``derivative``: ``-(grad B . (p + q w)) - derivative_rate * B * q`` (q = 1 without a
+    denominator; ``w`` the disturbance indeterminates, if any).
     Computed here from the problem, independently of the solver's program.
     """
-    k = len(problem.variables)
-    lie = Polynomial.zero(k)
-    for j, pj in enumerate(problem.field):
-        lie = lie + barrier.derivative(j) * pj
-    q = problem.denominator if problem.denominator is not None else Polynomial.constant(1.0, k)
     return {
         "initial": -barrier - problem.initial_margin,
         "unsafe": barrier - problem.unsafe_margin,
-        "derivative": -lie - (barrier * q) * problem.derivative_rate,
+        # In the variables z, then one w_j per disturbed rate (see BarrierProblem.derivative_target).
+        "derivative": problem.derivative_target(barrier),
     }
 
 
@@ -177,7 +174,7 @@ def _sets_for(problem: BarrierProblem, cert: SosCertificate) -> tuple[Polynomial
     if cert.condition == "unsafe":
         return tuple(problem.unsafe)
     if cert.condition == "derivative":
-        return tuple(problem.domain[cert.piece])
+        return problem.derivative_sets(cert.piece)
     raise ValueError(f"unknown condition {cert.condition!r}")
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -87,6 +88,16 @@ class FitOptions:
         ``[0, e_0), [e_0, e_1), ..., [e_last, inf)``; positive, increasing.
     holdout
         Number of held-out samples for the error report; None means ``samples``.
+    kinematics
+        ``"fitted"``: all three rates come from the fit (the seed paper). ``"exact"``: only
+        psi' is fitted; x' = -v sin(psi) and y' = v cos(psi) are known and enter as
+        Chebyshev interpolants of degrees ``trig_degrees`` in z_psi, times q, with a
+        rigorous bound on the interpolation error carried as a disturbance band; the
+        fit error of psi' gets a band too (see :func:`fit_closed_loop`).
+    trig_degrees
+        Degrees of the sin and cos interpolants (``kinematics="exact"``).
+    band_confidence
+        Confidence level of the psi' error band estimated on held-out samples.
     component_weights
         Weights of the squared errors of ``x'``, ``y'``, ``psi'``, each relative to that
         component's mean square on the sample (so (1, 1, 1) weighs relative errors
@@ -113,6 +124,9 @@ class FitOptions:
     band_edges: tuple[float, ...] = (1.0, 3.0)
     holdout: int | None = None
     component_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    kinematics: str = "fitted"
+    trig_degrees: tuple[int, int] = (3, 2)
+    band_confidence: float = 0.95
 
     def __post_init__(self) -> None:
         _check_degrees(self.p_degree, self.q_degree, self.passes, self.q_margin, self.solver)
@@ -146,6 +160,12 @@ class FitOptions:
                 f"got {self.component_weights!r}"
             )
         object.__setattr__(self, "component_weights", tuple(float(c) for c in cw))
+        if self.kinematics not in ("fitted", "exact"):
+            raise ValueError(f"kinematics must be 'fitted' or 'exact', got {self.kinematics!r}")
+        if not 0.0 < self.band_confidence < 1.0:
+            raise ValueError(f"band_confidence must be in (0, 1), got {self.band_confidence!r}")
+        if len(self.trig_degrees) != 2 or any(int(d) < 0 for d in self.trig_degrees):
+            raise ValueError(f"trig_degrees must be two integers >= 0, got {self.trig_degrees!r}")
 
 
 def _check_degrees(
@@ -189,6 +209,12 @@ class RationalModel:
         ``(nb, k)`` exponents of the Gram basis ``b``.
     normalization
         ``z = (s - center) / half_width``.
+    disturbance
+        Bounds ``delta_j`` [1/s, normalised units] of an additive model error per rate:
+        the true ``dz_j/dt`` is assumed within ``p_j/q +- delta_j`` (empty: none claimed).
+    info
+        How the model was made (kinematics, bands and how they were obtained), for the
+        certificate file.
     """
 
     p: tuple[Polynomial, ...]
@@ -196,6 +222,8 @@ class RationalModel:
     q_gram: FloatArray
     q_basis: IntArray
     normalization: Normalization
+    disturbance: tuple[float, ...] = ()
+    info: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def rate(self, z: ArrayLike) -> FloatArray:
         """``dz/dt = p(z) / q(z)`` at ``(n, k)`` normalised states, shape ``(n, k)`` [1/s]."""
@@ -210,11 +238,19 @@ class RationalModel:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``model`` entry of the certificate file (FORMATS.md section 3)."""
-        return {
+        out: dict[str, Any] = {
             "p": [pj.to_dict() for pj in self.p],
             "q": self.q.to_dict(),
             "note": "dz/dt = p(z)/q(z), in the normalized variables z",
         }
+        if self.disturbance:
+            out["disturbance"] = list(self.disturbance)
+            out["note"] += (
+                "; the certificate holds for every field dz_j/dt = p_j/q + w_j with |w_j| <= disturbance[j]"
+            )
+        if self.info:
+            out["how"] = self.info
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -570,8 +606,40 @@ def _errors(err: FloatArray) -> tuple[list[float], list[float]]:
     return np.sqrt(np.mean(err**2, axis=0)).tolist(), np.max(np.abs(err), axis=0).tolist()
 
 
+def trig_interpolant(func: str, center: float, half_width: float, degree: int) -> tuple[Polynomial, float]:
+    """Chebyshev interpolant of ``sin`` or ``cos`` of ``psi = center + half_width * z`` on z in [-1, 1].
+
+    Returns the polynomial in ``z`` (as a polynomial in 3 variables, in the last one) and a
+    rigorous bound on ``|f - P|`` over [-1, 1]: the largest error on a grid of spacing h
+    plus ``h / 2`` times a Lipschitz bound of ``f - P`` (``half_width`` plus the sum of the
+    absolute coefficients of ``P'``).
+
+    Examples
+    --------
+    >>> p, err = trig_interpolant("sin", 0.0, 1.3, 3)
+    >>> err < 3e-3 and abs(float(p.evaluate([[0, 0, 0.5]])[0]) - np.sin(0.65)) <= err
+    True
+    """
+    f = {"sin": np.sin, "cos": np.cos}[func]
+    coef_cheb = np.polynomial.chebyshev.chebinterpolate(
+        lambda z: f(center + half_width * z), degree  # type: ignore[type-var]
+    )
+    power = np.polynomial.chebyshev.cheb2poly(coef_cheb)
+    grid = np.linspace(-1.0, 1.0, 200_001)
+    h = grid[1] - grid[0]
+    err_grid = float(np.max(np.abs(f(center + half_width * grid) - np.polynomial.polynomial.polyval(grid, power))))
+    lipschitz = half_width + float(np.sum(np.abs(np.arange(1, len(power)) * power[1:])))
+    bound = err_grid + 0.5 * h * lipschitz + 1e-15
+    terms = {(0, 0, d): float(c) for d, c in enumerate(power) if c != 0.0}
+    return Polynomial.from_terms(terms, 3), bound
+
+
 def fit_closed_loop(
-    scenario: Scenario, options: FitOptions | None = None
+    scenario: Scenario,
+    options: FitOptions | None = None,
+    *,
+    extra_states: ArrayLike | None = None,
+    extra_weight: float = 10.0,
 ) -> tuple[RationalModel, FitReport]:
     """Fit ``p/q`` to the true closed-loop field of a scenario and measure the fit.
 
@@ -609,9 +677,19 @@ def fit_closed_loop(
     t0 = time.perf_counter()
     norm = Normalization(center=scenario.domain.center, half_width=scenario.domain.half_width)
     states, ds = sample_field(scenario, opts.samples, opts.seed)
+    weights = np.ones(len(states))
+    if extra_states is not None and len(np.asarray(extra_states)):
+        extra = np.asarray(extra_states, dtype=float).reshape(-1, 3)
+        extra = extra[scenario.domain.contains(extra) & ~in_any_obstacle(scenario, extra)]
+        states = np.concatenate([states, extra])
+        ds = np.concatenate([ds, closed_loop_field(scenario, extra)])
+        weights = np.concatenate([weights, np.full(len(extra), float(extra_weight))])
     zdot = norm.rate_to_z(ds)
     mean_sq = np.mean(zdot**2, axis=0)
-    relative = np.array(opts.component_weights) / np.where(mean_sq > 0, mean_sq, 1.0)
+    cw = np.array(opts.component_weights, dtype=float)
+    if opts.kinematics == "exact":
+        cw = np.array([0.0, 0.0, 1.0])  # only psi' is fitted
+    relative = cw / np.where(mean_sq > 0, mean_sq, 1.0)
     p, q, q_gram, q_basis, info = fit_rational(
         norm.to_z(states),
         zdot,
@@ -619,14 +697,50 @@ def fit_closed_loop(
         q_degree=opts.q_degree,
         passes=opts.passes,
         q_margin=opts.q_margin,
+        weights=weights,
         component_weights=relative,
         solver=opts.solver,
     )
-    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm)
+    how: dict[str, Any] = {"kinematics": opts.kinematics, "samples": int(len(states)),
+                           "extra_states": int(len(states) - opts.samples)}
+    if opts.kinematics == "exact":
+        v = scenario.aircraft.speed
+        c_psi, h_psi = float(norm.center[2]), float(norm.half_width[2])
+        sin_p, sin_err = trig_interpolant("sin", c_psi, h_psi, int(opts.trig_degrees[0]))
+        cos_p, cos_err = trig_interpolant("cos", c_psi, h_psi, int(opts.trig_degrees[1]))
+        hx, hy = float(norm.half_width[0]), float(norm.half_width[1])
+        p = (q * sin_p * (-v / hx), q * cos_p * (v / hy), p[2])
+        how.update(
+            x_rate="exact: -v sin(psi), sin as a degree-%d Chebyshev interpolant, |error| <= %.3g" % (
+                opts.trig_degrees[0], sin_err),
+            y_rate="exact: v cos(psi), cos as a degree-%d Chebyshev interpolant, |error| <= %.3g" % (
+                opts.trig_degrees[1], cos_err),
+            sin_error_bound=sin_err,
+            cos_error_bound=cos_err,
+        )
+    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm, info=how)
 
     n_test = opts.holdout if opts.holdout is not None else opts.samples
     test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1])
     err = model.field(test_states) - test_ds
+    if opts.kinematics == "exact":
+        # Band of the psi' error: the largest error over n_test held-out samples. With
+        # probability >= band_confidence, at least a fraction 1 - eps of the free domain
+        # has error <= band, eps = ln(1 / (1 - confidence)) / n_test.
+        band = float(np.max(np.abs(err[:, 2])))
+        eps = math.log(1.0 / (1.0 - opts.band_confidence)) / n_test
+        v = scenario.aircraft.speed
+        hx, hy, hp = (float(h) for h in norm.half_width)
+        bounds = (v * how["sin_error_bound"] / hx, v * how["cos_error_bound"] / hy, band / hp)
+        how.update(
+            psi_rate_band=band,
+            psi_rate_band_how=(
+                f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain: "
+                f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
+                "domain has a smaller error"
+            ),
+        )
+        model = dataclasses.replace(model, disturbance=tuple(float(b) for b in bounds), info=how)
     rms, max_abs = _errors(err)
     dist = np.full(n_test, np.inf)
     for poly in scenario.polygons:

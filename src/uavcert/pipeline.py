@@ -91,6 +91,25 @@ class VerifyOptions:
         Seed of every random sample after the fit.
     simulate
         Settings of the true-loop simulations.
+    robust
+        Require the derivative condition for every field within the model's disturbance
+        band (:attr:`RationalModel.disturbance`: the kinematics' interpolation error and the
+        psi' fit-error band of ``fit.kinematics="exact"``).
+    guard_heading
+        Also certify that no trajectory from the certified set reaches the psi faces of
+        the domain: two more barriers, each >= ``unsafe_margin`` on a slab of relative
+        width ``heading_slab`` at one psi face. Then "leaves the domain" means leaving the
+        x-y box.
+    heading_slab
+        Width of those slabs in normalised units (fraction of the psi half-range).
+    refine_rounds
+        Counterexample-guided refinement: up to this many times, simulate the true loop
+        from ``refine_samples`` states of the certified set, add the colliding starts and
+        states upstream on their trajectories to the fit with weight ``refine_weight``,
+        refit and re-verify; stop early when no run collides or after ``refine_seconds``.
+        0: no refinement.
+    refine_samples, refine_weight, refine_seconds, refine_max_counterexamples
+        See ``refine_rounds``.
     """
 
     fit: FitOptions = field(default_factory=FitOptions)
@@ -106,6 +125,14 @@ class VerifyOptions:
     safe_set_samples: int = 2000
     seed: int = 0
     simulate: SimulateOptions = field(default_factory=SimulateOptions)
+    robust: bool = False
+    guard_heading: bool = False
+    heading_slab: float = 0.05
+    refine_rounds: int = 0
+    refine_samples: int = 1000
+    refine_weight: float = 20.0
+    refine_seconds: float = 120.0
+    refine_max_counterexamples: int = 50
 
     def __post_init__(self) -> None:
         if self.barrier_degree < 2 or self.barrier_degree % 2:
@@ -189,6 +216,8 @@ class Verification:
     tightness: float | None
     true_loop: dict[str, Any]
     seconds: dict[str, float]
+    guards: tuple[ObstacleResult, ...] = ()
+    rounds: tuple[dict[str, Any], ...] = ()
 
     @property
     def verified(self) -> bool:
@@ -197,8 +226,11 @@ class Verification:
 
     @property
     def barriers(self) -> tuple[Polynomial | None, ...]:
-        """Barrier B_i per obstacle (normalised coordinates), None where none was found."""
-        return tuple(o.solution.barrier for o in self.obstacles)
+        """Barriers defining the certified set: one per obstacle, then the heading guards.
+
+        Normalised coordinates; None where none passed the checks.
+        """
+        return tuple(o.solution.barrier if o.check.ok else None for o in self.obstacles + self.guards)
 
     def barrier_max(self, states: FloatArray) -> FloatArray:
         """``max_i B_i(z(s))`` at ``(n, 3)`` states (inf if some obstacle has no barrier)."""
@@ -294,12 +326,44 @@ def obstacle_problem(
         unsafe_margin=options.unsafe_margin,
         initial_margin=options.initial_margin,
         gram_margin=options.gram_margin,
+        disturbance=tuple(model.disturbance) if options.robust else (),
+    )
+
+
+def heading_problem(scenario: Scenario, model: RationalModel, side: int, options: VerifyOptions) -> BarrierProblem:
+    """The SOS program data guarding the psi face ``side`` (+1: psi = psi_max, -1: psi_min).
+
+    Unsafe set: the slab ``1 - heading_slab <= side * z_psi <= 1`` over the domain's x-y box.
+    """
+    base = obstacle_problem(scenario, model, 0, options) if scenario.obstacles else None
+    zp = Polynomial.variable(2, 3)
+    w = options.heading_slab
+    slab = (zp * float(side) - (1.0 - w)) * (1.0 / w)
+    unsafe = (slab, _interval(0, -1.0, 1.0), _interval(1, -1.0, 1.0), _interval(2, -1.0, 1.0))
+    nz = model.normalization
+    return BarrierProblem(
+        variables=("z_x", "z_y", "z_psi"),
+        field=tuple(model.p),
+        denominator=model.q,
+        initial=base.initial if base is not None else _box_sets(nz, scenario.initial_set.lower,
+                                                                scenario.initial_set.upper),
+        unsafe=unsafe,
+        domain=(tuple(_interval(j, -1.0, 1.0) for j in range(3)),),
+        degree=options.barrier_degree,
+        multiplier_degree=options.multiplier_degree,
+        unsafe_margin=options.unsafe_margin,
+        initial_margin=options.initial_margin,
+        gram_margin=options.gram_margin,
+        disturbance=tuple(model.disturbance) if options.robust else (),
     )
 
 
 def model_problems(scenario: Scenario, model: RationalModel, options: VerifyOptions) -> list[BarrierProblem]:
-    """:func:`obstacle_problem` for every obstacle."""
-    return [obstacle_problem(scenario, model, i, options) for i in range(len(scenario.obstacles))]
+    """:func:`obstacle_problem` for every obstacle, then the two heading guards if asked for."""
+    probs = [obstacle_problem(scenario, model, i, options) for i in range(len(scenario.obstacles))]
+    if options.guard_heading:
+        probs += [heading_problem(scenario, model, side, options) for side in (1, -1)]
+    return probs
 
 
 def sample_obstacle_sets(
@@ -346,8 +410,8 @@ def _true_loop(
     nz: Normalization,
     scenario: Scenario,
     options: VerifyOptions,
+    n: int,
 ) -> dict[str, Any]:
-    n = options.true_loop_samples
     if n == 0 or not barriers or any(b is None for b in barriers):
         return {"n": 0, "collisions": 0, "counterexamples": [], "note": "no certified set to sample"}
     rng = np.random.default_rng([options.seed, 3])
@@ -360,14 +424,16 @@ def _true_loop(
     starts = starts[:n]
     if len(starts) == 0:
         return {"n": 0, "collisions": 0, "counterexamples": [], "note": "certified set too small to sample"}
-    res = simulate(scenario, starts, options.simulate)
+    sim = _sim_options(options)
+    res = simulate(scenario, starts, sim)
     bad = res.outcome == Outcome.COLLIDED
     return {
         "n": int(len(starts)),
         "collisions": int(bad.sum()),
         "counterexamples": starts[bad].tolist(),
         "hit_points": res.hit_point[bad].tolist(),
-        "note": "true ray-casting closed loop simulated from states sampled uniformly in {max_i B_i <= 0}",
+        "note": "true ray-casting closed loop simulated from states sampled uniformly in {max_i B_i <= 0}"
+        + ("; a run ends only on leaving the x-y box" if not sim.exit_through_heading else ""),
     }
 
 
@@ -418,43 +484,56 @@ def verify(
     say("fitting the closed loop")
     model, fit_report = fit_closed_loop(scenario, opts.fit)
     seconds["fit"] = time.perf_counter() - t0
-    nz = model.normalization
     rng = np.random.default_rng([opts.seed, 1])
-    cube = rng.uniform(-1, 1, size=(max(opts.check_samples, 1), 3))
-    q_check = check_positive("q", model.q, model.q_gram, model.q_basis, cube)
-
-    results: list[ObstacleResult] = []
-    reasons: list[str] = []
-    if not q_check[1]["ok"]:
-        reasons.append(f"q > 0 not proved (lower bound {q_check[1]['lower_bound']:.3g})")
-    problems = model_problems(scenario, model, opts)
-    say(f"barriers for {len(problems)} obstacles")
-    t_b = time.perf_counter()
-    solutions = list(run(_search, [(p, opts.solver) for p in problems]))
-    seconds["barriers_wall"] = time.perf_counter() - t_b
-    for i, (problem, solution) in enumerate(zip(problems, solutions, strict=True)):
-        seconds[f"barrier[{i}]"] = solution.seconds
+    rounds: list[dict[str, Any]] = []
+    extra = np.zeros((0, 3))
+    while True:
+        cert = _certify(scenario, model, opts, run, rng, say)
+        for key, val in cert["seconds"].items():
+            seconds[key] = seconds.get(key, 0.0) + val
         t1 = time.perf_counter()
-        chk = check_barrier(solution, sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng))
-        results.append(ObstacleResult(i, problem, solution, chk, time.perf_counter() - t1))
-        if not chk.ok:
-            reasons.append(f"obstacle {i}: " + "; ".join(chk.reasons))
-    seconds["checks"] = sum(r.seconds_check for r in results)
-    barriers = [r.solution.barrier if r.check.ok else None for r in results]
-
+        n_true = opts.refine_samples if opts.refine_rounds else opts.true_loop_samples
+        true_loop = _true_loop(cert["barriers"], model.normalization, scenario, opts, n_true)
+        seconds["true_loop"] = seconds.get("true_loop", 0.0) + time.perf_counter() - t1
+        rounds.append({
+            "round": len(rounds),
+            "certified": [r.check.ok for r in cert["results"] + cert["guards"]],
+            "collisions": true_loop["collisions"],
+            "simulations": true_loop["n"],
+            "fit_psi_rms": float(fit_report.rms[2]),
+            "extra_states": int(len(extra)),
+        })
+        say(f"round {len(rounds) - 1}: {sum(rounds[-1]['certified'])}/{len(rounds[-1]['certified'])} barriers "
+            f"certified, {true_loop['collisions']} of {true_loop['n']} true-loop runs from the certified set collided")
+        done = (
+            not opts.refine_rounds
+            or true_loop["collisions"] == 0
+            or len(rounds) > opts.refine_rounds
+            or time.perf_counter() - t0 > opts.refine_seconds
+        )
+        if done:
+            break
+        extra = np.concatenate([extra, _upstream_states(scenario, np.array(true_loop["counterexamples"]), opts)])
+        t1 = time.perf_counter()
+        say(f"refitting with {len(extra)} counterexample and upstream states (weight {opts.refine_weight:g})")
+        model, fit_report = fit_closed_loop(scenario, opts.fit, extra_states=extra, extra_weight=opts.refine_weight)
+        seconds["fit"] += time.perf_counter() - t1
+    results, guards, reasons, q_check = cert["results"], cert["guards"], cert["reasons"], cert["q_check"]
+    barriers = cert["barriers"]
+    nz = model.normalization
+    if opts.refine_rounds and opts.true_loop_samples != true_loop["n"] and all(b is not None for b in barriers):
+        t1 = time.perf_counter()
+        true_loop = _true_loop(barriers, nz, scenario, opts, opts.true_loop_samples)
+        seconds["true_loop"] += time.perf_counter() - t1
     t1 = time.perf_counter()
     say("certified volume")
     frac, interval = _volume(barriers, nz, scenario, opts.volume_samples, opts.seed)
     seconds["volume"] = time.perf_counter() - t1
-    t1 = time.perf_counter()
-    say("true closed loop from the certified set")
-    true_loop = _true_loop(barriers, nz, scenario, opts)
-    seconds["true_loop"] = time.perf_counter() - t1
     safe = None
     if opts.safe_set_samples:
         t1 = time.perf_counter()
         say("empirical safe set")
-        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, opts.simulate)
+        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, _sim_options(opts))
         seconds["safe_set"] = time.perf_counter() - t1
     tightness = frac / safe.fraction if safe is not None and safe.fraction > 0 else None
     seconds["total"] = time.perf_counter() - t0
@@ -476,7 +555,84 @@ def verify(
         tightness=tightness,
         true_loop=true_loop,
         seconds=seconds,
+        guards=tuple(guards),
+        rounds=tuple(rounds),
     )
+
+
+def _sim_options(opts: VerifyOptions) -> SimulateOptions:
+    """True-loop simulation settings matching the certificate's reading of "leaves the domain"."""
+    if opts.guard_heading:
+        return dataclasses.replace(opts.simulate, exit_through_heading=False)
+    return opts.simulate
+
+
+def _certify(
+    scenario: Scenario,
+    model: RationalModel,
+    opts: VerifyOptions,
+    run: Mapper,
+    rng: np.random.Generator,
+    say: Callable[[str], None],
+) -> dict[str, Any]:
+    """Search and check every barrier for one model; returns results, guards, reasons, barriers."""
+    seconds: dict[str, float] = {}
+    nz = model.normalization
+    cube = rng.uniform(-1, 1, size=(max(opts.check_samples, 1), 3))
+    q_check = check_positive("q", model.q, model.q_gram, model.q_basis, cube)
+    reasons: list[str] = []
+    if not q_check[1]["ok"]:
+        reasons.append(f"q > 0 not proved (lower bound {q_check[1]['lower_bound']:.3g})")
+    problems = model_problems(scenario, model, opts)
+    n_obs = len(scenario.obstacles)
+    say(f"barriers: {n_obs} obstacles" + (" + 2 heading guards" if opts.guard_heading else ""))
+    t_b = time.perf_counter()
+    solutions = list(run(_search, [(p, opts.solver) for p in problems]))
+    seconds["barriers_wall"] = time.perf_counter() - t_b
+    results: list[ObstacleResult] = []
+    guards: list[ObstacleResult] = []
+    t_c = 0.0
+    for i, (problem, solution) in enumerate(zip(problems, solutions, strict=True)):
+        t1 = time.perf_counter()
+        if i < n_obs:
+            seconds[f"barrier[{i}]"] = solution.seconds
+            pts = sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng)
+        else:
+            label = "psi_max" if i == n_obs else "psi_min"
+            seconds[f"guard[{label}]"] = solution.seconds
+            bounds = np.array([[-1.0, 1.0]] * 3)
+            pts = {"initial": nz.to_z(scenario.initial_set.sample(rng, opts.check_samples)),
+                   "unsafe": _rejection_sample(problem.unsafe, bounds, opts.check_samples, rng),
+                   "domain": cube}
+        chk = check_barrier(solution, pts)
+        t_c += time.perf_counter() - t1
+        if i < n_obs:
+            results.append(ObstacleResult(i, problem, solution, chk, time.perf_counter() - t1))
+            if not chk.ok:
+                reasons.append(f"obstacle {i}: " + "; ".join(chk.reasons))
+        else:
+            guards.append(ObstacleResult(-1 if i == n_obs else -2, problem, solution, chk, time.perf_counter() - t1))
+            if not chk.ok:
+                reasons.append(f"heading guard {label}: " + "; ".join(chk.reasons))
+    seconds["checks"] = t_c
+    barriers = [r.solution.barrier if r.check.ok else None for r in results + guards]
+    return {"results": results, "guards": guards, "reasons": reasons, "barriers": barriers,
+            "q_check": q_check, "seconds": seconds}
+
+
+def _upstream_states(scenario: Scenario, starts: FloatArray, opts: VerifyOptions) -> FloatArray:
+    """Counterexample starts and states along their true trajectories up to the collision."""
+    if len(starts) == 0:
+        return np.zeros((0, 3))
+    rec = simulate(scenario, starts[: opts.refine_max_counterexamples],
+                   dataclasses.replace(_sim_options(opts), record=True))
+    assert rec.trajectories is not None
+    pts = [starts]
+    stride = max(1, rec.trajectories.shape[1] // 40)
+    for traj in rec.trajectories:
+        t = traj[np.isfinite(traj[:, 0])]
+        pts.append(t[::stride])
+    return np.concatenate(pts)
 
 
 # ------------------------------------------------------------------ the general engine
