@@ -98,6 +98,10 @@ class FitOptions:
         Degrees of the sin and cos interpolants (``kinematics="exact"``).
     band_confidence
         Confidence level of the psi' error band estimated on held-out samples.
+    collar
+        States closer than this [m] to an obstacle are left out of the fit and of the
+        error report and band (a certificate with the same collar does not use the model
+        there).
     component_weights
         Weights of the squared errors of ``x'``, ``y'``, ``psi'``, each relative to that
         component's mean square on the sample (so (1, 1, 1) weighs relative errors
@@ -127,6 +131,7 @@ class FitOptions:
     kinematics: str = "fitted"
     trig_degrees: tuple[int, int] = (3, 2)
     band_confidence: float = 0.95
+    collar: float = 0.0
 
     def __post_init__(self) -> None:
         _check_degrees(self.p_degree, self.q_degree, self.passes, self.q_margin, self.solver)
@@ -296,7 +301,9 @@ class FitReport:
     kept_pass: int = 0
 
 
-def sample_field(scenario: Scenario, n: int, seed: Any) -> tuple[FloatArray, FloatArray]:
+def sample_field(
+    scenario: Scenario, n: int, seed: Any, clearance: float = 0.0
+) -> tuple[FloatArray, FloatArray]:
     """Sample the true closed-loop field at ``n`` states of the free part of the domain.
 
     States are drawn uniformly (independently) from the domain box with
@@ -312,6 +319,8 @@ def sample_field(scenario: Scenario, n: int, seed: Any) -> tuple[FloatArray, Flo
         Number of states kept (>= 1).
     seed
         Anything ``numpy.random.default_rng`` accepts (an int, or a list of ints).
+    clearance
+        Also leave out states closer than this [m] to an obstacle.
 
     Returns
     -------
@@ -335,6 +344,11 @@ def sample_field(scenario: Scenario, n: int, seed: Any) -> tuple[FloatArray, Flo
     while count < n:
         draw = scenario.domain.sample(rng, max(2 * (n - count), 256))
         free = draw[~in_any_obstacle(scenario, draw)]
+        if clearance > 0:
+            near = np.zeros(len(free), dtype=bool)
+            for poly in scenario.polygons:
+                near |= distance_to_polygon(free[:, :2], poly) < clearance
+            free = free[~near]
         if free.shape[0] == 0:
             empty_rounds += 1
             if empty_rounds >= 50:
@@ -676,7 +690,7 @@ def fit_closed_loop(
     opts = options or FitOptions()
     t0 = time.perf_counter()
     norm = Normalization(center=scenario.domain.center, half_width=scenario.domain.half_width)
-    states, ds = sample_field(scenario, opts.samples, opts.seed)
+    states, ds = sample_field(scenario, opts.samples, opts.seed, opts.collar)
     weights = np.ones(len(states))
     if extra_states is not None and len(np.asarray(extra_states)):
         extra = np.asarray(extra_states, dtype=float).reshape(-1, 3)
@@ -721,7 +735,7 @@ def fit_closed_loop(
     model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm, info=how)
 
     n_test = opts.holdout if opts.holdout is not None else opts.samples
-    test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1])
+    test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1], opts.collar)
     err = model.field(test_states) - test_ds
     if opts.kinematics == "exact":
         # Band of the psi' error: the largest error over n_test held-out samples. With
@@ -735,7 +749,8 @@ def fit_closed_loop(
         how.update(
             psi_rate_band=band,
             psi_rate_band_how=(
-                f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain: "
+                f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain"
+                f"{f' farther than {opts.collar:g} m from obstacles' if opts.collar else ''}: "
                 f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
                 "domain has a smaller error"
             ),

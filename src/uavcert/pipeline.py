@@ -42,6 +42,8 @@ from uavcert.simulate import (
 __all__ = [
     "VerifyOptions",
     "VerifyStatus",
+    "verify_options",
+    "PRESETS",
     "ObstacleResult",
     "Verification",
     "verify",
@@ -102,6 +104,13 @@ class VerifyOptions:
         x-y box.
     heading_slab
         Width of those slabs in normalised units (fraction of the psi half-range).
+    derivative_region
+        ``"box"``: dB_i/dt <= 0 on the whole domain box (the paper); ``"outside"``: only
+        outside obstacle i (see :func:`obstacle_problem`).
+    collar
+        Obstacles are grown by this many metres (edges moved outwards) in the unsafe sets
+        and derivative pieces; the certificate then also promises this clearance, and the
+        model is not needed inside the collar.
     refine_rounds
         Counterexample-guided refinement: up to this many times, simulate the true loop
         from ``refine_samples`` states of the certified set, add the colliding starts and
@@ -128,6 +137,8 @@ class VerifyOptions:
     robust: bool = False
     guard_heading: bool = False
     heading_slab: float = 0.05
+    derivative_region: str = "box"
+    collar: float = 0.0
     refine_rounds: int = 0
     refine_samples: int = 1000
     refine_weight: float = 20.0
@@ -144,9 +155,60 @@ class VerifyOptions:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.initial_margin < 0:
             raise ValueError(f"initial_margin must be >= 0, got {self.initial_margin}")
+        if self.derivative_region not in ("box", "outside"):
+            raise ValueError(f"derivative_region must be 'box' or 'outside', got {self.derivative_region!r}")
+        if not self.collar >= 0:
+            raise ValueError(f"collar must be >= 0 metres, got {self.collar}")
+        if self.fit.collar != self.collar:
+            # The model is needed (and its error band estimated) exactly outside the collar.
+            object.__setattr__(self, "fit", dataclasses.replace(self.fit, collar=self.collar))
         for name in ("check_samples", "volume_samples", "true_loop_samples", "safe_set_samples", "seed"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+
+PRESETS = ("trusted", "paper")
+
+
+def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
+    """Named settings of :func:`verify`, with optional changes to any field.
+
+    ``"paper"``: the seed paper's method: all three rates fitted by p5/q4, the derivative
+    condition on the whole domain box, no error band, psi faces count as exits.
+
+    ``"trusted"``: certificates meant to hold for the true loop: x' and y' from the exact
+    kinematics (Chebyshev interpolants with rigorous error bounds), psi' fitted by p5/q2
+    outside a 1.5 m collar around the obstacles, the derivative condition for every field
+    within the error bands and only outside the grown obstacles, barriers guarding the
+    psi faces (so "leaves the domain" means leaving the x-y box), and up to two rounds of
+    counterexample-guided refitting.
+
+    Examples
+    --------
+    >>> verify_options("paper").fit.q_degree, verify_options("trusted").robust
+    (4, True)
+    >>> verify_options("trusted", collar=2.0).fit.collar
+    2.0
+    """
+    fit_changes = changes.pop("fit_changes", {})
+    if method == "paper":
+        base = VerifyOptions()
+    elif method == "trusted":
+        base = VerifyOptions(
+            fit=FitOptions(kinematics="exact", q_degree=2),
+            robust=True,
+            derivative_region="outside",
+            collar=1.5,
+            guard_heading=True,
+            refine_rounds=2,
+        )
+    else:
+        raise ValueError(f"unknown method {method!r} (known: {', '.join(PRESETS)})")
+    if fit_changes:
+        changes["fit"] = dataclasses.replace(changes.get("fit", base.fit), **fit_changes)
+    if "collar" in changes and "fit" not in changes:
+        changes["fit"] = dataclasses.replace(base.fit, collar=changes["collar"])
+    return dataclasses.replace(base, **changes)
 
 
 class VerifyStatus(enum.Enum):
@@ -292,35 +354,54 @@ def obstacle_problem(
     """The SOS program data for obstacle ``index`` in normalised coordinates.
 
     Initial set: the initial box, one product inequality per coordinate. Unsafe set: the
-    polygon as the intersection of its edge half-planes, with psi in the domain's range
-    (and clipped to the domain's x-y box where the polygon reaches beyond it). Derivative
-    condition: on the whole domain box (the paper's convex form).
+    polygon as the intersection of its edge half-planes, each moved out by ``collar``
+    metres, with psi in the domain's range (and clipped to the domain's x-y box where the
+    polygon reaches beyond it). Derivative condition: on the whole domain box (the
+    paper's convex form, ``derivative_region="box"``), or only outside the (grown)
+    obstacle (``"outside"``): one piece per edge whose outer half-plane meets the domain,
+    "domain box and that half-plane".
+
+    Why ``"outside"`` is enough: a trajectory from ``{max_j B_j <= 0}`` stays outside every
+    grown obstacle until it first touches one, say obstacle k, at time t. Until t it is
+    outside all of them, where every B_j decreases, so ``B_k <= 0`` at t; but the grown
+    obstacle k has ``B_k >= unsafe_margin > 0`` on it: contradiction. So it never enters a
+    grown obstacle (the seed paper's max-combination argument, with each condition needed
+    only off its own obstacle).
     """
     nz = model.normalization
     dom, ini = scenario.domain, scenario.initial_set
     poly = scenario.polygons[index]
     h, c = nz.half_width, nz.center
+    grow = options.collar
     unsafe: list[Polynomial] = []
+    outer: list[Polynomial] = []
+    corners = np.array([[x, y] for x in dom.x for y in dom.y])
     for normal, offset in zip(poly.normals, poly.offsets, strict=True):
-        # offset - n . (c + h z) >= 0, scaled so that the linear part has unit 1-norm.
+        # offset + grow - n . (c + h z) >= 0, scaled so that the linear part has unit 1-norm.
         a = -np.array([normal[0] * h[0], normal[1] * h[1], 0.0])
-        b = float(offset - normal[0] * c[0] - normal[1] * c[1])
+        b = float(offset + grow - normal[0] * c[0] - normal[1] * c[1])
         s = float(np.sum(np.abs(a)))
         unsafe.append(_linear((a / s).tolist(), b / s))
+        if np.max(corners @ normal) > offset + grow:  # the edge's outer half-plane meets the domain
+            outer.append(_linear((-a / s).tolist(), -b / s))
     v = poly.vertices
-    if v[:, 0].min() < dom.x[0] or v[:, 0].max() > dom.x[1]:
+    if v[:, 0].min() - grow < dom.x[0] or v[:, 0].max() + grow > dom.x[1]:
         unsafe.append(_interval(0, -1.0, 1.0))
-    if v[:, 1].min() < dom.y[0] or v[:, 1].max() > dom.y[1]:
+    if v[:, 1].min() - grow < dom.y[0] or v[:, 1].max() + grow > dom.y[1]:
         unsafe.append(_interval(1, -1.0, 1.0))
     unsafe.append(_interval(2, -1.0, 1.0))
     domain_box = tuple(_interval(j, -1.0, 1.0) for j in range(3))
+    if options.derivative_region == "outside":
+        pieces = tuple(domain_box + (g,) for g in outer) or (domain_box,)
+    else:
+        pieces = (domain_box,)
     return BarrierProblem(
         variables=("z_x", "z_y", "z_psi"),
         field=tuple(model.p),
         denominator=model.q,
         initial=_box_sets(nz, ini.lower, ini.upper),
         unsafe=tuple(unsafe),
-        domain=(domain_box,),
+        domain=pieces,
         degree=options.barrier_degree,
         multiplier_degree=options.multiplier_degree,
         unsafe_margin=options.unsafe_margin,
@@ -367,26 +448,47 @@ def model_problems(scenario: Scenario, model: RationalModel, options: VerifyOpti
 
 
 def sample_obstacle_sets(
-    scenario: Scenario, nz: Normalization, index: int, n: int, rng: np.random.Generator
+    scenario: Scenario,
+    nz: Normalization,
+    index: int,
+    n: int,
+    rng: np.random.Generator,
+    problem: BarrierProblem | None = None,
 ) -> dict[str, FloatArray]:
     """Normalised sample points of obstacle ``index``'s three sets, for the sample checks.
 
-    ``initial``: uniform in the initial box; ``unsafe``: uniform in the polygon (clipped to
-    the domain's x-y box) times the psi range; ``domain``: uniform in the domain box.
+    ``initial``: uniform in the initial box; ``unsafe``: uniform in the polygon (grown by
+    the problem's collar, clipped to the domain's x-y box) times the psi range;
+    ``domain``: uniform in the domain box, kept where some derivative piece of
+    ``problem`` holds (all of them without a problem).
     """
     dom = scenario.domain
     poly = scenario.polygons[index]
     v = poly.vertices
-    lo = np.array([max(v[:, 0].min(), dom.x[0]), max(v[:, 1].min(), dom.y[0]), dom.psi[0]])
-    hi = np.array([min(v[:, 0].max(), dom.x[1]), min(v[:, 1].max(), dom.y[1]), dom.psi[1]])
+    pad = 5.0 if problem is not None else 0.0  # room for a collar; the sets decide
+    lo = np.array([max(v[:, 0].min() - pad, dom.x[0]), max(v[:, 1].min() - pad, dom.y[0]), dom.psi[0]])
+    hi = np.array([min(v[:, 0].max() + pad, dom.x[1]), min(v[:, 1].max() + pad, dom.y[1]), dom.psi[1]])
     unsafe = np.zeros((0, 3))
     if np.all(hi > lo):
-        cand = rng.uniform(lo, hi, size=(4 * n, 3))
-        unsafe = cand[points_in_polygon(cand[:, :2], poly)][:n]
+        if problem is None:
+            cand = rng.uniform(lo, hi, size=(4 * n, 3))
+            unsafe = cand[points_in_polygon(cand[:, :2], poly)][:n]
+        else:
+            bounds = np.stack([nz.to_z(lo[None])[0], nz.to_z(hi[None])[0]], axis=1)
+            unsafe = nz.from_z(_rejection_sample(problem.unsafe, bounds, n, rng))
+    domain = nz.to_z(dom.sample(rng, 2 * n))
+    if problem is not None:
+        keep = np.zeros(len(domain), dtype=bool)
+        for piece in problem.domain:
+            ok = np.ones(len(domain), dtype=bool)
+            for g in piece:
+                ok &= g.evaluate(domain) >= 0
+            keep |= ok
+        domain = domain[keep]
     return {
         "initial": nz.to_z(scenario.initial_set.sample(rng, n)),
         "unsafe": nz.to_z(unsafe),
-        "domain": nz.to_z(dom.sample(rng, n)),
+        "domain": domain[:n],
     }
 
 
@@ -596,7 +698,7 @@ def _certify(
         t1 = time.perf_counter()
         if i < n_obs:
             seconds[f"barrier[{i}]"] = solution.seconds
-            pts = sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng)
+            pts = sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng, problem)
         else:
             label = "psi_max" if i == n_obs else "psi_min"
             seconds[f"guard[{label}]"] = solution.seconds
