@@ -105,7 +105,7 @@ def test_load_forest3():
     assert s.domain.x == (-12.0, 12.0) and s.domain.y == (-12.0, 30.0) and s.domain.psi == (-1.3, 1.3)
     assert s.initial_set.x == (-1.0, 1.0) and s.initial_set.y == (-10.0, -8.0)
     assert len(s.obstacles) == 3 and [len(o.vertices) for o in s.obstacles] == [4, 3, 5]
-    assert s.obstacles[0].vertices == ((-1.0, 4.0), (1.0, 4.0), (1.0, 6.0), (-1.0, 6.0))
+    assert s.obstacles[0].vertices == ((2.0, 4.0), (4.0, 4.0), (4.0, 6.0), (2.0, 6.0))
     # Independent check of the file contents against tomllib.
     raw = tomllib.loads(resources.files("uavcert").joinpath("scenarios", "forest3.toml").read_text())
     assert [list(map(list, o.vertices)) for o in s.obstacles] == [o["vertices"] for o in raw["obstacles"]]
@@ -306,7 +306,7 @@ def test_the_unmutated_base_is_valid(tmp_path, make_scenario_dict):
         ("max_range = 25.0", "max_range = +inf", "sensor.max_range", "finite"),
         ("c3 = 12.0", "c3 = -nan", "controller.c3", "finite"),
         ("x = [-12.0, 12.0]", "x = [-inf, 12.0]", "domain.x", "finite"),
-        ("[-1.0, 4.0], [1.0, 4.0]", "[-1.0, 4.0], [nan, 4.0]", "obstacles[0].vertices", "finite"),
+        ("[2.0, 4.0], [4.0, 4.0]", "[2.0, 4.0], [nan, 4.0]", "obstacles[0].vertices", "finite"),
     ],
 )
 def test_toml_nan_and_inf_literals(tmp_path, replace, new, field, fragment):

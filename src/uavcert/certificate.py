@@ -5,6 +5,19 @@ FORMATS.md specifies, plus, under ``proof``, what an independent re-check needs:
 options that define the SOS conditions (margins, degrees) and every Gram matrix with its
 monomial basis and every multiplier. :func:`check_certificate` rebuilds the conditions
 from the scenario in the file (not from stored sets) and re-runs :mod:`uavcert.check`.
+
+Next to each float Gram matrix the file stores the exact proof of :mod:`uavcert.exact`
+(``gram_exact``, ``multiplier_grams_exact``, and ``proof.q.gram_exact``): the rounded and
+exactly projected rational Gram matrix, as upper-triangle rows, each entry a JSON number
+where it is a binary64 value and a string ``"p/q"`` otherwise (FORMATS.md section 3).
+:func:`check_certificate` checks these as they are, in rational arithmetic: every
+identity must hold exactly with the stored matrices, and each must be positive definite
+(exact LDL^T). A file without them is checked by rounding and projecting its float Gram
+matrices instead.
+
+With ``guard_heading`` the file also holds the two heading-guard barriers (top-level
+``guards``, ``{"guard": "psi_max" | "psi_min", "monomials", "coefficients"}``) and their
+proofs (``proof.guards``); the certified set is then ``{max over barriers and guards <= 0}``.
 """
 
 from __future__ import annotations
@@ -12,7 +25,8 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +35,27 @@ import numpy as np
 from uavcert.barrier import BarrierSolution, SearchStatus, SosCertificate
 from uavcert.check import BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
+from uavcert.exact import (
+    ARITHMETIC,
+    DENOMINATOR_BITS,
+    METHOD,
+    ExactBarrierCheck,
+    ExactCheck,
+    exact_check_barrier,
+    exact_check_positive,
+    exact_sets,
+    gram_from_json,
+    gram_to_json,
+)
 from uavcert.fit import FitOptions, RationalModel
-from uavcert.pipeline import Verification, VerifyOptions, certified_mask, obstacle_problem, sample_obstacle_sets
+from uavcert.pipeline import (
+    Verification,
+    VerifyOptions,
+    certified_mask,
+    heading_problem,
+    obstacle_problem,
+    sample_obstacle_sets,
+)
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import scenario_from_dict
 
@@ -31,14 +64,29 @@ __all__ = ["FORMAT", "certificate_dict", "write_certificate", "read_certificate"
 FORMAT = "uavcert.certificate/1"
 
 _PROOF_OPTIONS = ("barrier_degree", "multiplier_degree", "unsafe_margin", "initial_margin", "gram_margin")
+# Options that shape the conditions as well; files written before they existed lack them
+# and mean these defaults.
+_SET_OPTIONS: dict[str, Any] = {
+    "derivative_region": "box", "collar": 0.0, "robust": False, "guard_heading": False, "heading_slab": 0.05,
+}
+_GUARDS = {-1: "psi_max", -2: "psi_min"}
+_GUARD_INDEX = {v: k for k, v in _GUARDS.items()}
 
 
 def _matrix(a: np.ndarray) -> list[list[float]]:
     return np.asarray(a, dtype=float).tolist()
 
 
-def _sos_dict(c: SosCertificate) -> dict[str, Any]:
-    return {
+def _label(c: SosCertificate) -> str:
+    return c.condition if c.condition != "derivative" else f"derivative[{c.piece}]"
+
+
+def _exact_json(chk: ExactCheck | None) -> list[list[float | str]] | None:
+    return gram_to_json(chk.gram) if chk is not None and chk.ok and chk.gram is not None else None
+
+
+def _sos_dict(c: SosCertificate, exact: dict[str, ExactCheck] | None = None) -> dict[str, Any]:
+    out: dict[str, Any] = {
         "condition": c.condition,
         "piece": c.piece,
         "gram": _matrix(c.gram),
@@ -47,18 +95,82 @@ def _sos_dict(c: SosCertificate) -> dict[str, Any]:
         "multiplier_grams": [_matrix(g) for g in c.multiplier_grams],
         "multiplier_bases": [np.asarray(b).tolist() for b in c.multiplier_bases],
     }
+    if exact is not None:
+        label = _label(c)
+        out["gram_exact"] = _exact_json(exact.get(label))
+        out["multiplier_grams_exact"] = [
+            _exact_json(exact.get(f"{label}.multiplier[{k}]")) for k in range(len(c.multipliers))
+        ]
+    return out
+
+
+def _set_options(opts: Any) -> dict[str, Any]:
+    return {k: getattr(opts, k, d) for k, d in _SET_OPTIONS.items()}
+
+
+def _exact_results(v: Verification) -> tuple[dict[int, ExactBarrierCheck], ExactCheck]:
+    """The exact checks of a verification: ``v.exact`` where the pipeline supplies it, else run here.
+
+    ``v.exact`` (optional) maps barrier index (obstacle ``>= 0``, heading guard ``-1`` /
+    ``-2``) -> :class:`~uavcert.exact.ExactBarrierCheck` and ``"q"`` ->
+    :class:`~uavcert.exact.ExactCheck`.
+    """
+    given = getattr(v, "exact", None)
+    nz = v.model.normalization
+    so = _set_options(v.options)
+    obstacles: dict[int, ExactBarrierCheck] = {}
+    q_chk: ExactCheck | None = None
+    if isinstance(given, dict):
+        q_chk = given.get("q")
+        obstacles = {k: c for k, c in given.items() if isinstance(k, int) and isinstance(c, ExactBarrierCheck)}
+    if not isinstance(q_chk, ExactCheck):
+        q_chk = exact_check_positive(v.model.q, v.model.q_gram, v.model.q_basis)
+    for r in tuple(v.obstacles) + tuple(getattr(v, "guards", ())):
+        if r.obstacle not in obstacles and r.solution.barrier is not None:
+            sets = exact_sets(v.scenario, nz.center, nz.half_width, r.obstacle, collar=so["collar"],
+                              derivative_region=so["derivative_region"], heading_slab=so["heading_slab"])
+            obstacles[r.obstacle] = exact_check_barrier(r.solution, sets)
+    return obstacles, q_chk
+
+
+def _exact_summary(obstacles: dict[int, ExactBarrierCheck], q_chk: ExactCheck | None, mode: str) -> dict[str, Any]:
+    seconds = sum(c.seconds for c in obstacles.values()) + (q_chk.seconds if q_chk is not None else 0.0)
+    return {
+        "ok": bool(obstacles) and all(c.ok for c in obstacles.values()) and q_chk is not None and q_chk.ok,
+        "method": METHOD,
+        "mode": mode,
+        "rounding": f"nearest multiple of 2^-{DENOMINATOR_BITS}" if mode == "projected" else "none (stored)",
+        "denominator_bits": DENOMINATOR_BITS if mode == "projected" else None,
+        "arithmetic": ARITHMETIC,
+        "seconds": seconds,
+        "q": None if q_chk is None else q_chk.to_dict(),
+        "obstacles": [{"obstacle": i, **c.to_dict()} for i, c in sorted(obstacles.items()) if i >= 0],
+        "guards": [{"guard": _GUARDS[i], **c.to_dict()} for i, c in sorted(obstacles.items()) if i in _GUARDS],
+    }
 
 
 def certificate_dict(v: Verification) -> dict[str, Any]:
     """The certificate of a :class:`~uavcert.pipeline.Verification` as a JSON-ready dict."""
     barriers = []
     proofs = []
+    exact, exact_q = _exact_results(v)
     for r in v.obstacles:
         b = r.solution.barrier
         if b is None or not r.check.ok:
             continue
         barriers.append({"obstacle": r.obstacle, **b.to_dict()})
-        proofs.append({"obstacle": r.obstacle, "sos": [_sos_dict(c) for c in r.solution.sos]})
+        ex = exact[r.obstacle].by_name() if r.obstacle in exact else {}
+        proofs.append({"obstacle": r.obstacle, "sos": [_sos_dict(c, ex) for c in r.solution.sos]})
+    guards = tuple(getattr(v, "guards", ()))
+    guard_entries = []
+    guard_proofs = []
+    for r in guards:
+        b = r.solution.barrier
+        if b is None or not r.check.ok or r.obstacle not in _GUARDS:
+            continue
+        guard_entries.append({"guard": _GUARDS[r.obstacle], **b.to_dict()})
+        ex = exact[r.obstacle].by_name() if r.obstacle in exact else {}
+        guard_proofs.append({"guard": _GUARDS[r.obstacle], "sos": [_sos_dict(c, ex) for c in r.solution.sos]})
     q_gram, q_report = v.q_check
     checks: dict[str, Any] = {
         "summary": v.status.value,
@@ -68,10 +180,17 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
             "lambda_min(G) > ||E||_F + 1e-10*size*max(1,||G||_F), E absorbing the coefficient residual"
         ),
         "q": {"gram": q_gram.to_dict(), **q_report},
+        "exact": _exact_summary(exact, exact_q, "projected"),
         "obstacles": [
             {"obstacle": r.obstacle, "certified": r.check.ok, "solver_status": r.solution.solver_status,
              "search": r.solution.status.name, "seconds": r.solution.seconds, **r.check.to_dict()}
             for r in v.obstacles
+        ],
+        "guards": [
+            {"guard": _GUARDS.get(r.obstacle, str(r.obstacle)), "certified": r.check.ok,
+             "solver_status": r.solution.solver_status, "search": r.solution.status.name,
+             "seconds": r.solution.seconds, **r.check.to_dict()}
+            for r in guards
         ],
         "certified_fraction": v.certified_fraction,
         "certified_interval": list(v.certified_interval),
@@ -94,7 +213,7 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
         ),
     }
     opts = v.options
-    return {
+    out: dict[str, Any] = {
         "format": FORMAT,
         "scenario": v.scenario.to_dict(),
         "variables": ["x", "y", "psi"],
@@ -108,11 +227,25 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
             "seconds": float(sum(r.solution.seconds for r in v.obstacles)),
         },
         "proof": {
-            "options": {k: getattr(opts, k) for k in _PROOF_OPTIONS},
-            "q": {"gram": _matrix(v.model.q_gram), "basis": np.asarray(v.model.q_basis).tolist()},
+            "options": {**{k: getattr(opts, k) for k in _PROOF_OPTIONS}, **_set_options(opts)},
+            "q": {"gram": _matrix(v.model.q_gram), "basis": np.asarray(v.model.q_basis).tolist(),
+                  "gram_exact": _exact_json(exact_q)},
             "barriers": proofs,
+            "exact": {
+                "method": METHOD,
+                "denominator_bits": DENOMINATOR_BITS,
+                "storage": (
+                    "gram_exact / multiplier_grams_exact / q.gram_exact: the projected rational Gram matrices "
+                    "(the exact proofs), as upper-triangle rows; numbers are exact binary64 values, strings "
+                    "'p/q' other rationals; null where the exact check failed"
+                ),
+            },
         },
     }
+    if guards:
+        out["guards"] = guard_entries
+        out["proof"]["guards"] = guard_proofs
+    return out
 
 
 def _finite(obj: Any) -> Any:
@@ -171,6 +304,18 @@ class FileCheck:
         The status written in the file.
     seconds
         Time of the re-check [s].
+    exact
+        Per barrier entry: the exact (rational) check, :class:`~uavcert.exact.ExactBarrierCheck`.
+    exact_q
+        The exact check of q > 0 (None if it could not be run).
+    exact_seconds
+        Time of the exact checks [s].
+    exact_mode
+        ``"stored"``: the file's exact Gram matrices were checked as they are;
+        ``"projected"``: the file has none, its float Gram matrices were rounded and projected.
+    guards
+        Per heading-guard entry (``-1``: psi_max, ``-2``: psi_min): the float check; their
+        exact checks are in ``exact`` under the same keys.
     """
 
     ok: bool
@@ -178,27 +323,88 @@ class FileCheck:
     obstacles: dict[int, BarrierCheck]
     stated_status: str
     seconds: float
+    exact: dict[int, ExactBarrierCheck] = field(default_factory=dict)
+    exact_q: ExactCheck | None = None
+    exact_seconds: float = 0.0
+    exact_mode: str = "projected"
+    guards: dict[int, BarrierCheck] = field(default_factory=dict)
+
+    def summary_lines(self) -> list[str]:
+        """One line per obstacle and one for q: float and exact verdicts, with the exact-check time."""
+        lines = []
+        if self.exact_q is not None:
+            ex = "proved exactly" if self.exact_q.ok else f"NOT proved exactly ({self.exact_q.reason})"
+            lines.append(f"q > 0: {ex} ({self.exact_q.seconds:.2f} s)")
+        for idx in sorted(set(self.obstacles) | set(self.guards) | set(self.exact), key=lambda i: (i < 0, abs(i))):
+            fl = self.obstacles.get(idx) if idx >= 0 else self.guards.get(idx)
+            fl_txt = "float check " + ("proved" if fl is not None and fl.ok else "NOT proved")
+            e = self.exact.get(idx)
+            if e is None:
+                ex_txt = "exact check not run"
+            elif e.ok:
+                ex_txt = f"exact check ok ({len(e.checks)} identities, {e.seconds:.2f} s)"
+            else:
+                ex_txt = f"exact check FAILED ({'; '.join(e.reasons)[:200]})"
+            what = f"obstacle {idx}" if idx >= 0 else f"heading guard {_GUARDS.get(idx, idx)}"
+            lines.append(f"{what}: {fl_txt}; {ex_txt}")
+        lines.append(f"exact checks ({self.exact_mode}, {ARITHMETIC}): {self.exact_seconds:.2f} s")
+        return lines
 
 
-def _poly(d: Any, where: str, name: str) -> Polynomial:
+def _poly(d: Any, where: str, name: str, n_vars: int = 3) -> Polynomial:
     try:
         p = Polynomial.from_dict(d)
     except (KeyError, TypeError, ValueError) as exc:
         raise CertificateError(name, where, f"not a polynomial ({exc})") from None
-    if p.monomials.shape[0] and p.monomials.shape[1] != 3:
-        raise CertificateError(name, where, f"monomials must have 3 exponents, got {p.monomials.shape[1]}")
+    if p.monomials.shape[0] and p.monomials.shape[1] != n_vars:
+        raise CertificateError(name, where, f"monomials must have {n_vars} exponents, got {p.monomials.shape[1]}")
     if p.monomials.shape[0] == 0:
-        p = Polynomial.zero(3)
+        p = Polynomial.zero(n_vars)
     if not np.all(np.isfinite(p.coefficients)):
         raise CertificateError(name, where, "coefficients must be finite numbers")
     return p
+
+
+def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCertificate, ...]:
+    """The SOS certificates of one proof entry; derivative conditions live in ``n_deriv`` variables."""
+    if not isinstance(sos, list):
+        raise CertificateError(name, where, "sos must be a list")
+    out = []
+    try:
+        for j, c in enumerate(sos):
+            n = n_deriv if c["condition"] == "derivative" else 3
+            at = f"{where}.sos[{j}]"
+            out.append(SosCertificate(
+                condition=c["condition"],
+                piece=int(c["piece"]),
+                multipliers=tuple(_poly(m, f"{at}.multipliers[{k}]", name, n) for k, m in enumerate(c["multipliers"])),
+                multiplier_grams=tuple(np.array(g, dtype=float) for g in c["multiplier_grams"]),
+                multiplier_bases=tuple(np.array(b, dtype=np.int64).reshape(-1, n) for b in c["multiplier_bases"]),
+                gram=np.array(c["gram"], dtype=float),
+                basis=np.array(c["basis"], dtype=np.int64).reshape(-1, n),
+            ))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CertificateError(name, where, f"malformed ({exc})") from None
+    return tuple(out)
+
+
+def _guard_samples(scenario: Any, nz: Normalization, side: int, slab: float, n: int,
+                   rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Sample points of a heading guard's sets (as the pipeline draws them)."""
+    unsafe = rng.uniform(-1.0, 1.0, size=(n, 3))
+    unsafe[:, 2] = side * rng.uniform(1.0 - slab, 1.0, size=n)
+    return {"initial": nz.to_z(scenario.initial_set.sample(rng, n)), "unsafe": unsafe,
+            "domain": rng.uniform(-1.0, 1.0, size=(n, 3))}
 
 
 def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> FileCheck:
     """Re-run the independent checks of a certificate file from the file alone.
 
     The scenario in the file is validated again, the SOS conditions are rebuilt from it
-    and the stored options, and every stored Gram matrix is checked against them.
+    and the stored options, and every stored Gram matrix is checked against them: in
+    floating point (:mod:`uavcert.check`, with sample checks) and exactly
+    (:mod:`uavcert.exact`; the stored exact Gram matrices as they are, or, in a file
+    without them, the float ones rounded and projected).
     """
     t0 = time.perf_counter()
     name = Path(path).name
@@ -221,24 +427,66 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         raise CertificateError(name, "model.p", "must have 3 entries")
     p = tuple(_poly(pj, f"model.p[{j}]", name) for j, pj in enumerate(model_d["p"]))
     q = _poly(model_d.get("q"), "model.q", name)
+    try:
+        disturbance = tuple(float(d) for d in model_d.get("disturbance", []))
+        if disturbance and (len(disturbance) != 3 or not all(math.isfinite(d) and d >= 0 for d in disturbance)):
+            raise ValueError("need 3 finite bounds >= 0")
+    except (TypeError, ValueError) as exc:
+        raise CertificateError(name, "model.disturbance", str(exc)) from None
     proof = data.get("proof")
     if not isinstance(proof, dict):
         raise CertificateError(name, "proof", "missing: nothing to re-check (Gram matrices are needed)")
     po = proof.get("options", {})
     try:
-        vopts = VerifyOptions(fit=FitOptions(), **{k: po[k] for k in _PROOF_OPTIONS})
+        so = {k: po.get(k, d) for k, d in _SET_OPTIONS.items()}
+        vopts = VerifyOptions(fit=FitOptions(), **{k: po[k] for k in _PROOF_OPTIONS}, **so)
         q_gram = np.array(proof["q"]["gram"], dtype=float)
         q_basis = np.array(proof["q"]["basis"], dtype=np.int64)
     except (KeyError, TypeError, ValueError) as exc:
         raise CertificateError(name, "proof", f"incomplete ({exc})") from None
-    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=nz)
+    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=nz, disturbance=disturbance)
     rng = np.random.default_rng(seed)
     q_chk, q_rep = check_positive("q", q, q_gram, q_basis, rng.uniform(-1, 1, size=(samples, 3)))
     if not q_rep["ok"]:
         reasons.append(f"q > 0 not proved (lower bound {q_rep['lower_bound']:.3g})")
+    stored = _has_exact(proof)
+    mode = "stored" if stored else "projected"
+    q_exact_gram = _exact_gram(proof["q"].get("gram_exact"), name, "proof.q.gram_exact") if stored else None
+    exact_q = exact_check_positive(q, q_gram, q_basis, exact_gram=q_exact_gram)
+    if not exact_q.ok:
+        reasons.append(f"q > 0 not proved exactly: {exact_q.reason}")
+    exact_results: dict[int, ExactBarrierCheck] = {}
+
+    def one(idx: int, label: str, barrier: Polynomial, entry: dict[str, Any], where: str) -> bool:
+        """Float and exact checks of one barrier; True if both pass."""
+        if idx >= 0:
+            problem = obstacle_problem(scenario, model, idx, vopts)
+            pts = sample_obstacle_sets(scenario, nz, idx, samples, rng, problem)
+        else:
+            side = 1 if idx == -1 else -1
+            problem = heading_problem(scenario, model, side, vopts)
+            pts = _guard_samples(scenario, nz, side, float(so["heading_slab"]), samples, rng)
+        sos = _sos_from_file(entry.get("sos"), name, where, len(problem.derivative_variables))
+        solution = BarrierSolution(
+            status=SearchStatus.FOUND, problem=problem, barrier=barrier, sos=sos,
+            solver="(file)", solver_status="(file)", seconds=0.0,
+        )
+        chk = check_barrier(solution, pts)
+        (results if idx >= 0 else guard_results)[idx] = chk
+        grams = _exact_grams(entry["sos"], name, where) if stored else None
+        sets = exact_sets(scenario, nz.center, nz.half_width, idx, collar=so["collar"],
+                          derivative_region=so["derivative_region"], heading_slab=so["heading_slab"])
+        ex = exact_check_barrier(solution, sets, exact_grams=grams)
+        exact_results[idx] = ex
+        if not chk.ok:
+            reasons.append(f"{label}: " + "; ".join(chk.reasons))
+        if not ex.ok:
+            reasons.append(f"{label}: exact check failed: " + "; ".join(ex.reasons))
+        return chk.ok and ex.ok
 
     proofs = {b.get("obstacle"): b for b in proof.get("barriers", []) if isinstance(b, dict)}
     results: dict[int, BarrierCheck] = {}
+    guard_results: dict[int, BarrierCheck] = {}
     barriers: list[Polynomial | None] = [None] * len(scenario.obstacles)
     for j, entry in enumerate(data["barriers"]):
         idx = entry.get("obstacle") if isinstance(entry, dict) else None
@@ -248,37 +496,35 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         if idx not in proofs:
             reasons.append(f"obstacle {idx}: no proof data")
             continue
-        try:
-            sos = tuple(
-                SosCertificate(
-                    condition=c["condition"],
-                    piece=int(c["piece"]),
-                    multipliers=tuple(_poly(m, f"proof.barriers[{idx}].multipliers", name) for m in c["multipliers"]),
-                    multiplier_grams=tuple(np.array(g, dtype=float) for g in c["multiplier_grams"]),
-                    multiplier_bases=tuple(np.array(b, dtype=np.int64).reshape(-1, 3) for b in c["multiplier_bases"]),
-                    gram=np.array(c["gram"], dtype=float),
-                    basis=np.array(c["basis"], dtype=np.int64).reshape(-1, 3),
-                )
-                for c in proofs[idx]["sos"]
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CertificateError(name, f"proof.barriers[{idx}]", f"malformed ({exc})") from None
-        problem = obstacle_problem(scenario, model, idx, vopts)
-        solution = BarrierSolution(
-            status=SearchStatus.FOUND, problem=problem, barrier=barrier, sos=sos,
-            solver="(file)", solver_status="(file)", seconds=0.0,
-        )
-        chk = check_barrier(solution, sample_obstacle_sets(scenario, nz, idx, samples, rng))
-        results[idx] = chk
-        if chk.ok:
+        if one(idx, f"obstacle {idx}", barrier, proofs[idx], f"proof.barriers[{idx}]"):
             barriers[idx] = barrier
-        else:
-            reasons.append(f"obstacle {idx}: " + "; ".join(chk.reasons))
     for i in range(len(scenario.obstacles)):
         if i not in results:
             reasons.append(f"obstacle {i}: no barrier in the file")
+
+    guard_barriers: list[Polynomial | None] = []
+    guard_proofs = {g.get("guard"): g for g in proof.get("guards", []) if isinstance(g, dict)}
+    file_guards = data.get("guards", [])
+    if not isinstance(file_guards, list):
+        raise CertificateError(name, "guards", "must be a list")
+    for j, entry in enumerate(file_guards):
+        gname = entry.get("guard") if isinstance(entry, dict) else None
+        if gname not in _GUARD_INDEX:
+            raise CertificateError(name, f"guards[{j}].guard", "must be 'psi_max' or 'psi_min'")
+        barrier = _poly(entry, f"guards[{j}]", name)
+        if gname not in guard_proofs:
+            reasons.append(f"heading guard {gname}: no proof data")
+            guard_barriers.append(None)
+            continue
+        ok = one(_GUARD_INDEX[gname], f"heading guard {gname}", barrier, guard_proofs[gname], f"proof.guards[{gname}]")
+        guard_barriers.append(barrier if ok else None)
+    if so["guard_heading"]:
+        for gname, gidx in _GUARD_INDEX.items():
+            if gidx not in guard_results:
+                reasons.append(f"heading guard {gname}: no barrier in the file")
     init = scenario.initial_set.sample(rng, samples)
-    if all(b is not None for b in barriers) and not np.all(certified_mask(barriers, nz, init)):
+    every = barriers + guard_barriers
+    if all(b is not None for b in every) and not np.all(certified_mask(every, nz, init)):
         reasons.append("some sampled initial states are outside the certified set")
     return FileCheck(
         ok=not reasons,
@@ -286,4 +532,52 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         obstacles=results,
         stated_status=str(data["status"]),
         seconds=time.perf_counter() - t0,
+        exact=exact_results,
+        exact_q=exact_q,
+        exact_seconds=exact_q.seconds + sum(e.seconds for e in exact_results.values()),
+        exact_mode=mode,
+        guards=guard_results,
     )
+
+
+def _has_exact(proof: dict[str, Any]) -> bool:
+    """Whether the file stores exact proofs (then all of them must be there)."""
+    q = proof.get("q")
+    if isinstance(q, dict) and "gram_exact" in q:
+        return True
+    entries = list(proof.get("barriers", [])) + list(proof.get("guards", []))
+    return any(
+        isinstance(c, dict) and "gram_exact" in c
+        for b in entries if isinstance(b, dict)
+        for c in b.get("sos", []) if isinstance(c, dict)
+    )
+
+
+def _exact_gram(rows: Any, name: str, where: str) -> list[list[Fraction]] | None:
+    if rows is None:
+        return None
+    try:
+        return gram_from_json(rows)
+    except ValueError as exc:
+        raise CertificateError(name, where, str(exc)) from None
+
+
+def _exact_grams(sos: list[dict[str, Any]], name: str, at: str) -> dict[str, list[list[Fraction]]]:
+    """Stored exact Gram matrices by check name; absent (null) ones are left out, so they fail."""
+    out: dict[str, list[list[Fraction]]] = {}
+    for j, c in enumerate(sos):
+        cert = SosCertificate(condition=c["condition"], piece=int(c["piece"]), multipliers=(), multiplier_grams=(),
+                              multiplier_bases=(), gram=np.zeros((0, 0)), basis=np.zeros((0, 3), dtype=np.int64))
+        label = _label(cert)
+        where = f"{at}.sos[{j}]"
+        g = _exact_gram(c.get("gram_exact"), name, where + ".gram_exact")
+        if g is not None:
+            out[label] = g
+        mults = c.get("multiplier_grams_exact") or []
+        if not isinstance(mults, list):
+            raise CertificateError(name, where + ".multiplier_grams_exact", "must be a list")
+        for k, rows in enumerate(mults):
+            gk = _exact_gram(rows, name, f"{where}.multiplier_grams_exact[{k}]")
+            if gk is not None:
+                out[f"{label}.multiplier[{k}]"] = gk
+    return out

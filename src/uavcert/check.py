@@ -14,8 +14,9 @@ ordered Gram entries ``(i, j)`` with ``b_i b_j = z^a`` gives a symmetric ``E`` w
     lambda_min(G) > ||E||_F + rounding allowance,
 
 then ``G + E`` is positive definite and the identity holds with an SOS right-hand side:
-the condition is proved up to the floating-point rounding of this check itself (the
-exact, rational check of the trust issue closes that last gap). A residual on a monomial
+the condition is proved up to the floating-point rounding of this check itself;
+:mod:`uavcert.exact` closes that last gap with the same projection done in rational
+arithmetic and an exact LDL^T test. A residual on a monomial
 that no Gram entry can carry fails the check outright.
 
 The same test is applied to every multiplier ``lambda_k = b_k^T G_k b_k`` and to the

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from uavcert.barrier import BarrierProblem, BarrierSolution, SearchStatus, parse_polynomial, search_barrier
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
+from uavcert.exact import exact_check_barrier, exact_check_positive, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop
 from uavcert.geometry import points_in_polygon
 from uavcert.polynomial import Normalization, Polynomial
@@ -280,6 +281,7 @@ class Verification:
     seconds: dict[str, float]
     guards: tuple[ObstacleResult, ...] = ()
     rounds: tuple[dict[str, Any], ...] = ()
+    exact: dict[Any, Any] = field(default_factory=dict)
 
     @property
     def verified(self) -> bool:
@@ -290,9 +292,13 @@ class Verification:
     def barriers(self) -> tuple[Polynomial | None, ...]:
         """Barriers defining the certified set: one per obstacle, then the heading guards.
 
-        Normalised coordinates; None where none passed the checks.
+        Normalised coordinates; None where the float or the exact checks failed.
         """
-        return tuple(o.solution.barrier if o.check.ok else None for o in self.obstacles + self.guards)
+        return tuple(
+            o.solution.barrier if o.check.ok and (not self.exact or getattr(self.exact.get(o.obstacle), "ok", False))
+            else None
+            for o in self.obstacles + self.guards
+        )
 
     def barrier_max(self, states: FloatArray) -> FloatArray:
         """``max_i B_i(z(s))`` at ``(n, 3)`` states (inf if some obstacle has no barrier)."""
@@ -320,31 +326,6 @@ def certified_mask(
 # ------------------------------------------------------------------ sets in z coordinates
 
 
-def _linear(coeffs: Sequence[float], const: float) -> Polynomial:
-    """``const + sum_j coeffs[j] z_j``."""
-    k = len(coeffs)
-    terms: dict[tuple[int, ...], float] = {(0,) * k: float(const)}
-    for j, c in enumerate(coeffs):
-        if c != 0.0:
-            e = [0] * k
-            e[j] = 1
-            terms[tuple(e)] = float(c)
-    return Polynomial.from_terms(terms, k)
-
-
-def _interval(j: int, lo: float, hi: float, k: int = 3) -> Polynomial:
-    """``(z_j - lo)(hi - z_j) / ((hi - lo)/2)^2 >= 0``, i.e. ``lo <= z_j <= hi``, scaled to peak 1."""
-    zj = Polynomial.variable(j, k)
-    scale = ((hi - lo) / 2.0) ** 2
-    return ((zj - lo) * (hi - zj)) * (1.0 / scale)
-
-
-def _box_sets(normalization: Normalization, lower: FloatArray, upper: FloatArray) -> tuple[Polynomial, ...]:
-    zl = normalization.to_z(lower[None])[0]
-    zu = normalization.to_z(upper[None])[0]
-    return tuple(_interval(j, float(zl[j]), float(zu[j])) for j in range(3))
-
-
 def obstacle_problem(
     scenario: Scenario,
     model: RationalModel,
@@ -369,38 +350,16 @@ def obstacle_problem(
     only off its own obstacle).
     """
     nz = model.normalization
-    dom, ini = scenario.domain, scenario.initial_set
-    poly = scenario.polygons[index]
-    h, c = nz.half_width, nz.center
-    grow = options.collar
-    unsafe: list[Polynomial] = []
-    outer: list[Polynomial] = []
-    corners = np.array([[x, y] for x in dom.x for y in dom.y])
-    for normal, offset in zip(poly.normals, poly.offsets, strict=True):
-        # offset + grow - n . (c + h z) >= 0, scaled so that the linear part has unit 1-norm.
-        a = -np.array([normal[0] * h[0], normal[1] * h[1], 0.0])
-        b = float(offset + grow - normal[0] * c[0] - normal[1] * c[1])
-        s = float(np.sum(np.abs(a)))
-        unsafe.append(_linear((a / s).tolist(), b / s))
-        if np.max(corners @ normal) > offset + grow:  # the edge's outer half-plane meets the domain
-            outer.append(_linear((-a / s).tolist(), -b / s))
-    v = poly.vertices
-    if v[:, 0].min() - grow < dom.x[0] or v[:, 0].max() + grow > dom.x[1]:
-        unsafe.append(_interval(0, -1.0, 1.0))
-    if v[:, 1].min() - grow < dom.y[0] or v[:, 1].max() + grow > dom.y[1]:
-        unsafe.append(_interval(1, -1.0, 1.0))
-    unsafe.append(_interval(2, -1.0, 1.0))
-    domain_box = tuple(_interval(j, -1.0, 1.0) for j in range(3))
-    if options.derivative_region == "outside":
-        pieces = tuple(domain_box + (g,) for g in outer) or (domain_box,)
-    else:
-        pieces = (domain_box,)
+    initial, unsafe, pieces = _float_sets(
+        exact_sets(scenario, nz.center, nz.half_width, index, collar=options.collar,
+                   derivative_region=options.derivative_region)
+    )
     return BarrierProblem(
         variables=("z_x", "z_y", "z_psi"),
         field=tuple(model.p),
         denominator=model.q,
-        initial=_box_sets(nz, ini.lower, ini.upper),
-        unsafe=tuple(unsafe),
+        initial=initial,
+        unsafe=unsafe,
         domain=pieces,
         degree=options.barrier_degree,
         multiplier_degree=options.multiplier_degree,
@@ -416,20 +375,17 @@ def heading_problem(scenario: Scenario, model: RationalModel, side: int, options
 
     Unsafe set: the slab ``1 - heading_slab <= side * z_psi <= 1`` over the domain's x-y box.
     """
-    base = obstacle_problem(scenario, model, 0, options) if scenario.obstacles else None
-    zp = Polynomial.variable(2, 3)
-    w = options.heading_slab
-    slab = (zp * float(side) - (1.0 - w)) * (1.0 / w)
-    unsafe = (slab, _interval(0, -1.0, 1.0), _interval(1, -1.0, 1.0), _interval(2, -1.0, 1.0))
     nz = model.normalization
+    initial, unsafe, pieces = _float_sets(
+        exact_sets(scenario, nz.center, nz.half_width, -1 if side == 1 else -2, heading_slab=options.heading_slab)
+    )
     return BarrierProblem(
         variables=("z_x", "z_y", "z_psi"),
         field=tuple(model.p),
         denominator=model.q,
-        initial=base.initial if base is not None else _box_sets(nz, scenario.initial_set.lower,
-                                                                scenario.initial_set.upper),
+        initial=initial,
         unsafe=unsafe,
-        domain=(tuple(_interval(j, -1.0, 1.0) for j in range(3)),),
+        domain=pieces,
         degree=options.barrier_degree,
         multiplier_degree=options.multiplier_degree,
         unsafe_margin=options.unsafe_margin,
@@ -437,6 +393,18 @@ def heading_problem(scenario: Scenario, model: RationalModel, side: int, options
         gram_margin=options.gram_margin,
         disturbance=tuple(model.disturbance) if options.robust else (),
     )
+
+
+_Sets = tuple[tuple[Polynomial, ...], tuple[Polynomial, ...], tuple[tuple[Polynomial, ...], ...]]
+
+
+def _float_sets(ex: dict[str, Any]) -> _Sets:
+    """The solver's float sets: the exact rational sets of :mod:`uavcert.exact`, rounded."""
+
+    def fl(polys: Sequence[Any]) -> tuple[Polynomial, ...]:
+        return tuple(to_polynomial(g) for g in polys)
+
+    return fl(ex["initial"]), fl(ex["unsafe"]), tuple(fl(p) for p in ex["domain"])
 
 
 def model_problems(scenario: Scenario, model: RationalModel, options: VerifyOptions) -> list[BarrierProblem]:
@@ -659,6 +627,7 @@ def verify(
         seconds=seconds,
         guards=tuple(guards),
         rounds=tuple(rounds),
+        exact=cert["exact"],
     )
 
 
@@ -717,9 +686,30 @@ def _certify(
             if not chk.ok:
                 reasons.append(f"heading guard {label}: " + "; ".join(chk.reasons))
     seconds["checks"] = t_c
-    barriers = [r.solution.barrier if r.check.ok else None for r in results + guards]
+    # Exact proofs (rational arithmetic) of every identity that passed the float checks.
+    t_e = time.perf_counter()
+    exact: dict[Any, Any] = {"q": exact_check_positive(model.q, model.q_gram, model.q_basis)}
+    if not exact["q"].ok:
+        reasons.append(f"q > 0 not proved exactly: {exact['q'].reason}")
+    for r in results + guards:
+        if not r.check.ok:
+            continue
+        ex = exact_check_barrier(
+            r.solution,
+            exact_sets(scenario, nz.center, nz.half_width, r.obstacle, collar=opts.collar,
+                       derivative_region=opts.derivative_region, heading_slab=opts.heading_slab),
+        )
+        exact[r.obstacle] = ex
+        if not ex.ok:
+            what = f"obstacle {r.obstacle}" if r.obstacle >= 0 else ("heading guard psi_max" if r.obstacle == -1
+                                                                     else "heading guard psi_min")
+            reasons.append(f"{what}: exact proof failed: " + "; ".join(ex.reasons))
+    seconds["exact"] = time.perf_counter() - t_e
+    proved = {r.obstacle for r in results + guards if r.check.ok and exact.get(r.obstacle) is not None
+              and exact[r.obstacle].ok}
+    barriers = [r.solution.barrier if r.obstacle in proved else None for r in results + guards]
     return {"results": results, "guards": guards, "reasons": reasons, "barriers": barriers,
-            "q_check": q_check, "seconds": seconds}
+            "q_check": q_check, "seconds": seconds, "exact": exact}
 
 
 def _upstream_states(scenario: Scenario, starts: FloatArray, opts: VerifyOptions) -> FloatArray:

@@ -1,0 +1,129 @@
+"""The trusted method: exact kinematics, error bands, collars, heading guards, refinement."""
+
+import json
+
+import numpy as np
+import pytest
+
+import uavcert.pipeline as pipeline
+from uavcert import load_scenario
+from uavcert.campaign import process_map
+from uavcert.certificate import check_certificate, read_certificate, write_certificate
+from uavcert.fit import FitOptions, fit_closed_loop, trig_interpolant
+from uavcert.pipeline import verify, verify_options
+
+
+@pytest.fixture(scope="module")
+def trusted(tmp_path_factory):
+    opts = verify_options(
+        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
+        true_loop_samples=300, safe_set_samples=0, refine_rounds=0,
+    )
+    v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
+    path = write_certificate(v, tmp_path_factory.mktemp("trusted") / "certificate.json")
+    return v, path
+
+
+def test_trusted_corridor_verifies_with_guards_and_exact_proofs(trusted):
+    v, _ = trusted
+    assert v.verified, v.reasons
+    assert len(v.guards) == 2 and all(g.certified for g in v.guards)
+    assert v.exact["q"].ok and all(v.exact[k].ok for k in (0, 1, -1, -2))
+    assert v.true_loop["collisions"] == 0 and v.true_loop["n"] > 0
+
+
+def test_band_and_kinematics_are_recorded_and_sound(trusted):
+    v, path = trusted
+    how = v.model.info
+    assert how["kinematics"] == "exact" and how["psi_rate_band"] > 0
+    d = v.model.disturbance
+    assert len(d) == 3 and d[2] == pytest.approx(how["psi_rate_band"] / 1.3)
+    data = json.loads(path.read_text())
+    assert data["model"]["disturbance"] == pytest.approx(list(d))
+    # The psi' band covers fresh held-out errors outside the collar (a statistical claim: almost all).
+    from uavcert.fit import sample_field
+
+    s = load_scenario("corridor")
+    states, ds = sample_field(s, 3000, seed=123, clearance=1.5)
+    err = np.abs(v.model.field(states)[:, 2] - ds[:, 2])
+    assert np.mean(err <= how["psi_rate_band"]) > 0.995
+
+
+def test_trig_interpolant_bound_holds_on_a_dense_independent_grid():
+    for func, deg in (("sin", 3), ("cos", 2)):
+        p, bound = trig_interpolant(func, 0.1, 1.3, deg)
+        z = np.linspace(-1, 1, 100_003)
+        true = np.sin(0.1 + 1.3 * z) if func == "sin" else np.cos(0.1 + 1.3 * z)
+        err = np.abs(p.evaluate(np.column_stack([0 * z, 0 * z, z])) - true)
+        assert err.max() <= bound and bound < 2 * err.max() + 1e-3
+
+
+def test_certified_states_keep_the_collar_and_the_heading_bounds(trusted):
+    v, _ = trusted
+    s = v.scenario
+    states = s.domain.sample(np.random.default_rng(9), 40000)
+    inside = states[v.barrier_max(states) <= 0]
+    assert len(inside) > 100
+    assert np.all(np.abs(inside[:, 0]) <= 5.0 - 1.5)  # walls at |x| >= 5, collar 1.5 m
+    assert np.all(np.abs(inside[:, 2]) <= 1.3 * (1 - 0.05))  # guards on the psi slabs
+
+
+def test_trusted_file_rechecks_exactly_and_a_nudge_fails(trusted, tmp_path):
+    _, path = trusted
+    res = check_certificate(path)
+    assert res.ok, res.reasons
+    data = read_certificate(path)
+    coef = data["barriers"][0]["coefficients"]
+    k = int(np.argmax(np.abs(coef)))
+    coef[k] *= 1 + 1e-6
+    bad = tmp_path / "nudged.json"
+    bad.write_text(json.dumps(data))
+    assert not check_certificate(bad).ok
+
+
+def test_disturbance_band_makes_the_program_harder():
+    """Property: a larger error band can only shrink what is certifiable (here: to nothing)."""
+    import dataclasses
+
+    s = load_scenario("corridor")
+    opts = verify_options("trusted", fit_changes={"samples": 3000, "holdout": 3000})
+    model, _ = fit_closed_loop(s, opts.fit)
+    huge = dataclasses.replace(model, disturbance=(model.disturbance[0], model.disturbance[1], 50.0))
+    from uavcert.barrier import SearchStatus, search_barrier
+
+    sol = search_barrier(pipeline.obstacle_problem(s, huge, 1, opts))
+    assert sol.status is not SearchStatus.FOUND
+
+
+def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
+    """A seeded run whose first certificate is reported with counterexamples ends with none.
+
+    The first round's true-loop result is replaced by one with two counterexample states
+    (natural counterexamples did not occur in our measurements, see the README); the loop
+    must refit with them (and their upstream states) and stop once a round has none.
+    """
+    real = pipeline._true_loop
+    calls = []
+    fits = []
+    real_fit = pipeline.fit_closed_loop
+
+    def fake_true_loop(barriers, nz, scenario, options, n):
+        out = real(barriers, nz, scenario, options, n)
+        calls.append(out["collisions"])
+        if len(calls) == 1:
+            out = dict(out, collisions=2, counterexamples=[[3.0, -2.0, 0.5], [-3.0, 0.0, -0.5]])
+        return out
+
+    def counting_fit(scenario, options=None, **kw):
+        fits.append(kw.get("extra_states"))
+        return real_fit(scenario, options, **kw)
+
+    monkeypatch.setattr(pipeline, "_true_loop", fake_true_loop)
+    monkeypatch.setattr(pipeline, "fit_closed_loop", counting_fit)
+    opts = verify_options("paper", fit=FitOptions(samples=3000), refine_rounds=3, refine_samples=100,
+                          true_loop_samples=100, safe_set_samples=0, check_samples=1000, volume_samples=5000)
+    v = verify(load_scenario("corridor"), opts)
+    assert [r["collisions"] for r in v.rounds] == [2, 0]
+    assert len(fits) == 2 and fits[0] is None and len(fits[1]) > 2  # starts plus upstream states
+    assert v.rounds[1]["extra_states"] == len(fits[1])
+    assert v.verified and v.true_loop["collisions"] == 0
