@@ -420,3 +420,31 @@ def test_gram_polynomial_matches_quadratic_form():
     np.testing.assert_allclose(
         _sos.gram_polynomial(basis, g).evaluate(z), np.einsum("ni,ij,nj->n", vm, g, vm), rtol=1e-12
     )
+
+
+def test_volume_objective_bounds_b_below_and_still_checks():
+    """Property: with the volume surrogate (mean of B over [-1, 1]^k), B >= -1 there is proved.
+
+    The surrogate does not always enlarge {B <= 0} (on this example it shrinks it by about
+    5 %; see the README), so only its constraint and the checks are asserted.
+    """
+    from uavcert.check import check_barrier
+    from uavcert.pipeline import find_barrier
+
+    common = dict(
+        f=["x2", "-x1 + x1^3/3 - x2"], variables=["x1", "x2"],
+        initial=["0.25 - (x1 - 1.5)^2 - x2^2"], unsafe=["0.16 - (x1 + 1)^2 - (x2 + 1)^2"],
+        domain=["1 - x1^2/9", "1 - x2^2/9"], degree=4, derivative_rate=0.1, sample_bounds=[(-3, 3), (-3, 3)],
+    )
+    plain = find_barrier(**common)
+    vol = find_barrier(**common, volume_objective=True)
+    assert plain.verified and vol.verified, (plain.checks.reasons, vol.checks.reasons)
+    assert any(c.condition == "lower" for c in vol.solution.sos)
+    pts = np.random.default_rng(0).uniform(-1, 1, size=(20000, 2))  # the surrogate's box [-1, 1]^k
+    assert np.min(vol.evaluate(pts)) >= -1 - 1e-9
+    assert np.min(plain.evaluate(pts)) < -1  # without the objective nothing bounds B below
+    # The "lower" identity is part of the check: dropping it fails.
+    import dataclasses
+
+    cut = dataclasses.replace(vol.solution, sos=tuple(c for c in vol.solution.sos if c.condition != "lower"))
+    assert not check_barrier(cut).ok

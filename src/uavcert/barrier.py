@@ -116,6 +116,11 @@ class BarrierProblem:
         model error, the seed paper's section VI-C). Each ``delta_j > 0`` adds an
         indeterminate ``w_j`` to the derivative condition, with the set
         ``delta_j^2 - w_j^2 >= 0``; ``()`` (the default) or zeros: no disturbance.
+    volume_objective
+        Minimise the integral of ``B`` over the box ``[-1, 1]^k`` instead of solving for
+        feasibility only: a convex surrogate for making ``{B <= 0}`` large (``B >=
+        unsafe_margin`` on Xu fixes its scale). A fourth condition, ``"lower"``:
+        ``B >= -1`` on that box (:meth:`lower_sets`), keeps the integral bounded.
     disturbance_degree
         Half-degree ``r`` of the Gram block ``w_j * m_r(z)`` that carries the terms linear
         in ``w_j``; None: the smallest that covers them.
@@ -143,6 +148,7 @@ class BarrierProblem:
     gram_margin: float = 1e-6
     disturbance: tuple[float, ...] = ()
     disturbance_degree: int | None = None
+    volume_objective: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.variables, str):
@@ -244,6 +250,20 @@ class BarrierProblem:
             w = Polynomial.variable(k + i, n)
             sets.append(Polynomial.constant(self.disturbance[j] ** 2, n) - w * w)
         return tuple(sets)
+
+    def lower_sets(self) -> tuple[Polynomial, ...]:
+        """The box ``[-1, 1]^k`` as ``1 - z_j^2 >= 0``: where ``B >= -1`` is imposed (``volume_objective``)."""
+        k = self.n_vars
+        return tuple(
+            Polynomial.constant(1.0, k) - Polynomial.variable(j, k) * Polynomial.variable(j, k) for j in range(k)
+        )
+
+    def conditions(self) -> tuple[tuple[str, int], ...]:
+        """The (condition, piece) pairs of the program: initial, unsafe, each derivative piece, lower."""
+        out = [("initial", 0), ("unsafe", 0)] + [("derivative", i) for i in range(len(self.domain))]
+        if self.volume_objective:
+            out.append(("lower", 0))
+        return tuple(out)
 
     def derivative_target(self, barrier: Polynomial) -> Polynomial:
         """``-(sum_j dB/dz_j (p_j + q w_j)) - derivative_rate * B * q`` in :attr:`derivative_variables`.
@@ -367,6 +387,14 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
     prog.AddIndeterminates(np.array(x, dtype=object))
     xs = Variables(np.array(x, dtype=object))
     bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
+    if problem.volume_objective:
+        # int_{[-1,1]^k} z^e dz = prod_j (2 / (e_j + 1) if e_j is even else 0): linear in B's coefficients.
+        cost = 0
+        for mono, coef in bar.monomial_to_coefficient_map().items():
+            e = [int(mono.degree(v)) for v in x]
+            if all(ej % 2 == 0 for ej in e):
+                cost = cost + coef * float(np.prod([2.0 / (ej + 1) for ej in e]))
+        prog.AddLinearCost(cost / 2.0**k)
 
     conds = [
         _Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree),
@@ -399,6 +427,8 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
         deriv -= bar.Differentiate(x[j]) * q_drake * w_i
     for i in range(len(problem.domain)):
         conds.append(_Condition("derivative", i, deriv, problem.derivative_sets(i), dd))
+    if problem.volume_objective:
+        conds.append(_Condition("lower", 0, bar + 1.0, problem.lower_sets(), problem.degree))
 
     # Half-degree of the w_j * m_r(z) Gram blocks: cover the z-degree of q dB/dz_j.
     r_w = problem.disturbance_degree

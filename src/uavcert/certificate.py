@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from uavcert.barrier import BarrierSolution, SearchStatus, SosCertificate
-from uavcert.check import BarrierCheck, check_barrier, check_positive
+from uavcert.check import ROUNDING_ALLOWANCE, BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
 from uavcert.exact import (
     ARITHMETIC,
@@ -68,6 +68,7 @@ _PROOF_OPTIONS = ("barrier_degree", "multiplier_degree", "unsafe_margin", "initi
 # and mean these defaults.
 _SET_OPTIONS: dict[str, Any] = {
     "derivative_region": "box", "collar": 0.0, "robust": False, "guard_heading": False, "heading_slab": 0.05,
+    "volume_objective": False,
 }
 _GUARDS = {-1: "psi_max", -2: "psi_min"}
 _GUARD_INDEX = {v: k for k, v in _GUARDS.items()}
@@ -177,7 +178,8 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
         "reasons": list(v.reasons),
         "criterion": (
             "each SOS identity target - sum(multiplier*set) = b^T G b is accepted when "
-            "lambda_min(G) > ||E||_F + 1e-10*size*max(1,||G||_F), E absorbing the coefficient residual"
+            f"lambda_min(G) > ||E||_F + {ROUNDING_ALLOWANCE:g}*size*max(1,||G||_F), "
+            "E absorbing the coefficient residual"
         ),
         "q": {"gram": q_gram.to_dict(), **q_report},
         "exact": _exact_summary(exact, exact_q, "projected"),

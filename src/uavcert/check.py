@@ -48,7 +48,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-ROUNDING_ALLOWANCE = 1e-10
+ROUNDING_ALLOWANCE = 1e-13
 """Relative allowance for rounding in the eigenvalue computation: the check requires
 ``lambda_min(G) > ||E||_F + ROUNDING_ALLOWANCE * b * max(1, ||G||_F)``."""
 
@@ -166,6 +166,7 @@ def barrier_targets(problem: BarrierProblem, barrier: Polynomial) -> dict[str, P
         "unsafe": barrier - problem.unsafe_margin,
         # In the variables z, then one w_j per disturbed rate (see BarrierProblem.derivative_target).
         "derivative": problem.derivative_target(barrier),
+        "lower": barrier + 1.0,
     }
 
 
@@ -176,6 +177,8 @@ def _sets_for(problem: BarrierProblem, cert: SosCertificate) -> tuple[Polynomial
         return tuple(problem.unsafe)
     if cert.condition == "derivative":
         return problem.derivative_sets(cert.piece)
+    if cert.condition == "lower":
+        return problem.lower_sets()
     raise ValueError(f"unknown condition {cert.condition!r}")
 
 
@@ -236,7 +239,7 @@ def check_barrier(
     targets = barrier_targets(problem, barrier)
     reasons: list[str] = []
     grams: list[GramCheck] = []
-    needed = {("initial", 0), ("unsafe", 0)} | {("derivative", i) for i in range(len(problem.domain))}
+    needed = set(problem.conditions())
     seen: set[tuple[str, int]] = set()
     for cert in solution.sos:
         label = cert.condition if cert.condition != "derivative" else f"derivative[{cert.piece}]"

@@ -578,6 +578,7 @@ def exact_barrier_targets(problem: BarrierProblem, barrier: Polynomial | Rationa
         "initial": -bar - to_rational(problem.initial_margin),
         "unsafe": bar - to_rational(problem.unsafe_margin),
         "derivative": deriv,
+        "lower": bar + 1,
     }
 
 
@@ -1051,6 +1052,8 @@ def exact_check_barrier(
     reasons: list[str] = []
     checks: list[ExactCheck] = []
     needed = {("initial", 0), ("unsafe", 0)} | {("derivative", i) for i in range(len(domain))}
+    if problem.volume_objective:
+        needed.add(("lower", 0))
     seen: set[tuple[str, int]] = set()
 
     def one(name: str, lhs: RationalPolynomial, mults: Sequence[RationalPolynomial],
@@ -1075,6 +1078,10 @@ def exact_check_barrier(
         seen.add(key)
         if cert.condition == "derivative":
             sets = exact_derivative_sets(problem, domain[cert.piece])
+        elif cert.condition == "lower":
+            k = problem.n_vars
+            one_ = RationalPolynomial.constant(1, k)
+            sets = tuple(one_ - RationalPolynomial.variable(j, k) * RationalPolynomial.variable(j, k) for j in range(k))
         else:
             sets = tuple(exact_sets[cert.condition])
         n_m = len(cert.multipliers)

@@ -27,9 +27,9 @@ Nothing here verifies anything: this module fits and reports fit errors.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -725,10 +725,10 @@ def fit_closed_loop(
         hx, hy = float(norm.half_width[0]), float(norm.half_width[1])
         p = (q * sin_p * (-v / hx), q * cos_p * (v / hy), p[2])
         how.update(
-            x_rate="exact: -v sin(psi), sin as a degree-%d Chebyshev interpolant, |error| <= %.3g" % (
-                opts.trig_degrees[0], sin_err),
-            y_rate="exact: v cos(psi), cos as a degree-%d Chebyshev interpolant, |error| <= %.3g" % (
-                opts.trig_degrees[1], cos_err),
+            x_rate=f"exact: -v sin(psi), sin as a degree-{opts.trig_degrees[0]} Chebyshev interpolant, "
+            f"|error| <= {sin_err:.3g}",
+            y_rate=f"exact: v cos(psi), cos as a degree-{opts.trig_degrees[1]} Chebyshev interpolant, "
+            f"|error| <= {cos_err:.3g}",
             sin_error_bound=sin_err,
             cos_error_bound=cos_err,
         )

@@ -108,6 +108,9 @@ class VerifyOptions:
     derivative_region
         ``"box"``: dB_i/dt <= 0 on the whole domain box (the paper); ``"outside"``: only
         outside obstacle i (see :func:`obstacle_problem`).
+    volume_objective
+        Minimise the mean of each B_i over the domain box (a convex surrogate for a large
+        certified set) instead of pure feasibility.
     collar
         Obstacles are grown by this many metres (edges moved outwards) in the unsafe sets
         and derivative pieces; the certificate then also promises this clearance, and the
@@ -140,6 +143,7 @@ class VerifyOptions:
     heading_slab: float = 0.05
     derivative_region: str = "box"
     collar: float = 0.0
+    volume_objective: bool = False
     refine_rounds: int = 0
     refine_samples: int = 1000
     refine_weight: float = 20.0
@@ -367,6 +371,7 @@ def obstacle_problem(
         initial_margin=options.initial_margin,
         gram_margin=options.gram_margin,
         disturbance=tuple(model.disturbance) if options.robust else (),
+        volume_objective=options.volume_objective,
     )
 
 
@@ -392,6 +397,7 @@ def heading_problem(scenario: Scenario, model: RationalModel, side: int, options
         initial_margin=options.initial_margin,
         gram_margin=options.gram_margin,
         disturbance=tuple(model.disturbance) if options.robust else (),
+        volume_objective=options.volume_objective,
     )
 
 
