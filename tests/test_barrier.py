@@ -448,3 +448,31 @@ def test_volume_objective_bounds_b_below_and_still_checks():
 
     cut = dataclasses.replace(vol.solution, sos=tuple(c for c in vol.solution.sos if c.condition != "lower"))
     assert not check_barrier(cut).ok
+
+
+def test_sampled_lp_test_is_necessary_and_settles_a_hopeless_case():
+    """x' = 1 carries X0 straight into Xu: no barrier exists, and the LP proves it on samples;
+    the Prajna example, which has one, passes the test."""
+    from uavcert.barrier import BarrierProblem, sampled_feasibility
+    from uavcert.barrier import parse_polynomial as P
+
+    v = ("x", "y")
+    rng = np.random.default_rng(0)
+
+    def disc(cx, cy, r, n):
+        t = rng.uniform(0, 2 * np.pi, n)
+        rad = r * np.sqrt(rng.uniform(0, 1, n))
+        return np.column_stack([cx + rad * np.cos(t), cy + rad * np.sin(t)])
+
+    hopeless = BarrierProblem(variables=v, field=(P("1", v), P("0", v)), initial=(P("0.01 - x^2 - y^2", v),),
+                              unsafe=(P("0.01 - (x-1)^2 - y^2", v),), domain=((P("4-x^2", v), P("4-y^2", v)),))
+    pts = {"initial": disc(0, 0, 0.1, 500), "unsafe": disc(1, 0, 0.1, 500), "domain": rng.uniform(-2, 2, (2000, 2))}
+    assert not sampled_feasibility(hopeless, pts).feasible_on_samples
+    prajna = BarrierProblem(
+        variables=v, field=(P("y", v), P("-x + x^3/3 - y", v)), initial=(P("0.25 - (x - 1.5)^2 - y^2", v),),
+        unsafe=(P("0.16 - (x + 1)^2 - (y + 1)^2", v),), domain=((P("9 - x^2", v), P("9 - y^2", v)),),
+        derivative_rate=0.1,
+    )
+    pts = {"initial": disc(1.5, 0, 0.5, 500), "unsafe": disc(-1, -1, 0.4, 500), "domain": rng.uniform(-3, 3, (2000, 2))}
+    test = sampled_feasibility(prajna, pts)
+    assert test.feasible_on_samples and test.margin > 0

@@ -31,7 +31,7 @@ from pydrake.symbolic import Polynomial as DrakePolynomial
 from pydrake.symbolic import Variable, Variables
 
 from . import _sos
-from .polynomial import Polynomial, monomial_exponents
+from .polynomial import Polynomial, monomial_exponents, vandermonde
 
 __all__ = [
     "BarrierProblem",
@@ -389,7 +389,7 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
     bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
     if problem.volume_objective:
         # int_{[-1,1]^k} z^e dz = prod_j (2 / (e_j + 1) if e_j is even else 0): linear in B's coefficients.
-        cost = 0
+        cost: Any = 0.0
         for mono, coef in bar.monomial_to_coefficient_map().items():
             e = [int(mono.degree(v)) for v in x]
             if all(ej % 2 == 0 for ej in e):
@@ -762,4 +762,113 @@ def parse_polynomial(expr: Any, variables: tuple[str, ...]) -> Polynomial:
     raise ValueError(
         f"cannot read polynomial {expr!r}: expected a Polynomial, a number, a string or a "
         f"sympy expression, got {type(expr).__name__}"
+    )
+
+
+# ----------------------------------------------------------------------------- a sampled necessary test
+
+
+@dataclass(frozen=True)
+class SampledTest:
+    """Result of :func:`sampled_feasibility`: the best margin ``t`` of a linear program.
+
+    Attributes
+    ----------
+    margin
+        ``t*``: the largest ``t`` (at most 1) such that some B of the degree, with
+        coefficients in [-1e3, 1e3], has ``B <= 0`` on the initial samples, ``B >= t`` on
+        the unsafe samples and the derivative condition on the domain samples (at the two
+        extremes of the largest disturbance). ``t* <= 0`` proves that the SOS program, whose
+        conditions imply these, is infeasible (B may be rescaled, so any SOS solution
+        gives ``t* > 0``).
+    feasible_on_samples
+        ``margin > tol``.
+    seconds
+        Wall time [s].
+    n
+        Sample counts per set.
+    """
+
+    margin: float
+    feasible_on_samples: bool
+    seconds: float
+    n: dict[str, int]
+
+
+def sampled_feasibility(
+    problem: BarrierProblem, samples: dict[str, FloatArray], *, tol: float = 1e-7, coef_bound: float = 1e3
+) -> SampledTest:
+    """A cheap necessary test for :func:`search_barrier`: an LP on sampled states (scipy HiGHS).
+
+    Parameters
+    ----------
+    problem
+        The barrier problem.
+    samples
+        ``(n, k)`` points of the initial set, the unsafe set and the derivative region
+        (keys ``"initial"``, ``"unsafe"``, ``"domain"``).
+
+    Returns
+    -------
+    SampledTest
+        If ``feasible_on_samples`` is False, no barrier of this degree exists: the SOS
+        search can be skipped.
+    """
+    from itertools import product
+
+    from scipy.optimize import linprog
+
+    t0 = time.perf_counter()
+    k = problem.n_vars
+    mons = monomial_exponents(k, problem.degree)
+    x0 = np.asarray(samples.get("initial", np.zeros((0, k))), dtype=float).reshape(-1, k)
+    xu = np.asarray(samples.get("unsafe", np.zeros((0, k))), dtype=float).reshape(-1, k)
+    xd = np.asarray(samples.get("domain", np.zeros((0, k))), dtype=float).reshape(-1, k)
+    rows: list[FloatArray] = []
+    rhs: list[FloatArray] = []
+    m = len(mons)
+    # Variables: B's coefficients (m), then t. linprog minimises, so the cost is -t.
+    if len(x0):
+        v0 = vandermonde(x0, mons)
+        rows.append(np.hstack([v0, np.zeros((len(x0), 1))]))
+        rhs.append(-problem.initial_margin * np.ones(len(x0)))
+    if len(xu):
+        vu = vandermonde(xu, mons)
+        rows.append(np.hstack([-vu, np.ones((len(xu), 1))]))  # t - B <= 0
+        rhs.append(np.zeros(len(xu)))
+    if len(xd):
+        p = np.stack([pj.evaluate(xd) for pj in problem.field], axis=1)
+        q = problem.denominator.evaluate(xd) if problem.denominator is not None else np.ones(len(xd))
+        grads = []
+        for j in range(k):
+            d = mons.copy()
+            factor = d[:, j].astype(float)
+            d[:, j] = np.maximum(d[:, j] - 1, 0)
+            grads.append(vandermonde(xd, d) * factor)
+        base = sum(grads[j] * p[:, j : j + 1] for j in range(k))
+        base = base + problem.derivative_rate * vandermonde(xd, mons) * q[:, None]
+        # Only the corners over the largest disturbance (the others held at 0): fewer
+        # constraints than the full box, so the test stays a necessary condition.
+        dist = problem.disturbed
+        if dist:
+            dist = (max(dist, key=lambda j: problem.disturbance[j] * float(np.max(np.abs(q)))),)
+        corners = list(product(*[(-problem.disturbance[j], problem.disturbance[j]) for j in dist])) or [()]
+        for corner in corners:
+            extra = sum((grads[j] * (q * w)[:, None] for j, w in zip(dist, corner, strict=True)), np.zeros_like(base))
+            rows.append(np.hstack([base + extra, np.zeros((len(xd), 1))]))
+            rhs.append(np.zeros(len(xd)))
+    a_ub = np.vstack(rows) if rows else np.zeros((0, m + 1))
+    b_ub = np.concatenate(rhs) if rhs else np.zeros(0)
+    scale = np.maximum(np.abs(a_ub[:, :m]).max(axis=1, initial=0.0), 1e-12)
+    a_ub, b_ub = a_ub / scale[:, None], b_ub / scale
+    cost = np.zeros(m + 1)
+    cost[-1] = -1.0
+    bounds = [(-coef_bound, coef_bound)] * m + [(None, 1.0)]
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    margin = float(-res.fun) if res.status == 0 else float("nan")
+    return SampledTest(
+        margin=margin,
+        feasible_on_samples=bool(not (res.status == 0 and margin <= tol)),
+        seconds=time.perf_counter() - t0,
+        n={"initial": len(x0), "unsafe": len(xu), "domain": len(xd)},
     )

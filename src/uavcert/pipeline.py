@@ -24,7 +24,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.barrier import BarrierProblem, BarrierSolution, SearchStatus, parse_polynomial, search_barrier
+from uavcert.barrier import (
+    BarrierProblem,
+    BarrierSolution,
+    SearchStatus,
+    parse_polynomial,
+    sampled_feasibility,
+    search_barrier,
+)
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop
@@ -108,6 +115,12 @@ class VerifyOptions:
     derivative_region
         ``"box"``: dB_i/dt <= 0 on the whole domain box (the paper); ``"outside"``: only
         outside obstacle i (see :func:`obstacle_problem`).
+    precheck
+        Before each SOS program, a linear program over B's coefficients on the sampled
+        sets (:func:`uavcert.barrier.sampled_feasibility`); where it proves that no
+        barrier of the degree exists even on the samples, the SOS solve is skipped.
+    precheck_samples
+        Points per set for that test.
     volume_objective
         Minimise the mean of each B_i over the domain box (a convex surrogate for a large
         certified set) instead of pure feasibility.
@@ -144,6 +157,8 @@ class VerifyOptions:
     derivative_region: str = "box"
     collar: float = 0.0
     volume_objective: bool = False
+    precheck: bool = True
+    precheck_samples: int = 3000
     refine_rounds: int = 0
     refine_samples: int = 1000
     refine_weight: float = 20.0
@@ -662,25 +677,57 @@ def _certify(
         reasons.append(f"q > 0 not proved (lower bound {q_check[1]['lower_bound']:.3g})")
     problems = model_problems(scenario, model, opts)
     n_obs = len(scenario.obstacles)
-    say(f"barriers: {n_obs} obstacles" + (" + 2 heading guards" if opts.guard_heading else ""))
+    # Sample points of every problem's sets: for the sampled LP test before the solve and
+    # for the sample checks after it.
+    points = []
+    for i, problem in enumerate(problems):
+        if i < n_obs:
+            points.append(sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng, problem))
+        else:
+            bounds = np.array([[-1.0, 1.0]] * 3)
+            points.append({"initial": nz.to_z(scenario.initial_set.sample(rng, opts.check_samples)),
+                           "unsafe": _rejection_sample(problem.unsafe, bounds, opts.check_samples, rng),
+                           "domain": cube})
+    todo = list(range(len(problems)))
+    solutions: list[BarrierSolution | None] = [None] * len(problems)
+    if opts.precheck:
+        t_p = time.perf_counter()
+        for i, problem in enumerate(problems):
+            if i >= n_obs and any(solutions[j] is not None for j in range(n_obs)):
+                break  # an obstacle is already lost; the guards are skipped below
+            test = sampled_feasibility(problem, {k: v[: opts.precheck_samples] for k, v in points[i].items()})
+            if not test.feasible_on_samples:
+                solutions[i] = BarrierSolution(
+                    SearchStatus.INFEASIBLE, problem, None, (), "lp-precheck",
+                    f"no degree-{problem.degree} barrier exists even on {sum(test.n.values())} sampled states "
+                    f"(LP margin {test.margin:.2g})", 0.0,
+                )
+        seconds["precheck"] = time.perf_counter() - t_p
+        if opts.guard_heading and any(solutions[i] is not None for i in range(n_obs)):
+            # An obstacle is already lost: the heading guards cannot make the certificate whole.
+            for i in range(n_obs, len(problems)):
+                solutions[i] = solutions[i] or BarrierSolution(
+                    SearchStatus.ERROR, problems[i], None, (), "skipped", "skipped: an obstacle has no barrier", 0.0
+                )
+        todo = [i for i in range(len(problems)) if solutions[i] is None]
+    say(f"barriers: {n_obs} obstacles" + (" + 2 heading guards" if opts.guard_heading else "")
+        + (f" ({len(problems) - len(todo)} settled by the sampled LP test)" if len(todo) < len(problems) else ""))
     t_b = time.perf_counter()
-    solutions = list(run(_search, [(p, opts.solver) for p in problems]))
+    for i, sol in zip(todo, run(_search, [(problems[i], opts.solver) for i in todo]), strict=True):
+        solutions[i] = sol
     seconds["barriers_wall"] = time.perf_counter() - t_b
     results: list[ObstacleResult] = []
     guards: list[ObstacleResult] = []
     t_c = 0.0
     for i, (problem, solution) in enumerate(zip(problems, solutions, strict=True)):
+        assert solution is not None
         t1 = time.perf_counter()
+        pts = points[i]
         if i < n_obs:
             seconds[f"barrier[{i}]"] = solution.seconds
-            pts = sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng, problem)
         else:
             label = "psi_max" if i == n_obs else "psi_min"
             seconds[f"guard[{label}]"] = solution.seconds
-            bounds = np.array([[-1.0, 1.0]] * 3)
-            pts = {"initial": nz.to_z(scenario.initial_set.sample(rng, opts.check_samples)),
-                   "unsafe": _rejection_sample(problem.unsafe, bounds, opts.check_samples, rng),
-                   "domain": cube}
         chk = check_barrier(solution, pts)
         t_c += time.perf_counter() - t1
         if i < n_obs:
