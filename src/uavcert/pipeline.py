@@ -384,10 +384,16 @@ def obstacle_problem(
         multiplier_degree=options.multiplier_degree,
         unsafe_margin=options.unsafe_margin,
         initial_margin=options.initial_margin,
-        gram_margin=options.gram_margin,
+        gram_margin=_gram_margin(options),
         disturbance=tuple(model.disturbance) if options.robust else (),
         volume_objective=options.volume_objective,
     )
+
+
+def _gram_margin(options: VerifyOptions) -> float:
+    """The Gram margin of the programs: with an objective the optimum sits on the cone's
+    boundary, where solver tolerances (about 1e-6) would eat a margin of 1e-6, so 1e-4."""
+    return max(options.gram_margin, 1e-4) if options.volume_objective else options.gram_margin
 
 
 def heading_problem(scenario: Scenario, model: RationalModel, side: int, options: VerifyOptions) -> BarrierProblem:
@@ -410,7 +416,7 @@ def heading_problem(scenario: Scenario, model: RationalModel, side: int, options
         multiplier_degree=options.multiplier_degree,
         unsafe_margin=options.unsafe_margin,
         initial_margin=options.initial_margin,
-        gram_margin=options.gram_margin,
+        gram_margin=_gram_margin(options),
         disturbance=tuple(model.disturbance) if options.robust else (),
         volume_objective=options.volume_objective,
     )
