@@ -102,7 +102,7 @@ def test_check_rejects_a_missing_barrier(corridor_run, tmp_path):
 
 def test_cli_verify_exit_codes(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(["verify", "corridor", "--out", str(out), "--samples", "3000", "--true-loop", "50",
+    code = main(["verify", "corridor", "--method", "paper", "--out", str(out), "--samples", "3000", "--true-loop", "50",
                  "--safe-samples", "50", "--no-figures"])
     assert code == 0
     assert (out / "certificate.json").exists()
@@ -114,6 +114,8 @@ def test_cli_verify_exit_codes(tmp_path, capsys):
     "argv",
     [
         ["verify", "corridor", "--degree", "3"],
+        ["verify", "corridor", "--method", "fancy"],
+        ["verify", "corridor", "--collar", "-1"],
         ["verify", "corridor", "--solver", "gurobi"],
         ["verify", "corridor", "--samples", "0"],
         ["verify", "corridor", "--q-degree", "5"],

@@ -45,7 +45,7 @@ def straight_exit(s, start):
 def constant_u(monkeypatch, u: float) -> None:
     """Make the controller command a constant yaw rate u [rad/s]."""
     monkeypatch.setattr(
-        simulate_module, "reactive_yaw_rate", lambda states, ranges, params, sensor: np.full(len(states), u)
+        simulate_module, "yaw_rate", lambda states, ranges, params, sensor, speed: np.full(len(states), u)
     )
 
 

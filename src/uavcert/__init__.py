@@ -11,11 +11,20 @@ Conventions used throughout the package:
   of the domain box, so ``z`` lies in ``[-1, 1]^3`` on the domain.
 """
 
+from uavcert.campaign import CampaignConfig as CampaignConfig
+from uavcert.campaign import campaign_statistics as campaign_statistics
+from uavcert.campaign import load_campaign as load_campaign
+from uavcert.campaign import run_campaign as run_campaign
+from uavcert.campaign import tune as tune
 from uavcert.certificate import check_certificate as check_certificate
 from uavcert.certificate import read_certificate as read_certificate
 from uavcert.certificate import write_certificate as write_certificate
+from uavcert.controller import CONTROL_LAWS as CONTROL_LAWS
+from uavcert.controller import nearest_yaw_rate as nearest_yaw_rate
+from uavcert.controller import optical_flow_yaw_rate as optical_flow_yaw_rate
 from uavcert.controller import range_weight as range_weight
 from uavcert.controller import reactive_yaw_rate as reactive_yaw_rate
+from uavcert.controller import yaw_rate as yaw_rate
 from uavcert.errors import CertificateError as CertificateError
 from uavcert.errors import ScenarioError as ScenarioError
 from uavcert.errors import SolverError as SolverError
@@ -32,6 +41,7 @@ from uavcert.pipeline import find_barrier as find_barrier
 from uavcert.pipeline import verify as verify
 from uavcert.polynomial import Normalization as Normalization
 from uavcert.polynomial import Polynomial as Polynomial
+from uavcert.scenario import ControllerParams as ControllerParams
 from uavcert.scenario import Scenario as Scenario
 from uavcert.scenario import builtin_names as builtin_names
 from uavcert.scenario import load_scenario as load_scenario
@@ -47,6 +57,16 @@ from uavcert.simulate import estimate_safe_fraction as estimate_safe_fraction
 from uavcert.simulate import simulate as simulate
 
 __all__ = [
+    "CONTROL_LAWS",
+    "CampaignConfig",
+    "ControllerParams",
+    "campaign_statistics",
+    "load_campaign",
+    "nearest_yaw_rate",
+    "optical_flow_yaw_rate",
+    "run_campaign",
+    "tune",
+    "yaw_rate",
     "BarrierResult",
     "BarrierStatus",
     "CertificateError",

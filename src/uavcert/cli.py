@@ -18,7 +18,7 @@ import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError
 from uavcert.fit import SOLVERS, FitOptions
-from uavcert.pipeline import VerifyOptions
+from uavcert.pipeline import PRESETS, VerifyOptions, verify_options
 from uavcert.scenario import builtin_names, load_scenario, random_forest, write_scenario
 from uavcert.simulate import (
     Outcome,
@@ -90,20 +90,28 @@ def build_parser() -> argparse.ArgumentParser:
     ver = sub.add_parser("verify", help="fit the closed loop, search SOS barriers, check, write a certificate")
     ver.add_argument("scenario", help="scenario TOML file or built-in name")
     ver.add_argument("--out", type=Path, default=None, help="output folder (default out/<scenario name>)")
-    ver.add_argument("--degree", type=_positive_int, default=_default(VerifyOptions, "barrier_degree"),
-                     help="barrier degree (even; default %(default)s)")
-    ver.add_argument("--p-degree", type=_nonneg_int, default=_default(FitOptions, "p_degree"),
-                     help="numerator degree of the fit (default %(default)s)")
-    ver.add_argument("--q-degree", type=_nonneg_int, default=_default(FitOptions, "q_degree"),
-                     help="denominator degree of the fit (even; default %(default)s)")
-    ver.add_argument("--samples", type=_positive_int, default=_default(FitOptions, "samples"),
-                     help="samples of the true field for the fit (default %(default)s)")
-    ver.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
+    ver.add_argument("--method", choices=PRESETS, default="trusted",
+                     help="trusted (default): exact kinematics, error bands, heading guards, refinement; "
+                          "paper: the seed paper's method")
+    ver.add_argument("--degree", type=_positive_int, default=None,
+                     help=f"barrier degree (even; default {_default(VerifyOptions, 'barrier_degree')})")
+    ver.add_argument("--p-degree", type=_nonneg_int, default=None,
+                     help=f"numerator degree of the fit (default {_default(FitOptions, 'p_degree')})")
+    ver.add_argument("--q-degree", type=_nonneg_int, default=None,
+                     help="denominator degree of the fit (even; default 2 for trusted, 4 for paper)")
+    ver.add_argument("--samples", type=_positive_int, default=None,
+                     help=f"samples of the true field for the fit (default {_default(FitOptions, 'samples')})")
+    ver.add_argument("--seed", type=_nonneg_int, default=None, help="random seed (default 0)")
+    ver.add_argument("--collar", type=float, default=None, help="clearance around obstacles [m] (trusted: 1.5)")
+    ver.add_argument("--refine", type=_nonneg_int, default=None,
+                     help="rounds of counterexample-guided refitting (trusted: 2, paper: 0)")
     ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
-    ver.add_argument("--true-loop", type=_nonneg_int, default=_default(VerifyOptions, "true_loop_samples"),
-                     help="true-loop simulations from the certified set (default %(default)s)")
-    ver.add_argument("--safe-samples", type=_nonneg_int, default=_default(VerifyOptions, "safe_set_samples"),
-                     help="Monte Carlo states for the empirical safe fraction (0: skip; default %(default)s)")
+    ver.add_argument("--true-loop", type=_nonneg_int, default=None,
+                     help=f"true-loop simulations from the certified set (default "
+                          f"{_default(VerifyOptions, 'true_loop_samples')})")
+    ver.add_argument("--safe-samples", type=_nonneg_int, default=None,
+                     help=f"Monte Carlo states for the empirical safe fraction (0: skip; default "
+                          f"{_default(VerifyOptions, 'safe_set_samples')})")
     ver.add_argument("--no-figures", action="store_true", help="write only certificate.json")
     ver.add_argument("--workers", type=_positive_int, default=None,
                      help="worker processes for the per-obstacle SOS programs (default: all cores)")
@@ -119,7 +127,28 @@ def build_parser() -> argparse.ArgumentParser:
     rnd.add_argument("--obstacles", type=_nonneg_int, required=True, help="number of obstacles K")
     rnd.add_argument("--seed", type=_nonneg_int, required=True, help="random seed")
     rnd.add_argument("--out", type=Path, default=None, help="TOML file to write (default: print)")
+    _add_campaign_parsers(sub)
     return p
+
+
+def _add_campaign_parsers(sub: Any) -> None:
+    """The ``campaign`` and ``tune`` subcommands."""
+    cam = sub.add_parser("campaign", help="verify many (environment, controller) pairs and compare the controllers")
+    cam.add_argument("config", type=Path, help="campaign TOML file (format uavcert.campaign/1)")
+    cam.add_argument("--out", type=Path, required=True, help="output folder (results.csv, summary.html); resumable")
+    cam.add_argument("--scheduler", default=None,
+                     help="Dask distributed scheduler address (e.g. tcp://host:8786); default: local processes")
+    cam.add_argument("--workers", type=_positive_int, default=None,
+                     help="local worker processes (default: all cores; 1: in this process)")
+    cam.add_argument("--retry-errors", action="store_true", help="run the tasks that recorded an error again")
+    cam.add_argument("--no-figures", action="store_true", help="no campaign.png")
+    cam.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    tun = sub.add_parser("tune", help="search controller gains for the largest mean certified fraction")
+    tun.add_argument("config", type=Path, help="campaign TOML file with a [tune] table")
+    tun.add_argument("--out", type=Path, required=True, help="scenario TOML file to write with the best gains")
+    tun.add_argument("--scheduler", default=None, help="Dask distributed scheduler address")
+    tun.add_argument("--workers", type=_positive_int, default=None, help="local worker processes (default: all cores)")
 
 
 def _progress_bar(total: int, desc: str, disable: bool) -> Any:
@@ -163,15 +192,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     try:
-        opts = VerifyOptions(
-            fit=FitOptions(samples=args.samples, seed=args.seed, p_degree=args.p_degree, q_degree=args.q_degree,
-                           solver=args.solver),
-            barrier_degree=args.degree,
-            solver=args.solver,
-            seed=args.seed,
-            true_loop_samples=args.true_loop,
-            safe_set_samples=args.safe_samples,
-        )
+        fit_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed), ("p_degree", args.p_degree),
+                                         ("q_degree", args.q_degree), ("solver", args.solver)) if v is not None}
+        changes = {k: v for k, v in (("barrier_degree", args.degree), ("solver", args.solver), ("seed", args.seed),
+                                     ("true_loop_samples", args.true_loop), ("safe_set_samples", args.safe_samples),
+                                     ("collar", args.collar), ("refine_rounds", args.refine)) if v is not None}
+        opts = verify_options(args.method, fit_changes=fit_changes, **changes)
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -187,9 +213,16 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     )
     path = write_certificate(v, out / "certificate.json")
     fr = v.fit_report
-    print(f"scenario {scenario.name}: {len(scenario.obstacles)} obstacles; fit p{opts.fit.p_degree}/"
-          f"q{opts.fit.q_degree} on {opts.fit.samples} samples, psi' RMS error {fr.rms[2]:.3f} rad/s "
-          f"(signal {fr.signal_rms[2]:.3f})")
+    print(f"scenario {scenario.name} ({args.method} method): {len(scenario.obstacles)} obstacles; "
+          f"fit p{opts.fit.p_degree}/q{opts.fit.q_degree} on {opts.fit.samples} samples, psi' RMS error "
+          f"{fr.rms[2]:.3f} rad/s (signal {fr.signal_rms[2]:.3f})")
+    how = v.model.info
+    if how.get("kinematics") == "exact":
+        print(f"  x', y' exact (sin, cos errors <= {how['sin_error_bound']:.2g}, {how['cos_error_bound']:.2g}); "
+              f"psi' error band +-{how['psi_rate_band']:.3g} rad/s ({how['psi_rate_band_how']})")
+    for r in v.rounds[:-1]:
+        print(f"  refinement round {r['round']}: {r['collisions']} of {r['simulations']} true-loop runs collided; "
+              "refitted with counterexamples")
     q_rep = v.q_check[1]
     print(f"  q > 0 on the domain: {'proved' if q_rep['ok'] else 'NOT proved'} (q >= {q_rep['lower_bound']:.3g})")
     for o in v.obstacles:
@@ -197,6 +230,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"
         print(f"  obstacle {o.obstacle}: {word} (degree {opts.barrier_degree}, {o.solution.solver}: "
               f"{o.solution.solver_status}, {o.solution.seconds:.1f} s){why}")
+    for o in v.guards:
+        word = "certified" if o.certified else "NOT certified"
+        side = "psi_max" if o.obstacle == -1 else "psi_min"
+        print(f"  heading guard {side}: {word} ({o.solution.solver_status}, {o.solution.seconds:.1f} s)")
     lo, hi = v.certified_interval
     print(f"  certified fraction of the domain: {v.certified_fraction:.3f} (95% {lo:.3f} - {hi:.3f})")
     if v.safe is not None:
@@ -204,8 +241,13 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         print(f"  empirical safe fraction (true loop): {v.safe.fraction:.3f}; tightness {tight}")
     tl = v.true_loop
     if tl["n"]:
+        assumption = (
+            "the proof covers every field within the error bands; the true loop is assumed to stay in them"
+            if opts.robust
+            else "the certificate is a proof about the fitted model p/q, which only approximates the true loop"
+        )
         print(f"  true ray-casting loop from the certified set: {tl['collisions']} of {tl['n']} simulations "
-              "collided (the certificate is a proof about the fitted model p/q, which only approximates the true loop)")
+              f"collided ({assumption})")
     print("  time [s]: " + ", ".join(f"{k} {t:.2f}" for k, t in v.seconds.items()))
     if not args.no_figures:
         from uavcert.report import write_report
@@ -223,13 +265,60 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     res = check_certificate(args.certificate)
     print(f"{args.certificate}: file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s")
-    for idx, chk in sorted(res.obstacles.items()):
-        print(f"  obstacle {idx}: {'proved' if chk.ok else 'NOT proved'}")
+    for line in res.summary_lines():
+        print("  " + line)
     if res.ok:
-        print("status: verified (every SOS identity and q > 0 re-proved from the file)")
+        print("status: verified (every SOS identity and q > 0 re-proved from the file, in floats and exactly)")
         return EXIT_OK
     print(f"status: failed ({'; '.join(res.reasons)[:500]})")
     return EXIT_FAILED
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from uavcert.campaign import campaign_statistics, format_statistics, load_campaign, run_campaign, write_summary
+
+    config = load_campaign(args.config)
+    n_tasks = config.environments.count * len(config.controllers) * len(config.sensors)
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all'} local workers"
+    print(f"campaign {config.name}: {config.environments.count} environments x {len(config.controllers)} "
+          f"controllers x {len(config.sensors)} sensors = {n_tasks} tasks on {where}", file=sys.stderr, flush=True)
+    run = run_campaign(config, args.out, workers=args.workers, scheduler=args.scheduler,
+                       retry_errors=args.retry_errors, progress=not args.no_progress)
+    paths = write_summary(config, args.out, run.rows, figures=not args.no_figures)
+    print(f"campaign {config.name}: ran {run.ran} tasks, skipped {run.skipped} already in {run.results}, "
+          f"{run.errors} with errors, {run.seconds:.1f} s")
+    for line in format_statistics(campaign_statistics(run.rows)):
+        print("  " + line)
+    print(f"  summary: {paths['html']}")
+    return EXIT_OK if run.errors == 0 else EXIT_FAILED
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from uavcert.campaign import load_campaign, tune, write_tuned
+
+    config = load_campaign(args.config)
+    if config.tune is None:
+        raise ScenarioError(config.source, "tune", "missing table (uavcert tune needs [tune])")
+    res = tune(config, workers=args.workers, scheduler=args.scheduler,
+               progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
+    scenario_path, report = write_tuned(config, res, args.out)
+
+    def ci(t: Any) -> str:
+        return "-" if not t else f"{t[0]:.4f} [{t[1]:.4f}, {t[2]:.4f}]"
+
+    print(f"tune {config.name}: {res.controller.kind}, {len(res.trials)} candidates on "
+          f"{len(res.train['environments'])} training environments, {res.seconds:.1f} s")
+    print(f"  start gains {res.start.gain_values}")
+    print(f"  best gains  {res.controller.gain_values}")
+    print(f"  training: mean certified fraction {res.train['certified_fraction']:.4f}, "
+          f"safe fraction of the free space {res.train['safe_fraction_of_free']:.4f}")
+    if res.test["environments"]:
+        for label in ("start", "best"):
+            t = res.test[label]
+            print(f"  held-out ({len(res.test['environments'])} environments), {label}: certified fraction "
+                  f"{ci(t['certified_fraction'])}, safe fraction of the free space {ci(t['safe_fraction_of_free'])}")
+    print(f"  wrote {scenario_path} and {report}")
+    return EXIT_OK
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -260,6 +349,8 @@ COMMANDS = {
     "simulate": _cmd_simulate,
     "scenarios": _cmd_scenarios,
     "scenario": _cmd_scenario,
+    "campaign": _cmd_campaign,
+    "tune": _cmd_tune,
 }
 
 

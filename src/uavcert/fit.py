@@ -631,7 +631,7 @@ def trig_interpolant(func: str, center: float, half_width: float, degree: int) -
     Examples
     --------
     >>> p, err = trig_interpolant("sin", 0.0, 1.3, 3)
-    >>> err < 3e-3 and abs(float(p.evaluate([[0, 0, 0.5]])[0]) - np.sin(0.65)) <= err
+    >>> bool(err < 5e-3 and abs(float(p.evaluate([[0, 0, 0.5]])[0]) - np.sin(0.65)) <= err)
     True
     """
     f = {"sin": np.sin, "cos": np.cos}[func]

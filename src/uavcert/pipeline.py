@@ -391,8 +391,11 @@ def obstacle_problem(
 
 
 def _gram_margin(options: VerifyOptions) -> float:
-    """The Gram margin of the programs: with an objective the optimum sits on the cone's
-    boundary, where solver tolerances (about 1e-6) would eat a margin of 1e-6, so 1e-4."""
+    """The Gram margin of the programs.
+
+    With an objective the optimum sits on the cone's boundary, where solver tolerances
+    (about 1e-6) would eat a margin of 1e-6, so it is raised to 1e-4.
+    """
     return max(options.gram_margin, 1e-4) if options.volume_objective else options.gram_margin
 
 

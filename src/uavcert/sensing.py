@@ -179,7 +179,7 @@ def cast_rays(scenario: Scenario, states: FloatArray) -> FloatArray:
     --------
     >>> from uavcert.scenario import load_scenario
     >>> s = load_scenario("forest3")
-    >>> r = cast_rays(s, [[0.0, 0.0, 0.0]])   # the square obstacle starts 4 m ahead
+    >>> r = cast_rays(s, [[3.0, 0.0, 0.0]])   # the square obstacle starts 4 m ahead
     >>> r.shape, float(r[0, 50])
     ((1, 101), 4.0)
     """

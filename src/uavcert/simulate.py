@@ -4,7 +4,7 @@ The closed-loop field of a state ``s = (x, y, psi)`` is
 
     ds/dt = (-v sin psi, v cos psi, u(s, ranges(s)))
 
-with ``u`` the reactive controller fed by the ray-casting sensor. It is not smooth:
+with ``u`` the controller of ``[controller] kind`` fed by the ray-casting sensor. It is not smooth:
 ``u`` jumps when a ray makes or breaks contact with an obstacle.
 
 :func:`simulate` integrates it with fixed-step RK4 and stops each trajectory
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.controller import reactive_yaw_rate
+from uavcert.controller import yaw_rate
 from uavcert.geometry import points_in_polygon, segment_polygon_entry
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays
@@ -168,7 +168,7 @@ def closed_loop_field(scenario: Scenario, states: FloatArray) -> FloatArray:
         ranges = cast_rays(scenario, part)
         out[a : a + FIELD_CHUNK, 0] = -v * np.sin(part[:, 2])
         out[a : a + FIELD_CHUNK, 1] = v * np.cos(part[:, 2])
-        out[a : a + FIELD_CHUNK, 2] = reactive_yaw_rate(part, ranges, scenario.controller, scenario.sensor)
+        out[a : a + FIELD_CHUNK, 2] = yaw_rate(part, ranges, scenario.controller, scenario.sensor, v)
     return out
 
 

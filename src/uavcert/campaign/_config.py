@@ -1,0 +1,428 @@
+"""The ``uavcert.campaign/1`` config file: environments, controllers, sensors, verify settings, tuning."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from uavcert.errors import ScenarioError
+from uavcert.fit import FitOptions
+from uavcert.pipeline import VerifyOptions
+from uavcert.scenario import (
+    CONTROLLER_GAINS,
+    ControllerParams,
+    Scenario,
+    Sensor,
+    load_scenario,
+    scenario_from_dict,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "CAMPAIGN_FORMAT", "CAMPAIGN_VERIFY_DEFAULTS", "EnvironmentSpec", "ControllerSpec", "SensorSpec", "TuneSpec",
+    "CampaignConfig", "campaign_from_dict", "load_campaign",
+]
+
+
+CAMPAIGN_FORMAT = "uavcert.campaign/1"
+
+CAMPAIGN_VERIFY_DEFAULTS: dict[str, Any] = {
+    "samples": 3000,
+    "check_samples": 2000,
+    "volume_samples": 20000,
+    "true_loop_samples": 200,
+    "safe_set_samples": 500,
+}
+"""Reduced-cost verification settings used by a campaign unless its ``[verify]`` table says otherwise."""
+
+_FIT_FIELDS = {f.name: f for f in dataclasses.fields(FitOptions)}
+_VERIFY_FIELDS = {f.name: f for f in dataclasses.fields(VerifyOptions) if f.name not in ("fit", "simulate")}
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvironmentSpec:
+    """The distribution of random forests (:func:`uavcert.scenario.random_forest`).
+
+    Environment ``i`` uses seed ``seed + i``; its obstacle count is drawn uniformly from
+    ``obstacles`` (inclusive), or, with ``density`` set, is ``round(d * area / 100)`` with
+    ``d`` drawn uniformly from ``density`` [obstacles per 100 m^2] and ``area`` the
+    domain's x-y area.
+
+    Attributes
+    ----------
+    base
+        Scenario (file or built-in name) whose aircraft, sensor, controller, domain and
+        initial set the forests keep.
+    count
+        Number of environments.
+    seed
+        Seed of environment 0.
+    obstacles
+        Range of the obstacle count.
+    density
+        Range of obstacle densities (instead of ``obstacles``), or None.
+    radius
+        Range of obstacle circumradii [m].
+    gap
+        Clearance between obstacles and around the initial set [m].
+    """
+
+    base: str = "forest3"
+    count: int = 20
+    seed: int = 0
+    obstacles: tuple[int, int] = (3, 6)
+    density: tuple[float, float] | None = None
+    radius: tuple[float, float] = (1.0, 2.5)
+    gap: float = 1.0
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller of a campaign: a name and its parameters."""
+
+    name: str
+    params: ControllerParams
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """One sensor setting of a campaign; None keeps the base scenario's sensor."""
+
+    name: str
+    sensor: Sensor | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class TuneSpec:
+    """The ``[tune]`` table: which controller, which gains in which ranges, how much search.
+
+    Attributes
+    ----------
+    controller
+        Name of a ``[[controllers]]`` entry: its kind and gains are the starting point.
+    bounds
+        Search interval per gain.
+    train, test
+        Number of training and held-out environments (environments ``0 .. train - 1``
+        and ``train .. train + test - 1`` of the distribution).
+    maxiter, popsize
+        Differential-evolution generations and population multiplier (at least 5
+        candidates per generation).
+    seed
+        Seed of the search.
+    tie_weight
+        Weight of the mean empirical safe fraction of the free space added to the
+        objective: it only breaks ties (while every candidate certifies nothing).
+    """
+
+    controller: str
+    bounds: tuple[tuple[str, float, float], ...]
+    train: int = 4
+    test: int = 4
+    maxiter: int = 2
+    popsize: int = 2
+    seed: int = 0
+    tie_weight: float = 1e-3
+
+
+@dataclass(frozen=True, kw_only=True)
+class CampaignConfig:
+    """A campaign: environments x controllers x sensors, and the per-task settings.
+
+    Attributes
+    ----------
+    name
+        Campaign name.
+    environments
+        The forest distribution.
+    controllers
+        At least one controller.
+    sensors
+        At least one sensor setting.
+    fit, verify
+        Keyword arguments of :class:`~uavcert.fit.FitOptions` and
+        :class:`~uavcert.pipeline.VerifyOptions` (plain values, so tasks stay small).
+    run_verify
+        False: only the empirical safe set (no fit, no SOS programs).
+    tune
+        The ``[tune]`` table, if any.
+    source
+        File name used in messages.
+    """
+
+    name: str
+    environments: EnvironmentSpec
+    controllers: tuple[ControllerSpec, ...]
+    sensors: tuple[SensorSpec, ...] = (SensorSpec("base"),)
+    fit: dict[str, Any] = field(default_factory=dict)
+    verify: dict[str, Any] = field(default_factory=dict)
+    run_verify: bool = True
+    tune: TuneSpec | None = None
+    source: str = "<campaign>"
+
+    def verify_options(self) -> VerifyOptions:
+        """The :class:`~uavcert.pipeline.VerifyOptions` every task uses."""
+        return _verify_options(self.fit, self.verify)
+
+
+def _verify_options(fit: Mapping[str, Any], options: Mapping[str, Any]) -> VerifyOptions:
+    return VerifyOptions(fit=FitOptions(**fit), **options)
+
+
+def _fail(source: str, where: str, reason: str) -> ScenarioError:
+    return ScenarioError(source, where, reason)
+
+
+def _check_keys(source: str, d: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
+    for key in d:
+        if key not in allowed:
+            path = f"{where}.{key}" if where else key
+            raise _fail(source, path, f"unknown key (allowed: {', '.join(allowed)})")
+
+
+def _range(source: str, d: Mapping[str, Any], key: str, where: str, default: Any, integer: bool = False) -> Any:
+    if key not in d:
+        return default
+    v = d[key]
+    path = f"{where}.{key}"
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        v = [v, v]
+    kinds = (int,) if integer else (int, float)
+    if not (
+        isinstance(v, list) and len(v) == 2 and all(isinstance(a, kinds) and not isinstance(a, bool) for a in v)
+    ):
+        what = "whole numbers" if integer else "numbers"
+        raise _fail(source, path, f"must be [lo, hi] of {what} (or one value)")
+    if not all(math.isfinite(a) for a in v) or v[0] > v[1] or v[0] < 0:
+        raise _fail(source, path, f"must satisfy 0 <= lo <= hi, got {v}")
+    return (int(v[0]), int(v[1])) if integer else (float(v[0]), float(v[1]))
+
+
+def _nonneg_int(source: str, d: Mapping[str, Any], key: str, where: str, default: int, minimum: int = 0) -> int:
+    if key not in d:
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise _fail(source, f"{where}.{key}" if where else key, f"must be a whole number >= {minimum}, got {v!r}")
+    return v
+
+
+def _parse_environments(source: str, e: Mapping[str, Any]) -> EnvironmentSpec:
+    w = "environments"
+    _check_keys(source, e, ("base", "count", "seed", "obstacles", "density", "radius", "gap"), w)
+    base = e.get("base", "forest3")
+    if not isinstance(base, str):
+        raise _fail(source, f"{w}.base", "must be a scenario file or built-in name")
+    if "obstacles" in e and "density" in e:
+        raise _fail(source, f"{w}.density", "give either obstacles or density, not both")
+    radius = _range(source, e, "radius", w, (1.0, 2.5))
+    if radius[0] <= 0:
+        raise _fail(source, f"{w}.radius", "radii must be positive")
+    gap = e.get("gap", 1.0)
+    if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not (math.isfinite(gap) and gap >= 0):
+        raise _fail(source, f"{w}.gap", f"must be a number >= 0, got {gap!r}")
+    return EnvironmentSpec(
+        base=base,
+        count=_nonneg_int(source, e, "count", w, 20, minimum=1),
+        seed=_nonneg_int(source, e, "seed", w, 0),
+        obstacles=_range(source, e, "obstacles", w, (3, 6), integer=True),
+        density=_range(source, e, "density", w, None),
+        radius=radius,
+        gap=float(gap),
+    )
+
+
+def _expand_gains(entry: Mapping[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """A controller entry with list-valued gains -> one entry per combination."""
+    lists = {k: v for k, v in entry.items() if isinstance(v, list) and k not in ("name",)}
+    if not lists:
+        return [("", dict(entry))]
+    out = []
+    for combo in itertools.product(*lists.values()):
+        e = dict(entry)
+        e.update(zip(lists, combo))
+        suffix = "[" + ",".join(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}"
+                                for k, v in zip(lists, combo)) + "]"
+        out.append((suffix, e))
+    return out
+
+
+def _parse_controllers(source: str, raw: Any, base: Scenario) -> tuple[ControllerSpec, ...]:
+    if not isinstance(raw, list) or not raw or not all(isinstance(c, dict) for c in raw):
+        raise _fail(source, "controllers", "must be a non-empty array of tables ([[controllers]])")
+    specs: list[ControllerSpec] = []
+    for i, entry in enumerate(raw):
+        where = f"controllers[{i}]"
+        kind = entry.get("kind", "reactive")
+        name = entry.get("name", kind)
+        if not isinstance(name, str) or not name or "|" in name:
+            raise _fail(source, f"{where}.name", "must be a non-empty string without '|'")
+        for suffix, e in _expand_gains(entry):
+            table = {k: v for k, v in e.items() if k != "name"}
+            if table.get("kind", "reactive") == "reactive":
+                # The reactive kind needs every gain: take the missing ones from the base scenario.
+                base_ctrl = base.to_dict()["controller"]
+                table = {**{k: base_ctrl[k] for k in ("c1", "c2", "c3")}, **table}
+            d = base.to_dict()
+            d["controller"] = table
+            try:
+                s = scenario_from_dict(d, source=source)
+            except ScenarioError as exc:
+                raise _fail(source, exc.field.replace("controller", where, 1), exc.reason) from None
+            specs.append(ControllerSpec(name + suffix, s.controller))
+    names = [c.name for c in specs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise _fail(source, "controllers", f"controller names must differ (repeated: {', '.join(dup)}); set name")
+    return tuple(specs)
+
+
+def _parse_sensors(source: str, raw: Any, base: Scenario) -> tuple[SensorSpec, ...]:
+    if raw is None:
+        return (SensorSpec("base"),)
+    if not isinstance(raw, list) or not raw or not all(isinstance(c, dict) for c in raw):
+        raise _fail(source, "sensors", "must be a non-empty array of tables ([[sensors]])")
+    specs = []
+    for i, entry in enumerate(raw):
+        where = f"sensors[{i}]"
+        table = {k: v for k, v in entry.items() if k != "name"}
+        d = base.to_dict()
+        d["sensor"] = {**d["sensor"], **table}
+        try:
+            s = scenario_from_dict(d, source=source)
+        except ScenarioError as exc:
+            raise _fail(source, exc.field.replace("sensor", where, 1), exc.reason) from None
+        sen = s.sensor
+        name = entry.get("name", f"rays{sen.rays}-fov{sen.fov_deg:g}-range{sen.max_range:g}")
+        if not isinstance(name, str) or not name or "|" in name:
+            raise _fail(source, f"{where}.name", "must be a non-empty string without '|'")
+        specs.append(SensorSpec(name, sen))
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise _fail(source, "sensors", "sensor names must differ; set name")
+    return tuple(specs)
+
+
+def _parse_verify(source: str, v: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any], bool]:
+    run = v.get("enabled", True)
+    if not isinstance(run, bool):
+        raise _fail(source, "verify.enabled", "must be true or false")
+    fit: dict[str, Any] = {}
+    opts: dict[str, Any] = {}
+    merged = {**CAMPAIGN_VERIFY_DEFAULTS, **{k: val for k, val in v.items() if k != "enabled"}}
+    allowed = sorted((set(_FIT_FIELDS) | set(_VERIFY_FIELDS)) - {"holdout"} | {"enabled"})
+    for key, val in merged.items():
+        if key not in _FIT_FIELDS and key not in _VERIFY_FIELDS:
+            raise _fail(source, f"verify.{key}", f"unknown key (allowed: {', '.join(allowed)})")
+        f = _FIT_FIELDS.get(key) or _VERIFY_FIELDS[key]
+        if isinstance(val, list) and isinstance(f.default, tuple):
+            val = tuple(val)
+        if key in _FIT_FIELDS:
+            fit[key] = val
+        if key in _VERIFY_FIELDS:
+            opts[key] = val
+    try:
+        _verify_options(fit, opts)
+    except (TypeError, ValueError) as exc:
+        raise _fail(source, "verify", str(exc)) from None
+    return fit, opts, run
+
+
+def _parse_tune(source: str, t: Mapping[str, Any], controllers: Sequence[ControllerSpec]) -> TuneSpec:
+    w = "tune"
+    _check_keys(source, t, ("controller", "gains", "train", "test", "maxiter", "popsize", "seed", "tie_weight"), w)
+    name = t.get("controller", controllers[0].name)
+    by_name = {c.name: c for c in controllers}
+    if name not in by_name:
+        raise _fail(source, f"{w}.controller", f"no controller named {name!r} (known: {', '.join(by_name)})")
+    kind = by_name[name].params.kind
+    specs = {g.name: g for g in CONTROLLER_GAINS[kind]}
+    gains = t.get("gains")
+    if not isinstance(gains, dict) or not gains:
+        raise _fail(source, f"{w}.gains", "must be a table of search intervals, e.g. {c1 = [0.25, 4.0]}")
+    bounds = []
+    for g in gains:
+        if g not in specs:
+            raise _fail(source, f"{w}.gains.{g}", f"not a gain of {kind!r} (its gains: {', '.join(specs)})")
+        lo, hi = _range(source, gains, g, f"{w}.gains", None)
+        if lo == hi or (specs[g].positive and lo <= 0):
+            raise _fail(source, f"{w}.gains.{g}", f"needs lo < hi{' and lo > 0' if specs[g].positive else ''}")
+        bounds.append((g, lo, hi))
+    tie = t.get("tie_weight", 1e-3)
+    if isinstance(tie, bool) or not isinstance(tie, (int, float)) or not (math.isfinite(tie) and tie >= 0):
+        raise _fail(source, f"{w}.tie_weight", f"must be a number >= 0, got {tie!r}")
+    return TuneSpec(
+        controller=name,
+        bounds=tuple(bounds),
+        train=_nonneg_int(source, t, "train", w, 4, minimum=1),
+        test=_nonneg_int(source, t, "test", w, 4),
+        maxiter=_nonneg_int(source, t, "maxiter", w, 2),
+        popsize=_nonneg_int(source, t, "popsize", w, 2, minimum=1),
+        seed=_nonneg_int(source, t, "seed", w, 0),
+        tie_weight=float(tie),
+    )
+
+
+def campaign_from_dict(d: Mapping[str, Any], source: str = "<campaign>") -> CampaignConfig:
+    """Validate a campaign dictionary (the parsed TOML) and build a :class:`CampaignConfig`.
+
+    Raises
+    ------
+    ScenarioError
+        On the first problem, naming the file and the field (as for scenario files).
+
+    Examples
+    --------
+    >>> c = campaign_from_dict({"format": "uavcert.campaign/1", "environments": {"count": 2},
+    ...                         "controllers": [{"kind": "reactive"}, {"kind": "nearest", "k": [8, 16]}]})
+    >>> [x.name for x in c.controllers], c.environments.count
+    (['reactive', 'nearest[k=8]', 'nearest[k=16]'], 2)
+    """
+    if not isinstance(d, Mapping):
+        raise _fail(source, "", "campaign must be a table")
+    _check_keys(source, d, ("format", "name", "environments", "controllers", "sensors", "verify", "tune"), "")
+    if d.get("format") != CAMPAIGN_FORMAT:
+        raise _fail(source, "format", f'must be "{CAMPAIGN_FORMAT}", got {d.get("format")!r}')
+    name = d.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise _fail(source, "name", "must be a non-empty string")
+    for key in ("environments", "verify", "tune"):
+        if key in d and not isinstance(d[key], dict):
+            raise _fail(source, key, "must be a table")
+    env = _parse_environments(source, d.get("environments", {}))
+    try:
+        base = load_scenario(env.base)
+    except ScenarioError as exc:
+        raise _fail(source, "environments.base", str(exc)) from None
+    controllers = _parse_controllers(source, d.get("controllers"), base)
+    sensors = _parse_sensors(source, d.get("sensors"), base)
+    fit, opts, run = _parse_verify(source, d.get("verify", {}))
+    tune_spec = _parse_tune(source, d["tune"], controllers) if "tune" in d else None
+    return CampaignConfig(
+        name=name, environments=env, controllers=controllers, sensors=sensors,
+        fit=fit, verify=opts, run_verify=run, tune=tune_spec, source=source,
+    )
+
+
+def load_campaign(path: str | Path) -> CampaignConfig:
+    """Read and validate a ``uavcert.campaign/1`` TOML file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "", f"cannot read campaign file ({exc.__class__.__name__})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(p.name, "", f"not valid TOML ({exc})") from None
+    return campaign_from_dict(data, source=p.name)
