@@ -65,7 +65,8 @@ def main() -> None:
             tight = "-" if v.tightness is None else f"{v.tightness:.3f}"
             print(f"{name:14s} {label:20s} {v.status.name.lower():9s} {v.certified_fraction:9.3f} {tight:>9s} "
                   f"{coll:>11s} {dt:8.1f} {dt / base:7.2f}", flush=True)
-        plot_level_sets(runs["paper"], out / f"{name}-paper-vs-default.png", others=runs["default (trusted)"])
+        plot_level_sets(runs["paper"], out / f"{name}-paper-vs-default.png", others=runs["default (trusted)"],
+                        labels=("paper method", "default: trusted"))
 
 
 if __name__ == "__main__":

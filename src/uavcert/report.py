@@ -208,7 +208,13 @@ LEVEL_COLOURS = ("tab:cyan", "tab:green", "tab:purple", "tab:orange", "tab:pink"
 
 
 def plot_level_sets(
-    v: Verification, path: str | Path, *, psi: float = 0.0, grid: int = 241, others: Verification | None = None
+    v: Verification,
+    path: str | Path,
+    *,
+    psi: float = 0.0,
+    grid: int = 241,
+    others: Verification | None = None,
+    labels: tuple[str, str] | None = None,
 ) -> Path:
     """Fig. 3 / 4: zero-level sets of each B_i (colours) and of max_i B_i (black) at ``psi``.
 
@@ -218,7 +224,8 @@ def plot_level_sets(
     plt = _pyplot()
     items = [v] if others is None else [v, others]
     fig, axes = plt.subplots(1, len(items), figsize=(7 * len(items), 9), squeeze=False)
-    for ax, ver in zip(axes[0], items, strict=True):
+    names = labels or tuple("" for _ in items)
+    for ax, ver, label in zip(axes[0], items, names, strict=False):
         sc = ver.scenario
         gx, gy, states = _slice_grid(sc, grid, psi)
         z = ver.model.normalization.to_z(states)
@@ -227,11 +234,13 @@ def plot_level_sets(
         for i, b in found:
             ax.contour(gx, gy, b.evaluate(z).reshape(gx.shape), levels=[0.0],
                        colors=[LEVEL_COLOURS[i % len(LEVEL_COLOURS)]], linewidths=1.2)
-        if found and len(found) == len(sc.obstacles):
-            bmax = certified_value([b for _, b in found], ver.model.normalization, states).reshape(gx.shape)
+        if ver.barriers and all(b is not None for b in ver.barriers):
+            # max over every barrier that defines the certified set (heading guards included)
+            bmax = certified_value(ver.barriers, ver.model.normalization, states).reshape(gx.shape)
             ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=["#ffe08a"], alpha=0.5)
             ax.contour(gx, gy, bmax, levels=[0.0], colors=["k"], linewidths=2.0)
-        ax.set_title(f"{sc.name}: {ver.status.name.lower()}, certified {ver.certified_fraction:.1%} of domain"
+        ax.set_title(f"{sc.name}{f' ({label})' if label else ''}: {ver.status.name.lower()}, "
+                     f"certified {ver.certified_fraction:.1%} of domain"
                      f"\nzero-level sets at psi = {psi:g} (black: max_i B_i, shaded: certified)")
     return _save(fig, plt, path)
 
@@ -320,12 +329,13 @@ def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
         "psi_x": plot_level_set_field(v, out / "psi_x.png"),
         "fit": plot_fit_quality(v, out / "fit.png"),
     }
-    rows = "".join(
-        f"<tr><td>{o.obstacle}</td><td>{'certified' if o.certified else 'not certified'}</td>"
-        f"<td>{html.escape(o.solution.solver)} / {html.escape(o.solution.solver_status)}</td>"
-        f"<td>{o.solution.seconds:.2f}</td><td>{html.escape('; '.join(o.check.reasons))}</td></tr>"
-        for o in v.obstacles
-    )
+    def row(o: Any, name: str) -> str:
+        return (f"<tr><td>{html.escape(name)}</td><td>{'certified' if o.certified else 'not certified'}</td>"
+                f"<td>{html.escape(o.solution.solver)} / {html.escape(o.solution.solver_status)}</td>"
+                f"<td>{o.solution.seconds:.2f}</td><td>{html.escape('; '.join(o.check.reasons))}</td></tr>")
+
+    rows = "".join(row(o, f"obstacle {o.obstacle}") for o in v.obstacles)
+    rows += "".join(row(o, "heading guard " + ("psi_max" if o.obstacle == -1 else "psi_min")) for o in v.guards)
     tl = v.true_loop
     safe = "" if v.safe is None else (
         f"<li>empirical safe fraction of the true loop: {v.safe.fraction:.3f} "
@@ -333,13 +343,24 @@ def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
         f"{'n/a' if v.tightness is None else f'{v.tightness:.3f}'}</li>"
     )
     fr = v.fit_report
+    if v.options.robust:
+        band = v.model.info.get("psi_rate_band")
+        meaning = (
+            "every true closed-loop trajectory from the certified set (max over all barriers <= 0) stays "
+            f"{v.options.collar:g} m clear of every obstacle until it leaves the domain"
+            f"{' x-y box' if v.options.guard_heading else ''}, provided its psi' stays within "
+            f"+-{band:.3g} rad/s of the model's (the band, estimated as stated in the certificate); "
+            "x' and y' are exact up to proved interpolation bounds."
+        )
+    else:
+        meaning = ("every state with max_i B_i <= 0 is safe for the fitted model p/q until it leaves the domain; "
+                   "the true ray-casting loop is only approximated by the model.")
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>uavcert: {html.escape(v.scenario.name)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} img{{max-width:100%}}
 td,th{{border:1px solid #ccc;padding:3px 8px}} table{{border-collapse:collapse}}</style></head><body>
 <h1>uavcert verification: {html.escape(v.scenario.name)}</h1>
 <p><b>{html.escape(v.status.value)}</b></p>
-<p>What this means: every state with max_i B_i &le; 0 is safe for the <i>fitted model</i> p/q until it leaves the
-domain. The true ray-casting loop is only approximated by the model: {tl.get('collisions', 0)} of {tl.get('n', 0)}
+<p>What this means: {html.escape(meaning)} {tl.get('collisions', 0)} of {tl.get('n', 0)}
 true-loop simulations started in the certified set collided.</p>
 <ul><li>certified fraction of the domain: {v.certified_fraction:.3f}
 (95% {v.certified_interval[0]:.3f}-{v.certified_interval[1]:.3f})</li>{safe}
