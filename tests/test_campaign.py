@@ -65,6 +65,13 @@ def test_example_config_loads():
     assert len(make_tasks(c)) == 8
 
 
+def test_verify_method_picks_the_preset():
+    assert config().verify_options().robust is False
+    trusted = config(verify={"method": "trusted", "samples": 1000}).verify_options()
+    assert trusted.robust and trusted.guard_heading and trusted.fit.kinematics == "exact"
+    assert trusted.fit.samples == 1000 and trusted.fit.collar == trusted.collar == 1.5
+
+
 def test_gain_lists_expand_and_sensors_multiply():
     c = config(
         controllers=[{"kind": "reactive", "c1": [0.5, 2.0]}, {"kind": "nearest", "name": "near", "k": 8.0}],
@@ -107,6 +114,7 @@ def test_environments_follow_the_distribution():
         ({"sensors": [{"rays": 0}]}, "sensors[0].rays", ">= 1"),
         ({"verify": {"sample": 10}}, "verify.sample", "unknown key"),
         ({"verify": {"barrier_degree": 3}}, "verify", "barrier_degree"),
+        ({"verify": {"method": "fancy"}}, "verify.method", "'paper' or 'trusted'"),
         ({"tune": {"gains": {"k": [1, 2]}}}, "tune.gains.k", "not a gain of 'reactive'"),
         ({"tune": {"gains": {"c3": [0, 2]}}}, "tune.gains.c3", "lo > 0"),
         ({"tune": {"controller": "nope", "gains": {"c1": [0, 1]}}}, "tune.controller", "no controller"),

@@ -13,7 +13,7 @@ from typing import Any
 
 from uavcert.errors import ScenarioError
 from uavcert.fit import FitOptions
-from uavcert.pipeline import VerifyOptions
+from uavcert.pipeline import VerifyOptions, verify_options
 from uavcert.scenario import (
     CONTROLLER_GAINS,
     ControllerParams,
@@ -176,7 +176,10 @@ class CampaignConfig:
 
 
 def _verify_options(fit: Mapping[str, Any], options: Mapping[str, Any]) -> VerifyOptions:
-    return VerifyOptions(fit=FitOptions(**fit), **options)
+    """``[verify]``: ``method`` picks the preset (:func:`uavcert.pipeline.verify_options`), the rest change it."""
+    rest = dict(options)
+    method = rest.pop("method", "paper")
+    return verify_options(method, fit_changes=dict(fit), **rest)
 
 
 def _fail(source: str, where: str, reason: str) -> ScenarioError:
@@ -320,7 +323,12 @@ def _parse_verify(source: str, v: Mapping[str, Any]) -> tuple[dict[str, Any], di
     fit: dict[str, Any] = {}
     opts: dict[str, Any] = {}
     merged = {**CAMPAIGN_VERIFY_DEFAULTS, **{k: val for k, val in v.items() if k != "enabled"}}
-    allowed = sorted((set(_FIT_FIELDS) | set(_VERIFY_FIELDS)) - {"holdout"} | {"enabled"})
+    allowed = sorted((set(_FIT_FIELDS) | set(_VERIFY_FIELDS)) - {"holdout"} | {"enabled", "method"})
+    if "method" in merged:
+        method = merged.pop("method")
+        if method not in ("paper", "trusted"):
+            raise _fail(source, "verify.method", f"must be 'paper' or 'trusted', got {method!r}")
+        opts["method"] = method
     for key, val in merged.items():
         if key not in _FIT_FIELDS and key not in _VERIFY_FIELDS:
             raise _fail(source, f"verify.{key}", f"unknown key (allowed: {', '.join(allowed)})")
