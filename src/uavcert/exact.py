@@ -401,7 +401,8 @@ def exact_obstacle_sets(
         with ``a = (lo_j - c_j)/h_j``, ``b = (hi_j - c_j)/h_j`` exact (the initial box);
         ``"unsafe"``: per edge ``k`` of the polygon, ``offset - n . (c + h z)`` with the
         exact unnormalised outward normal ``n = (e_y, -e_x)`` of the edge vector ``e``
-        and ``offset = n . v_k + collar * |n|^``, divided by the 1-norm of its linear part
+        and ``offset = n . v_k + collar * |n|^ + r (|n_x| + |n_y|)`` (``r`` the obstacle's
+        ``position_uncertainty``: the union over its translations), divided by the 1-norm of its linear part
         (positive, so ``{g >= 0}`` is exactly a closed half-plane). ``|n|^`` is ``|n|``
         where that is rational (axis-aligned edges, Pythagorean directions) and a rational
         upper bound within ``2^-64`` relative otherwise, so each edge moves out by at
@@ -428,6 +429,7 @@ def exact_obstacle_sets(
         raise ValueError(f"collar must be >= 0, got {collar}")
     dom, ini = scenario.domain, scenario.initial_set
     verts = [(to_rational(x), to_rational(y)) for x, y in scenario.obstacles[index].vertices]
+    unc = to_rational(scenario.obstacles[index].position_uncertainty)
     corners = [(to_rational(x), to_rational(y)) for x in dom.x for y in dom.y]
     unsafe: list[RationalPolynomial] = []
     outer: list[RationalPolynomial] = []
@@ -438,6 +440,10 @@ def exact_obstacle_sets(
         offset = nx * x0 + ny * y0
         if grow:
             offset += grow * _sqrt_upper(nx * nx + ny * ny)
+        if unc:
+            # Every translation in [-r, r]^2: the Minkowski sum with the square, whose
+            # support in direction n is r (|n_x| + |n_y|).
+            offset += unc * (abs(nx) + abs(ny))
         lin = [-nx * h[0], -ny * h[1], Fraction(0)]
         const = offset - nx * c[0] - ny * c[1]
         s = abs(lin[0]) + abs(lin[1])
@@ -449,9 +455,9 @@ def exact_obstacle_sets(
     xs = [x for x, _ in verts]
     ys = [y for _, y in verts]
     lo_x, hi_x, lo_y, hi_y = (to_rational(v) for v in (*dom.x, *dom.y))
-    if min(xs) - grow < lo_x or max(xs) + grow > hi_x:
+    if min(xs) - grow - unc < lo_x or max(xs) + grow + unc > hi_x:
         unsafe.append(domain_box[0])
-    if min(ys) - grow < lo_y or max(ys) + grow > hi_y:
+    if min(ys) - grow - unc < lo_y or max(ys) + grow + unc > hi_y:
         unsafe.append(domain_box[1])
     unsafe.append(domain_box[2])
     if derivative_region == "outside":

@@ -301,6 +301,23 @@ class FitReport:
     kept_pass: int = 0
 
 
+UNCERTAIN_VARIANTS = 8
+"""Environments drawn when obstacles carry a position uncertainty (see :func:`sample_field`)."""
+
+
+def translated_variants(scenario: Scenario, count: int, rng: np.random.Generator) -> list[Scenario]:
+    """``count`` copies of ``scenario``, each obstacle moved uniformly within its position uncertainty."""
+    out = []
+    for _ in range(count):
+        obstacles = []
+        for o in scenario.obstacles:
+            r = o.position_uncertainty
+            d = rng.uniform(-r, r, size=2) if r else np.zeros(2)
+            obstacles.append({"vertices": [[x + d[0], y + d[1]] for x, y in o.vertices]})
+        out.append(scenario.replace(obstacles=obstacles))
+    return out
+
+
 def sample_field(
     scenario: Scenario, n: int, seed: Any, clearance: float = 0.0
 ) -> tuple[FloatArray, FloatArray]:
@@ -322,6 +339,10 @@ def sample_field(
     clearance
         Also leave out states closer than this [m] to an obstacle.
 
+    With obstacles that carry a ``position_uncertainty``, the samples are spread over
+    :data:`UNCERTAIN_VARIANTS` environments with the obstacles translated uniformly within
+    their boxes, so that the fit (and its error band) covers the translations.
+
     Returns
     -------
     states : ndarray
@@ -338,6 +359,17 @@ def sample_field(
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
+    if any(o.position_uncertainty for o in scenario.obstacles):
+        # Uncertain obstacles: the samples are spread evenly over UNCERTAIN_VARIANTS
+        # environments, each with every obstacle translated uniformly within its box.
+        rng = np.random.default_rng(seed)
+        parts = [n // UNCERTAIN_VARIANTS + (1 if i < n % UNCERTAIN_VARIANTS else 0) for i in range(UNCERTAIN_VARIANTS)]
+        out = [
+            sample_field(env, m, rng.integers(2**32), clearance)
+            for env, m in zip(translated_variants(scenario, UNCERTAIN_VARIANTS, rng), parts, strict=True)
+            if m > 0
+        ]
+        return np.concatenate([a for a, _ in out]), np.concatenate([b for _, b in out])
     rng = np.random.default_rng(seed)
     kept: list[FloatArray] = []
     count, empty_rounds = 0, 0

@@ -34,7 +34,7 @@ from uavcert.barrier import (
 )
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_sets, to_polynomial
-from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop
+from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
 from uavcert.geometry import points_in_polygon
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import Scenario
@@ -525,15 +525,26 @@ def _true_loop(
     if len(starts) == 0:
         return {"n": 0, "collisions": 0, "counterexamples": [], "note": "certified set too small to sample"}
     sim = _sim_options(options)
-    res = simulate(scenario, starts, sim)
-    bad = res.outcome == Outcome.COLLIDED
+    uncertain = any(o.position_uncertainty for o in scenario.obstacles)
+    if uncertain:
+        # Every translation must be safe: spread the runs over random translated environments.
+        envs = translated_variants(scenario, 5, rng)
+        chunks = np.array_split(starts, len(envs))
+        results = [simulate(env, part, sim) for env, part in zip(envs, chunks, strict=True) if len(part)]
+        bad = np.concatenate([r.outcome == Outcome.COLLIDED for r in results])
+        hits = np.concatenate([r.hit_point for r in results])
+    else:
+        res = simulate(scenario, starts, sim)
+        bad, hits = res.outcome == Outcome.COLLIDED, res.hit_point
     return {
         "n": int(len(starts)),
         "collisions": int(bad.sum()),
         "counterexamples": starts[bad].tolist(),
-        "hit_points": res.hit_point[bad].tolist(),
+        "hit_points": hits[bad].tolist(),
         "note": "true ray-casting closed loop simulated from states sampled uniformly in {max_i B_i <= 0}"
-        + ("; a run ends only on leaving the x-y box" if not sim.exit_through_heading else ""),
+        + ("; a run ends only on leaving the x-y box" if not sim.exit_through_heading else "")
+        + ("; obstacles translated at random within their position uncertainty (5 environments)" if uncertain
+           else ""),
     }
 
 

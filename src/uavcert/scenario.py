@@ -282,9 +282,20 @@ class Box:
 
 @dataclass(frozen=True, kw_only=True)
 class Obstacle:
-    """A convex polygonal obstacle; ``vertices`` counter-clockwise [m]."""
+    """A convex polygonal obstacle; ``vertices`` counter-clockwise [m].
+
+    ``position_uncertainty`` r [m]: the obstacle may sit anywhere in its nominal place
+    translated by ``(dx, dy)`` with ``|dx|, |dy| <= r``; certificates must hold for all of
+    these (the seed paper's section VI-C).
+    """
 
     vertices: tuple[tuple[float, float], ...]
+    position_uncertainty: float = 0.0
+
+    def translated(self, dx: float, dy: float) -> Obstacle:
+        """The obstacle moved by ``(dx, dy)`` metres (same uncertainty)."""
+        return Obstacle(vertices=tuple((x + dx, y + dy) for x, y in self.vertices),
+                        position_uncertainty=self.position_uncertainty)
 
     @property
     def polygon(self) -> ConvexPolygon:
@@ -331,7 +342,11 @@ class Scenario:
             "controller": ctrl,
             "domain": {k: list(getattr(self.domain, k)) for k in ("x", "y", "psi")},
             "initial_set": {k: list(getattr(self.initial_set, k)) for k in ("x", "y", "psi")},
-            "obstacles": [{"vertices": [list(v) for v in o.vertices]} for o in self.obstacles],
+            "obstacles": [
+                {"vertices": [list(v) for v in o.vertices]}
+                | ({"position_uncertainty": o.position_uncertainty} if o.position_uncertainty else {})
+                for o in self.obstacles
+            ],
         }
 
     def replace(self, **changes: Any) -> Scenario:
@@ -492,7 +507,7 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
         where = f"obstacles[{i}]"
         if not isinstance(o, dict):
             raise r.fail(where, f"must be a table, got {_kind(o)}")
-        r.no_unknown(o, ("vertices",), where)
+        r.no_unknown(o, ("vertices", "position_uncertainty"), where)
         if "vertices" not in o:
             raise r.fail(f"{where}.vertices", "missing list of [x, y] vertices")
         verts = o["vertices"]
@@ -506,9 +521,15 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
         problem = polygon_problem(verts)
         if problem is not None:
             raise r.fail(f"{where}.vertices", problem)
-        obstacle = Obstacle(vertices=tuple((float(v[0]), float(v[1])) for v in verts))
-        if polygon_intersects_box(obstacle.polygon, initial.x, initial.y):
-            raise r.fail(f"{where}.vertices", "obstacle touches the initial set")
+        unc = r.number(o, "position_uncertainty", where, 0.0)
+        if unc < 0:
+            raise r.fail(f"{where}.position_uncertainty", f"must be >= 0 metres, got {unc}")
+        obstacle = Obstacle(vertices=tuple((float(v[0]), float(v[1])) for v in verts), position_uncertainty=unc)
+        reach_x = (initial.x[0] - unc, initial.x[1] + unc)
+        reach_y = (initial.y[0] - unc, initial.y[1] + unc)
+        if polygon_intersects_box(obstacle.polygon, reach_x, reach_y):
+            what = "obstacle touches the initial set" + (" (within its position uncertainty)" if unc else "")
+            raise r.fail(f"{where}.vertices", what)
         obstacles.append(obstacle)
 
     return Scenario(
@@ -619,7 +640,10 @@ def dump_scenario_toml(scenario: Scenario) -> str:
         lines += [f"{k} = {_toml_value(v)}" for k, v in d[table].items()]
         lines.append("")
     for o in d["obstacles"]:
-        lines += ["[[obstacles]]", f"vertices = {_toml_value(o['vertices'])}", ""]
+        lines += ["[[obstacles]]", f"vertices = {_toml_value(o['vertices'])}"]
+        if "position_uncertainty" in o:
+            lines.append(f"position_uncertainty = {_toml_value(o['position_uncertainty'])}")
+        lines.append("")
     return "\n".join(lines)
 
 
