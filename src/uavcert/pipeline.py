@@ -368,26 +368,7 @@ def obstacle_problem(
     grown obstacle (the seed paper's max-combination argument, with each condition needed
     only off its own obstacle).
     """
-    nz = model.normalization
-    initial, unsafe, pieces = _float_sets(
-        exact_sets(scenario, nz.center, nz.half_width, index, collar=options.collar,
-                   derivative_region=options.derivative_region)
-    )
-    return BarrierProblem(
-        variables=("z_x", "z_y", "z_psi"),
-        field=tuple(model.p),
-        denominator=model.q,
-        initial=initial,
-        unsafe=unsafe,
-        domain=pieces,
-        degree=options.barrier_degree,
-        multiplier_degree=options.multiplier_degree,
-        unsafe_margin=options.unsafe_margin,
-        initial_margin=options.initial_margin,
-        gram_margin=_gram_margin(options),
-        disturbance=tuple(model.disturbance) if options.robust else (),
-        volume_objective=options.volume_objective,
-    )
+    return _problem(scenario, model, index, options)
 
 
 def _gram_margin(options: VerifyOptions) -> float:
@@ -404,9 +385,19 @@ def heading_problem(scenario: Scenario, model: RationalModel, side: int, options
 
     Unsafe set: the slab ``1 - heading_slab <= side * z_psi <= 1`` over the domain's x-y box.
     """
+    return _problem(scenario, model, -1 if side == 1 else -2, options)
+
+
+def _problem(scenario: Scenario, model: RationalModel, index: int, options: VerifyOptions) -> BarrierProblem:
+    """Barrier ``index`` (an obstacle, or -1 / -2 for the psi_max / psi_min guard) as SOS program data.
+
+    The sets are :func:`uavcert.exact.exact_sets` rounded to floats, so the solver and the
+    exact checker work on the same sets.
+    """
     nz = model.normalization
     initial, unsafe, pieces = _float_sets(
-        exact_sets(scenario, nz.center, nz.half_width, -1 if side == 1 else -2, heading_slab=options.heading_slab)
+        exact_sets(scenario, nz.center, nz.half_width, index, collar=options.collar,
+                   derivative_region=options.derivative_region, heading_slab=options.heading_slab)
     )
     return BarrierProblem(
         variables=("z_x", "z_y", "z_psi"),
