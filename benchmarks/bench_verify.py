@@ -27,7 +27,8 @@ def main() -> None:
     baseline = time.perf_counter() - t
     v = verify(s, VerifyOptions(), mapper=process_map())
     sec = v.seconds
-    barriers = sec["barriers_wall"]  # the obstacles' programs run in worker processes
+    # The obstacles' programs run in worker processes; the sampled LP test is part of the search.
+    barriers = sec["barriers_wall"] + sec.get("precheck", 0.0)
     print(f"{name}: status {v.status.name}, certified fraction {v.certified_fraction:.3f}, "
           f"true-loop collisions {v.true_loop['collisions']}/{v.true_loop['n']}")
     print(f"{'stage':22s} {'seconds':>8s} {'x baseline':>11s}")

@@ -1,0 +1,27 @@
+"""Slow checks (run with: bash scripts/check.sh -m slow)."""
+
+import pytest
+
+from uavcert import load_scenario
+from uavcert.campaign import process_map
+from uavcert.certificate import check_certificate, write_certificate
+from uavcert.pipeline import verify, verify_options
+
+
+@pytest.mark.slow
+def test_trusted_corridor_certificate_survives_10000_true_loop_runs(tmp_path):
+    """The trust issue's figure: 0 collisions in 10,000 runs started in the certified set."""
+    v = verify(load_scenario("corridor"), verify_options("trusted", true_loop_samples=10_000, safe_set_samples=0),
+               mapper=process_map())
+    assert v.verified, v.reasons
+    assert v.true_loop["n"] == 10_000 and v.true_loop["collisions"] == 0
+    assert check_certificate(write_certificate(v, tmp_path / "certificate.json")).ok
+
+
+@pytest.mark.slow
+def test_forest3_fails_honestly_and_fast():
+    """forest3 has no degree-4 certificate; the sampled LP test says so in seconds, not minutes."""
+    v = verify(load_scenario("forest3"), verify_options("trusted", safe_set_samples=0), mapper=process_map())
+    assert not v.verified and v.certified_fraction == 0.0
+    assert all(o.solution.solver == "lp-precheck" for o in v.obstacles)
+    assert v.seconds["total"] < 60
