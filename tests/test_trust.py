@@ -127,3 +127,34 @@ def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
     assert len(fits) == 2 and fits[0] is None and len(fits[1]) > 2  # starts plus upstream states
     assert v.rounds[1]["extra_states"] == len(fits[1])
     assert v.verified and v.true_loop["collisions"] == 0
+
+
+def test_unproved_band_is_not_written_and_a_planted_one_is_rejected(tmp_path):
+    """A model band only appears in the file when the proof used it (robust)."""
+    opts = verify_options("paper", fit=FitOptions(kinematics="exact", q_degree=2, samples=3000),
+                          check_samples=1000, volume_samples=5000, true_loop_samples=50, safe_set_samples=0)
+    v = verify(load_scenario("corridor"), opts)
+    assert v.verified and v.model.disturbance  # the fit computed a band, but robust is off
+    path = write_certificate(v, tmp_path / "c.json")
+    data = read_certificate(path)
+    assert "disturbance" not in data["model"]
+    assert check_certificate(path).ok
+    data["model"]["disturbance"] = list(v.model.disturbance)
+    planted = tmp_path / "planted.json"
+    planted.write_text(json.dumps(data))
+    res = check_certificate(planted)
+    assert not res.ok and any("band was not proved" in r for r in res.reasons)
+
+
+def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
+    """The band is the certificate's one assumption: a colliding true-loop run refutes it."""
+    real = pipeline._true_loop
+
+    def colliding(barriers, nz, scenario, options, n):
+        return dict(real(barriers, nz, scenario, options, n), collisions=1, counterexamples=[[0.0, 0.0, 0.0]])
+
+    monkeypatch.setattr(pipeline, "_true_loop", colliding)
+    opts = verify_options("paper", robust=True, fit=FitOptions(samples=3000), check_samples=1000,
+                          volume_samples=5000, true_loop_samples=50, safe_set_samples=0)
+    v = verify(load_scenario("corridor"), opts)
+    assert not v.verified and any("band assumption refuted" in r for r in v.reasons)

@@ -192,7 +192,7 @@ class BarrierProblem:
         if self.multiplier_degree is not None:
             set_(self, "multiplier_degree", int(self.multiplier_degree))
         for fname in ("unsafe_margin", "initial_margin", "derivative_rate", "gram_margin"):
-            set_(self, fname, _check_number(fname, getattr(self, fname)))
+            set_(self, fname, _check_number(fname, getattr(self, fname), positive=fname == "unsafe_margin"))
         dist = tuple(_check_number("disturbance", d) for d in self.disturbance)
         if dist and len(dist) != k:
             raise ValueError(f"disturbance: {len(dist)} bounds for {k} variables {names}")

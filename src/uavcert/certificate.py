@@ -150,6 +150,33 @@ def _exact_summary(obstacles: dict[int, ExactBarrierCheck], q_chk: ExactCheck | 
     }
 
 
+def _meaning(opts: VerifyOptions, band: float | None) -> str:
+    """What the certificate promises, in words, for the options it was made with."""
+    where = "the x-y box of the domain" if opts.guard_heading else "the domain box (x, y and psi)"
+    sets = "max over barriers and heading guards" if opts.guard_heading else "max_i B_i(z(s))"
+    keep = f"stays at least {opts.collar:g} m clear of every obstacle" if opts.collar else "does not enter an obstacle"
+    if opts.robust:
+        return (
+            f"for every state with {sets} <= 0, every trajectory of every field dz_j/dt = p_j/q + w_j with "
+            f"|w_j| <= model.disturbance[j] {keep} before it leaves {where}; the true ray-casting loop is covered "
+            f"if its psi' stays within the band (+-{band:.3g} rad/s, see model.how) and its x', y' are the exact "
+            "kinematics (covered by proved bounds); see true_loop for simulations of the true loop"
+        )
+    return (
+        f"for every state with {sets} <= 0 the trajectory of the FITTED model {keep} before it leaves {where}; "
+        "the true ray-casting loop is only approximated by the model: see true_loop"
+    )
+
+
+def _model_dict(v: Verification) -> dict[str, Any]:
+    """The ``model`` entry; a disturbance band is written only where the proof used it."""
+    d = v.model.to_dict()
+    if not v.options.robust and "disturbance" in d:
+        d.pop("disturbance")
+        d["note"] = "dz/dt = p(z)/q(z), in the normalized variables z"
+    return d
+
+
 def certificate_dict(v: Verification) -> dict[str, Any]:
     """The certificate of a :class:`~uavcert.pipeline.Verification` as a JSON-ready dict."""
     barriers = []
@@ -208,11 +235,7 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
             "q_min_sampled": v.fit_report.q_min_sampled,
         },
         "seconds": v.seconds,
-        "meaning": (
-            "for every state of the domain box with max_i B_i(z(s)) <= 0 the trajectory of the FITTED model "
-            "does not enter an obstacle before leaving the domain box (x, y and psi); the true ray-casting loop "
-            "is only approximated by the model: see true_loop"
-        ),
+        "meaning": _meaning(v.options, v.model.info.get("psi_rate_band")),
     }
     opts = v.options
     out: dict[str, Any] = {
@@ -221,7 +244,7 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
         "variables": ["x", "y", "psi"],
         "normalization": v.model.normalization.to_dict(),
         "barriers": barriers,
-        "model": v.model.to_dict(),
+        "model": _model_dict(v),
         "status": "verified" if v.verified else "failed",
         "checks": checks,
         "solver": {
@@ -446,6 +469,8 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         q_basis = np.array(proof["q"]["basis"], dtype=np.int64)
     except (KeyError, TypeError, ValueError) as exc:
         raise CertificateError(name, "proof", f"incomplete ({exc})") from None
+    if any(disturbance) and not vopts.robust:
+        reasons.append("model.disturbance is given but proof.options.robust is false: the band was not proved")
     model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=nz, disturbance=disturbance)
     rng = np.random.default_rng(seed)
     q_chk, q_rep = check_positive("q", q, q_gram, q_basis, rng.uniform(-1, 1, size=(samples, 3)))

@@ -33,7 +33,7 @@ from uavcert.barrier import (
     search_barrier,
 )
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
-from uavcert.exact import exact_check_barrier, exact_check_positive, exact_sets, to_polynomial
+from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
 from uavcert.geometry import points_in_polygon
 from uavcert.polynomial import Normalization, Polynomial
@@ -314,8 +314,7 @@ class Verification:
         Normalised coordinates; None where the float or the exact checks failed.
         """
         return tuple(
-            o.solution.barrier if o.check.ok and (not self.exact or getattr(self.exact.get(o.obstacle), "ok", False))
-            else None
+            o.solution.barrier if o.check.ok and getattr(self.exact.get(o.obstacle), "ok", False) else None
             for o in self.obstacles + self.guards
         )
 
@@ -639,6 +638,10 @@ def verify(
         seconds["safe_set"] = time.perf_counter() - t1
     tightness = frac / safe.fraction if safe is not None and safe.fraction > 0 else None
     seconds["total"] = time.perf_counter() - t0
+    if opts.robust and true_loop["collisions"]:
+        # The certificate's one assumption (the true loop stays in the band) was seen to fail.
+        reasons.append(f"band assumption refuted: {true_loop['collisions']} of {true_loop['n']} true-loop runs from "
+                       "the certified set collided")
     status = VerifyStatus.VERIFIED if not reasons and results else VerifyStatus.FAILED
     if not results:
         reasons.append("the scenario has no obstacles: nothing to certify")
@@ -797,7 +800,7 @@ def _upstream_states(scenario: Scenario, starts: FloatArray, opts: VerifyOptions
 class BarrierStatus(enum.Enum):
     """Outcome of :func:`find_barrier`; the value is the message for the user."""
 
-    VERIFIED = "verified: a barrier was found and every check after the solve passed"
+    VERIFIED = "verified: a barrier was found and every check after the solve passed, in floats and exactly"
     FAILED_CHECK = "failed: the solver returned a barrier but the independent checks rejected it"
     INFEASIBLE = "no barrier: the solver reports the SOS program infeasible"
     NUMERICAL = "no barrier: the solver stopped on a numerical problem"
@@ -935,8 +938,15 @@ def find_barrier(
         "domain": _rejection_sample(problem.domain[0], bounds, samples, rng),
     }
     checks = check_barrier(solution, pts)
+    exact_ok = False
+    if solution.status is SearchStatus.FOUND and checks.ok:
+        exact = exact_check_barrier(solution, exact_problem_sets(problem))
+        exact_ok = exact.ok
+        if not exact.ok:
+            checks = dataclasses.replace(checks, ok=False, reasons=checks.reasons + tuple(
+                f"exact proof failed: {r}" for r in exact.reasons))
     if solution.status is SearchStatus.FOUND:
-        status = BarrierStatus.VERIFIED if checks.ok else BarrierStatus.FAILED_CHECK
+        status = BarrierStatus.VERIFIED if checks.ok and exact_ok else BarrierStatus.FAILED_CHECK
     else:
         status = {
             SearchStatus.INFEASIBLE: BarrierStatus.INFEASIBLE,
