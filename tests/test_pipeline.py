@@ -175,3 +175,13 @@ def test_find_barrier_rejects_unknown_option():
     with pytest.raises(TypeError):
         find_barrier(["1"], ["x"], ["1 - x^2"], ["x - 2"], frobnicate=1)
     assert isinstance(Polynomial.constant(1.0, 1), Polynomial)
+
+
+def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_run, tmp_path, capsys):
+    _, path = corridor_run
+    data = read_certificate(path)
+    data["proof"]["barriers"][0]["sos"][-1]["piece"] = 99
+    f = tmp_path / "piece.json"
+    f.write_text(json.dumps(data))
+    assert main(["check", str(f)]) == 2
+    assert "is not a condition of this problem" in capsys.readouterr().err

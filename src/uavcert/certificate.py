@@ -494,6 +494,11 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
             problem = heading_problem(scenario, model, side, vopts)
             pts = _guard_samples(scenario, nz, side, float(so["heading_slab"]), samples, rng)
         sos = _sos_from_file(entry.get("sos"), name, where, len(problem.derivative_variables))
+        known = set(problem.conditions())
+        for j, c in enumerate(sos):
+            if (c.condition, c.piece) not in known:
+                raise CertificateError(name, f"{where}.sos[{j}]",
+                                       f"condition {c.condition!r} piece {c.piece} is not a condition of this problem")
         solution = BarrierSolution(
             status=SearchStatus.FOUND, problem=problem, barrier=barrier, sos=sos,
             solver="(file)", solver_status="(file)", seconds=0.0,
