@@ -54,7 +54,7 @@ from uavcert.pipeline import (
     certified_mask,
     heading_problem,
     obstacle_problem,
-    sample_obstacle_sets,
+    sample_barrier_sets,
 )
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import scenario_from_dict
@@ -413,15 +413,6 @@ def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCe
     return tuple(out)
 
 
-def _guard_samples(scenario: Any, nz: Normalization, side: int, slab: float, n: int,
-                   rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Sample points of a heading guard's sets (as the pipeline draws them)."""
-    unsafe = rng.uniform(-1.0, 1.0, size=(n, 3))
-    unsafe[:, 2] = side * rng.uniform(1.0 - slab, 1.0, size=n)
-    return {"initial": nz.to_z(scenario.initial_set.sample(rng, n)), "unsafe": unsafe,
-            "domain": rng.uniform(-1.0, 1.0, size=(n, 3))}
-
-
 def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> FileCheck:
     """Re-run the independent checks of a certificate file from the file alone.
 
@@ -488,11 +479,9 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         """Float and exact checks of one barrier; True if both pass."""
         if idx >= 0:
             problem = obstacle_problem(scenario, model, idx, vopts)
-            pts = sample_obstacle_sets(scenario, nz, idx, samples, rng, problem)
         else:
-            side = 1 if idx == -1 else -1
-            problem = heading_problem(scenario, model, side, vopts)
-            pts = _guard_samples(scenario, nz, side, float(so["heading_slab"]), samples, rng)
+            problem = heading_problem(scenario, model, 1 if idx == -1 else -1, vopts)
+        pts = sample_barrier_sets(scenario, nz, idx, samples, rng, problem)
         sos = _sos_from_file(entry.get("sos"), name, where, len(problem.derivative_variables))
         known = set(problem.conditions())
         for j, c in enumerate(sos):

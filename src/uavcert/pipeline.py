@@ -35,7 +35,6 @@ from uavcert.barrier import (
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
-from uavcert.geometry import points_in_polygon
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import Scenario
 from uavcert.simulate import (
@@ -62,7 +61,7 @@ __all__ = [
     "BarrierStatus",
     "certified_mask",
     "certified_value",
-    "sample_obstacle_sets",
+    "sample_barrier_sets",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -435,48 +434,44 @@ def model_problems(scenario: Scenario, model: RationalModel, options: VerifyOpti
     return probs
 
 
-def sample_obstacle_sets(
+def sample_barrier_sets(
     scenario: Scenario,
     nz: Normalization,
     index: int,
     n: int,
     rng: np.random.Generator,
-    problem: BarrierProblem | None = None,
+    problem: BarrierProblem,
 ) -> dict[str, FloatArray]:
-    """Normalised sample points of obstacle ``index``'s three sets, for the sample checks.
+    """Normalised sample points of barrier ``index``'s three sets, for the sample checks.
 
-    ``initial``: uniform in the initial box; ``unsafe``: uniform in the polygon (grown by
-    the problem's collar, clipped to the domain's x-y box) times the psi range;
-    ``domain``: uniform in the domain box, kept where some derivative piece of
-    ``problem`` holds (all of them without a problem).
+    ``index`` is an obstacle (``>= 0``) or a heading guard (-1, -2), as in
+    :class:`ObstacleResult`. ``initial``: uniform in the initial box; ``unsafe``: uniform
+    in ``problem.unsafe`` (for an obstacle drawn from its bounding box grown by 5 m plus its
+    position uncertainty, clipped to the domain; for a guard from the whole domain);
+    ``domain``: uniform in the domain box, kept where some derivative piece holds.
     """
     dom = scenario.domain
-    poly = scenario.polygons[index]
-    v = poly.vertices
-    pad = 5.0 if problem is not None else 0.0  # room for a collar; the sets decide
-    lo = np.array([max(v[:, 0].min() - pad, dom.x[0]), max(v[:, 1].min() - pad, dom.y[0]), dom.psi[0]])
-    hi = np.array([min(v[:, 0].max() + pad, dom.x[1]), min(v[:, 1].max() + pad, dom.y[1]), dom.psi[1]])
+    lo, hi = dom.lower.copy(), dom.upper.copy()
+    if index >= 0:
+        v = np.asarray(scenario.obstacles[index].vertices)
+        pad = 5.0 + scenario.obstacles[index].position_uncertainty  # room for a collar; the sets decide
+        lo[:2] = np.maximum(v.min(axis=0) - pad, lo[:2])
+        hi[:2] = np.minimum(v.max(axis=0) + pad, hi[:2])
     unsafe = np.zeros((0, 3))
     if np.all(hi > lo):
-        if problem is None:
-            cand = rng.uniform(lo, hi, size=(4 * n, 3))
-            unsafe = cand[points_in_polygon(cand[:, :2], poly)][:n]
-        else:
-            bounds = np.stack([nz.to_z(lo[None])[0], nz.to_z(hi[None])[0]], axis=1)
-            unsafe = nz.from_z(_rejection_sample(problem.unsafe, bounds, n, rng))
+        bounds = np.stack([nz.to_z(lo[None])[0], nz.to_z(hi[None])[0]], axis=1)
+        unsafe = _rejection_sample(problem.unsafe, bounds, n, rng)
     domain = nz.to_z(dom.sample(rng, 2 * n))
-    if problem is not None:
-        keep = np.zeros(len(domain), dtype=bool)
-        for piece in problem.domain:
-            ok = np.ones(len(domain), dtype=bool)
-            for g in piece:
-                ok &= g.evaluate(domain) >= 0
-            keep |= ok
-        domain = domain[keep]
+    keep = np.zeros(len(domain), dtype=bool)
+    for piece in problem.domain:
+        ok = np.ones(len(domain), dtype=bool)
+        for g in piece:
+            ok &= g.evaluate(domain) >= 0
+        keep |= ok
     return {
         "initial": nz.to_z(scenario.initial_set.sample(rng, n)),
-        "unsafe": nz.to_z(unsafe),
-        "domain": domain[:n],
+        "unsafe": unsafe,
+        "domain": domain[keep][:n],
     }
 
 
@@ -693,15 +688,9 @@ def _certify(
     n_obs = len(scenario.obstacles)
     # Sample points of every problem's sets: for the sampled LP test before the solve and
     # for the sample checks after it.
-    points = []
-    for i, problem in enumerate(problems):
-        if i < n_obs:
-            points.append(sample_obstacle_sets(scenario, nz, i, opts.check_samples, rng, problem))
-        else:
-            bounds = np.array([[-1.0, 1.0]] * 3)
-            points.append({"initial": nz.to_z(scenario.initial_set.sample(rng, opts.check_samples)),
-                           "unsafe": _rejection_sample(problem.unsafe, bounds, opts.check_samples, rng),
-                           "domain": cube})
+    labels = list(range(n_obs)) + ([-1, -2] if opts.guard_heading else [])
+    points = [sample_barrier_sets(scenario, nz, idx, opts.check_samples, rng, problem)
+              for idx, problem in zip(labels, problems, strict=True)]
     todo = list(range(len(problems)))
     solutions: list[BarrierSolution | None] = [None] * len(problems)
     if opts.precheck:
