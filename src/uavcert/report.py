@@ -144,12 +144,7 @@ def plot_simulation(
     handles.append(Line2D([], [], color="tab:orange", lw=0.8, label="ray (hit)"))
     ax.legend(handles=handles, loc="lower right", fontsize=8, framealpha=0.9)
     ax.set_title(title or f"{scenario.name}: true closed loop ({scenario.sensor.rays} rays)")
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return _save(fig, plt, path, dpi=130)
 
 
 def _slice_grid(scenario: Scenario, n: int, psi: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -195,11 +190,12 @@ def plot_field_comparison(v: Verification, path: str | Path, *, grid: int = 17, 
     return _save(fig, plt, path)
 
 
-def _save(fig: Any, plt: Any, path: str | Path) -> Path:
+def _save(fig: Any, plt: Any, path: str | Path, dpi: int = 120) -> Path:
+    """Lay out, write the PNG (parent folders created) and close the figure."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(out, dpi=120)
+    fig.savefig(out, dpi=dpi)
     plt.close(fig)
     return out
 
