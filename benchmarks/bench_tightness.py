@@ -29,9 +29,12 @@ OPTIONS = {
     "outside": ("paper", {"derivative_region": "outside"}),
     "volume": ("paper", {"volume_objective": True}),
     "outside+volume": ("paper", {"derivative_region": "outside", "volume_objective": True}),
+    "alternation (L const)": ("paper", {"alternation_rounds": 3, "alternation_multiplier_degree": 0}),
+    "outside+alternation": ("paper", {"derivative_region": "outside", "alternation_rounds": 3,
+                                      "alternation_multiplier_degree": 0}),
+    "trusted, convex only": ("trusted", {"alternation_rounds": 0}),
     "default (trusted)": ("trusted", {}),
 }
-
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -46,7 +49,7 @@ def main() -> None:
         if d != 4:
             options[f"paper, degree {d}"] = ("paper", {"barrier_degree": d})
     out = Path("out/tightness")
-    print(f"{'scenario':14s} {'option':20s} {'status':9s} {'certified':>9s} {'tightness':>9s} {'collisions':>11s} "
+    print(f"{'scenario':14s} {'option':22s} {'status':9s} {'certified':>9s} {'tightness':>9s} {'collisions':>11s} "
           f"{'time [s]':>8s} {'x paper':>7s}")
     for name, sc in named:
         if args.only and name != args.only:
@@ -63,7 +66,7 @@ def main() -> None:
             tl = v.true_loop
             coll = f"{tl['collisions']}/{tl['n']}" if tl["n"] else "-"
             tight = "-" if v.tightness is None else f"{v.tightness:.3f}"
-            print(f"{name:14s} {label:20s} {v.status.name.lower():9s} {v.certified_fraction:9.3f} {tight:>9s} "
+            print(f"{name:14s} {label:22s} {v.status.name.lower():9s} {v.certified_fraction:9.3f} {tight:>9s} "
                   f"{coll:>11s} {dt:8.1f} {dt / base:7.2f}", flush=True)
         plot_level_sets(runs["paper"], out / f"{name}-paper-vs-default.png", others=runs["default (trusted)"],
                         labels=("paper method", "default: trusted"))

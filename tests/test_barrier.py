@@ -7,6 +7,8 @@ trajectories of the true field.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import sympy
@@ -476,3 +478,89 @@ def test_sampled_lp_test_is_necessary_and_settles_a_hopeless_case():
     pts = {"initial": disc(1.5, 0, 0.5, 500), "unsafe": disc(-1, -1, 0.4, 500), "domain": rng.uniform(-3, 3, (2000, 2))}
     test = sampled_feasibility(prajna, pts)
     assert test.feasible_on_samples and test.margin > 0
+
+
+# ----------------------------------------------------------------------------- the bilinear alternation
+
+
+def _prajna_flow(z, steps=1500, dt=0.01):
+    """RK4 of the Prajna field from ``z``; yields (states, alive) after each step (alive: still in the box)."""
+    f = lambda s: np.column_stack([s[:, 1], -s[:, 0] + s[:, 0] ** 3 / 3 - s[:, 1]])  # noqa: E731
+    alive = np.ones(len(z), dtype=bool)
+    for _ in range(steps):
+        k1 = f(z)
+        k2 = f(z + dt / 2 * k1)
+        k3 = f(z + dt / 2 * k2)
+        k4 = f(z + dt * k3)
+        z = np.where(alive[:, None], z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), z)
+        alive &= np.all(np.abs(z) <= 3.0, axis=1)
+        yield z, alive
+
+
+def test_signed_rate_finds_no_barrier_where_xu_is_reached():
+    """x' = x on [-2, 2]: the state x = 0.5 of X0 = [-0.5, 0.5] flies into Xu = [0.8, 1], so no
+    barrier exists; allowing growth (dB/dt <= B, rate -1) must not make one appear."""
+    prob = BarrierProblem.from_expressions(
+        variables=("x",), field=("x",), initial=("0.25 - x^2",), unsafe=("(x - 0.8) * (1 - x)",),
+        domain=(("4 - x^2",),), degree=4, derivative_rate=-1.0,
+    )
+    assert search_barrier(prob, "csdp").status is not SearchStatus.FOUND
+
+
+def test_multiplier_form_finds_what_the_convex_form_cannot():
+    """x' = x (x - 1): 0 is stable, 1 an unstable equilibrium; Xu = [1.5, 2] is reached from (1, 1.5].
+
+    The truly safe part of [-2, 2] is [-2, 1]. With dB/dt <= -r B for a constant r of either
+    sign, the strict Gram margin makes the program infeasible at one of the two equilibria
+    (dB/dt = 0 there; B(0) <= 0 needs r > 0, B(1) >= 1 needs r < 0). With dB/dt <= L B and the
+    sign-changing multiplier L = 2x - 1 it is solvable, and the certified set lies in [-2, 1].
+    """
+    from uavcert.check import check_barrier
+    from uavcert.exact import exact_check_barrier, exact_problem_sets
+
+    kw = dict(variables=("x",), field=("x^2 - x",), initial=("0.25 - x^2",), unsafe=("(x - 1.5) * (2 - x)",),
+              domain=(("4 - x^2",),), degree=4)
+    for rate in (0.0, 1.0, -1.0):
+        prob = BarrierProblem.from_expressions(**kw, derivative_rate=rate)
+        assert search_barrier(prob, "csdp").status is not SearchStatus.FOUND, rate
+    prob = BarrierProblem.from_expressions(**kw, derivative_multiplier=parse_polynomial("2*x - 1", ("x",)))
+    sol = search_barrier(prob, "clarabel")
+    assert sol.status is SearchStatus.FOUND, sol.solver_status
+    xs = np.linspace(-2, 2, 4001)[:, None]
+    chk = check_barrier(sol, {"initial": xs[np.abs(xs[:, 0]) <= 0.5], "unsafe": xs[xs[:, 0] >= 1.5], "domain": xs})
+    assert chk.ok, chk.reasons
+    assert exact_check_barrier(sol, exact_problem_sets(sol.problem)).ok
+    certified = xs[sol.evaluate(xs) <= 0, 0]
+    assert certified.min() < -0.5 and certified.max() < 1.0  # inside the closed-form safe set [-2, 1]
+    # A wrong multiplier in the check (L = 0) makes the same SOS data fail.
+    wrong = dataclasses.replace(sol, problem=dataclasses.replace(sol.problem, derivative_multiplier=None))
+    assert not check_barrier(wrong, {"domain": xs}).ok
+
+
+def test_alternation_grows_the_certified_set_and_stays_sound():
+    """Prajna's example: the alternation enlarges {B <= 0}; simulated trajectories from the new set stay safe."""
+    from uavcert.barrier import alternate_barrier, search_multiplier
+    from uavcert.check import check_barrier
+    from uavcert.exact import exact_check_barrier, exact_problem_sets
+
+    prob = prajna_problem()
+    pts = np.random.default_rng(3).uniform(-3, 3, size=(20000, 2))
+    first = search_barrier(prob)
+    alt = alternate_barrier(prob, pts, rounds=3, multiplier_degree=2)
+    assert len(alt.volumes) >= 2 and alt.volumes[0] == pytest.approx(np.mean(first.evaluate(pts) <= 0), abs=0.02)
+    best = alt.solution
+    vol = float(np.mean(best.evaluate(pts) <= 0))
+    assert vol == max(alt.volumes) and vol > 1.2 * alt.volumes[0], alt.volumes
+    assert best.problem.derivative_multiplier is not None
+    dom = _grid(-3.0, 3.0)
+    chk = check_barrier(best, {"initial": _disk((1.5, 0.0), 0.5), "unsafe": _disk((-1.0, -1.0), 0.4), "domain": dom})
+    assert chk.ok, chk.reasons
+    assert exact_check_barrier(best, exact_problem_sets(best.problem)).ok
+    # A brute-force reference: trajectories from the certified set keep B <= 0 and miss Xu in the box.
+    z = pts[best.evaluate(pts) <= 0][:400]
+    for states, alive in _prajna_flow(z):
+        assert np.all(best.evaluate(states[alive]) <= 1e-9)
+        assert not np.any(((states[alive] - [-1.0, -1.0]) ** 2).sum(axis=1) <= 0.16)
+    # The multiplier step on the convex solution finds slack (L = 0 is feasible there).
+    mult, slack, status = search_multiplier(prob, first.barrier, 2)
+    assert mult is not None and slack > 0, status

@@ -1,6 +1,7 @@
 """End-to-end verification, the certificate file, `uavcert check`, exit codes, find_barrier."""
 
 import copy
+import dataclasses
 import json
 
 import numpy as np
@@ -119,6 +120,7 @@ def test_cli_verify_exit_codes(tmp_path, capsys):
         ["verify", "corridor", "--solver", "gurobi"],
         ["verify", "corridor", "--samples", "0"],
         ["verify", "corridor", "--q-degree", "5"],
+        ["verify", "corridor", "--alternate", "-1"],
         ["verify", "no-such-scenario"],
         ["check", "/nonexistent/certificate.json"],
         ["frobnicate"],
@@ -185,3 +187,36 @@ def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_run, tmp_pat
     f.write_text(json.dumps(data))
     assert main(["check", str(f)]) == 2
     assert "is not a condition of this problem" in capsys.readouterr().err
+
+
+def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corridor_run, tmp_path):
+    """The B / multiplier alternation (paper method, constant L): a larger certified set, still proved.
+
+    The file stores each barrier's multiplier L; ``uavcert check`` rebuilds dB/dt <= L B from
+    it, so a changed L (or a dropped one) fails the check.
+    """
+    opts = dataclasses.replace(FAST, alternation_rounds=2, alternation_multiplier_degree=0, true_loop_samples=300)
+    v = verify(load_scenario("corridor"), opts)
+    base = corridor_run[0]
+    assert v.verified and base.verified, v.reasons
+    assert v.certified_fraction > 1.1 * base.certified_fraction
+    assert v.true_loop["collisions"] == 0
+    # The certified set still holds the initial set and misses the walls (sampled, independently).
+    sc = v.scenario
+    assert np.all(v.barrier_max(sc.initial_set.sample(np.random.default_rng(1), 2000)) <= 0)
+    path = write_certificate(v, tmp_path / "certificate.json")
+    data = read_certificate(path)
+    mults = [b.get("derivative_multiplier") for b in data["proof"]["barriers"]]
+    assert all(m is not None for m in mults)
+    assert check_certificate(path).ok
+    for change in ("nudge", "drop"):
+        bad = copy.deepcopy(data)
+        entry = bad["proof"]["barriers"][0]
+        if change == "nudge":
+            coef = entry["derivative_multiplier"]["coefficients"]
+            coef[0] += 0.05 * (1 + abs(coef[0]))
+        else:
+            del entry["derivative_multiplier"]
+        f = tmp_path / f"{change}.json"
+        f.write_text(json.dumps(bad))
+        assert not check_certificate(f).ok, change

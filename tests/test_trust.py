@@ -17,7 +17,7 @@ from uavcert.pipeline import verify, verify_options
 def trusted(tmp_path_factory):
     opts = verify_options(
         "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
-        true_loop_samples=300, safe_set_samples=0, refine_rounds=0,
+        true_loop_samples=300, safe_set_samples=0, refine_rounds=0, alternation_rounds=0,
     )
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
     path = write_certificate(v, tmp_path_factory.mktemp("trusted") / "certificate.json")

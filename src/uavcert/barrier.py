@@ -39,6 +39,9 @@ __all__ = [
     "SearchStatus",
     "BarrierSolution",
     "search_barrier",
+    "search_multiplier",
+    "alternate_barrier",
+    "Alternation",
     "parse_polynomial",
 ]
 
@@ -68,10 +71,14 @@ def _check_polys(name: str, polys: Any, k: int) -> tuple[Polynomial, ...]:
     return out
 
 
-def _check_number(name: str, value: Any, *, positive: bool = False) -> float:
+def _check_number(name: str, value: Any, *, positive: bool = False, signed: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name}: must be a real number, got {value!r}")
     v = float(value)
+    if signed:
+        if not math.isfinite(v):
+            raise ValueError(f"{name}: must be finite, got {value!r}")
+        return v
     if not math.isfinite(v) or v < 0 or (positive and v == 0):
         raise ValueError(f"{name}: must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
     return v
@@ -85,6 +92,12 @@ class BarrierProblem:
     likewise ``unsafe``; ``domain`` is a union of pieces, each an intersection of the same
     kind (an empty piece ``()`` is all of R^k). The derivative condition
     ``grad B . p + derivative_rate * B * q <= 0`` is imposed on every piece.
+
+    A negative ``derivative_rate = -lambda`` gives ``dB/dt <= lambda B``: B may grow where
+    it is positive, but ``{B <= 0}`` is still invariant. Along a trajectory,
+    ``d/dt (B e^{-lambda t}) <= 0``, so ``B(t) <= B(0) e^{lambda t} <= 0`` (Gronwall).
+    The condition is then needed in full only near and below the zero level set, not in
+    the uncertified region in front of an obstacle.
 
     Parameters
     ----------
@@ -107,7 +120,8 @@ class BarrierProblem:
     initial_margin
         ``B <= -initial_margin`` on X0.
     derivative_rate
-        ``lambda >= 0`` in ``dB/dt <= -lambda B``.
+        ``r`` in ``dB/dt <= -r B`` [1/s]; ``r > 0`` asks for decay, ``r < 0`` allows growth
+        at rate ``-r`` (see above); 0: the paper's ``dB/dt <= 0``.
     gram_margin
         Every Gram matrix is constrained ``>= gram_margin * I``.
     disturbance
@@ -121,6 +135,12 @@ class BarrierProblem:
         feasibility only: a convex surrogate for making ``{B <= 0}`` large (``B >=
         unsafe_margin`` on Xu fixes its scale). A fourth condition, ``"lower"``:
         ``B >= -1`` on that box (:meth:`lower_sets`), keeps the integral bounded.
+    derivative_multiplier
+        ``L(z)`` (any sign) in ``dB/dt <= (L(z) - derivative_rate) B``: Prajna's non-convex
+        form, with ``L`` fixed here (:func:`alternate_barrier` searches over it). By
+        Gronwall, ``B(t) <= B(0) exp(int (L - r) dt) <= 0``: ``{B <= 0}`` stays invariant,
+        while away from the zero level set the condition is loose wherever ``L B`` is
+        large. None: ``L = 0``.
     disturbance_degree
         Half-degree ``r`` of the Gram block ``w_j * m_r(z)`` that carries the terms linear
         in ``w_j``; None: the smallest that covers them.
@@ -149,6 +169,7 @@ class BarrierProblem:
     disturbance: tuple[float, ...] = ()
     disturbance_degree: int | None = None
     volume_objective: bool = False
+    derivative_multiplier: Polynomial | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.variables, str):
@@ -167,6 +188,8 @@ class BarrierProblem:
             raise ValueError(f"field: {len(fld)} polynomials for {k} variables {names}")
         if self.denominator is not None:
             (den,) = _check_polys("denominator", (self.denominator,), k)
+        if self.derivative_multiplier is not None:
+            _check_polys("derivative_multiplier", (self.derivative_multiplier,), k)
         if isinstance(self.domain, (str, Polynomial)):
             raise ValueError("domain: expected a tuple of pieces, each a tuple of Polynomials")
         domain = tuple(self.domain)
@@ -191,8 +214,9 @@ class BarrierProblem:
         set_(self, "degree", int(self.degree))
         if self.multiplier_degree is not None:
             set_(self, "multiplier_degree", int(self.multiplier_degree))
-        for fname in ("unsafe_margin", "initial_margin", "derivative_rate", "gram_margin"):
+        for fname in ("unsafe_margin", "initial_margin", "gram_margin"):
             set_(self, fname, _check_number(fname, getattr(self, fname), positive=fname == "unsafe_margin"))
+        set_(self, "derivative_rate", _check_number("derivative_rate", self.derivative_rate, signed=True))
         dist = tuple(_check_number("disturbance", d) for d in self.disturbance)
         if dist and len(dist) != k:
             raise ValueError(f"disturbance: {len(dist)} bounds for {k} variables {names}")
@@ -266,7 +290,7 @@ class BarrierProblem:
         return tuple(out)
 
     def derivative_target(self, barrier: Polynomial) -> Polynomial:
-        """``-(sum_j dB/dz_j (p_j + q w_j)) - derivative_rate * B * q`` in :attr:`derivative_variables`.
+        """``-(sum_j dB/dz_j (p_j + q w_j)) - derivative_rate * B * q + L * B * q`` in :attr:`derivative_variables`.
 
         This is the polynomial the derivative condition requires to be nonnegative; it is
         ``-q (dB/dt + rate * B)`` for the disturbed field, so with ``q > 0`` it says
@@ -278,6 +302,8 @@ class BarrierProblem:
         for j, pj in enumerate(self.field):
             lie = lie + barrier.derivative(j) * pj
         out = self.lift(-lie - (barrier * q) * self.derivative_rate)
+        if self.derivative_multiplier is not None:
+            out = out + self.lift(barrier * q * self.derivative_multiplier)
         for i, j in enumerate(self.disturbed):
             out = out - self.lift(barrier.derivative(j) * q) * Polynomial.variable(k + i, n)
         return out
@@ -379,15 +405,44 @@ def _pad(exponents: IntArray, n: int) -> IntArray:
     return out
 
 
-def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomial, list[_Condition], list[Variable]]:
+def _build(
+    problem: BarrierProblem,
+    fixed_barrier: Polynomial | None = None,
+    multiplier_degree: int = 0,
+    objective_points: FloatArray | None = None,
+) -> tuple[MathematicalProgram, DrakePolynomial, list[_Condition], list[Variable], Any]:
+    """The SOS program of ``problem``: B free, or (``fixed_barrier``) B fixed and L free.
+
+    With ``fixed_barrier`` only the derivative conditions are built; the multiplier ``L``
+    of ``dB/dt <= L B`` is a free polynomial of ``multiplier_degree`` and a slack ``t``
+    (every derivative Gram ``>= (gram_margin + t) I``) is maximised. The last item returned
+    is ``(L, t)`` then, else None.
+    """
     k = problem.n_vars
     eps = problem.gram_margin
     prog = MathematicalProgram()
     x = _sos.make_variables(problem.variables)
     prog.AddIndeterminates(np.array(x, dtype=object))
     xs = Variables(np.array(x, dtype=object))
-    bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
-    if problem.volume_objective:
+    free_l: Any = None
+    if fixed_barrier is not None:
+        bar = _sos.to_drake(fixed_barrier, x)
+        l_free = prog.NewFreePolynomial(xs, multiplier_degree, "Lcoef")
+        slack = prog.NewContinuousVariables(1, "t")[0]
+        prog.AddBoundingBoxConstraint(0.0, 1.0, slack)
+        prog.AddLinearCost(-slack)
+        free_l = (l_free, slack)
+    else:
+        bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
+    if problem.volume_objective and fixed_barrier is None and objective_points is not None:
+        # The mean of B over the points: linear in B's coefficients.
+        pts = np.asarray(objective_points, dtype=float).reshape(-1, k)
+        coef_map = bar.monomial_to_coefficient_map()
+        monos = list(coef_map)
+        expo = np.array([[int(m.degree(v)) for v in x] for m in monos], dtype=np.int64)
+        weights = vandermonde(pts, expo).mean(axis=0)
+        prog.AddLinearCost(sum((float(wt) * coef_map[m] for wt, m in zip(weights, monos, strict=True)), 0.0))
+    elif problem.volume_objective and fixed_barrier is None:
         # int_{[-1,1]^k} z^e dz = prod_j (2 / (e_j + 1) if e_j is even else 0): linear in B's coefficients.
         cost: Any = 0.0
         for mono, coef in bar.monomial_to_coefficient_map().items():
@@ -396,7 +451,7 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
                 cost = cost + coef * float(np.prod([2.0 / (ej + 1) for ej in e]))
         prog.AddLinearCost(cost / 2.0**k)
 
-    conds = [
+    conds = [] if fixed_barrier is not None else [
         _Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree),
         _Condition("unsafe", 0, bar - problem.unsafe_margin, problem.unsafe, problem.degree),
     ]
@@ -412,7 +467,7 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
         if pj.degree >= 0:
             deriv -= bar.Differentiate(x[j]) * _sos.to_drake(pj, x)
     dd = problem.degree - 1 + field_deg if (problem.degree >= 1 and field_deg >= 0) else 0
-    if problem.derivative_rate > 0:
+    if problem.derivative_rate != 0:
         q = problem.denominator
         if q is None:
             deriv -= problem.derivative_rate * bar
@@ -422,12 +477,21 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
             dd = max(dd, problem.degree + max(q.degree, 0))
     one = _sos.to_drake(Polynomial.constant(1.0, k), x)
     q_drake = _sos.to_drake(problem.denominator, x) if problem.denominator is not None else one
+    given_l = problem.derivative_multiplier
+    if free_l is not None or given_l is not None:
+        if free_l is not None:
+            l_deg, l_poly = multiplier_degree, free_l[0]
+        else:
+            assert given_l is not None
+            l_deg, l_poly = max(given_l.degree, 0), _sos.to_drake(given_l, x)
+        deriv += bar * q_drake * l_poly
+        dd = max(dd, problem.degree + l_deg + q_deg)
     for i, j in enumerate(problem.disturbed):
         w_i = _sos.to_drake(Polynomial.variable(k + i, n_all), xw)
         deriv -= bar.Differentiate(x[j]) * q_drake * w_i
     for i in range(len(problem.domain)):
         conds.append(_Condition("derivative", i, deriv, problem.derivative_sets(i), dd))
-    if problem.volume_objective:
+    if problem.volume_objective and fixed_barrier is None:
         conds.append(_Condition("lower", 0, bar + 1.0, problem.lower_sets(), problem.degree))
 
     # Half-degree of the w_j * m_r(z) Gram blocks: cover the z-degree of q dB/dz_j.
@@ -475,11 +539,13 @@ def _build(problem: BarrierProblem) -> tuple[MathematicalProgram, DrakePolynomia
                 blocks.append(blk)
             basis = np.concatenate(blocks)
         shift = _sos.to_drake(_sos.gram_polynomial(basis, eps * np.eye(len(basis))), vars_)
+        if free_l is not None:
+            shift = shift + free_l[1] * _sos.to_drake(_sos.gram_polynomial(basis, np.eye(len(basis))), vars_)
         cond.gram = prog.AddSosConstraint(
             remainder - shift, _sos.monomial_basis(vars_, basis), gram_name=f"G_{cond.name}{cond.piece}"
         )
         cond.basis = basis
-    return prog, bar, conds, x
+    return prog, bar, conds, x, free_l
 
 
 def _gram_value(result: Any, gram_vars: Any, eps: float) -> FloatArray:
@@ -489,7 +555,11 @@ def _gram_value(result: Any, gram_vars: Any, eps: float) -> FloatArray:
 
 
 def search_barrier(
-    problem: BarrierProblem, solver: str | None = None, *, fallback: str | None = None
+    problem: BarrierProblem,
+    solver: str | None = None,
+    *,
+    fallback: str | None = None,
+    objective_points: FloatArray | None = None,
 ) -> BarrierSolution:
     """Build and solve the SOS program of ``problem``; never claims verification.
 
@@ -499,6 +569,9 @@ def search_barrier(
         The search.
     solver
         One of :data:`uavcert._sos.SOLVERS`; ``None`` is Clarabel.
+    objective_points
+        With ``problem.volume_objective``: minimise the mean of B over these ``(n, k)``
+        points instead of over the box (e.g. where the other barriers are already <= 0).
     fallback
         A second solver tried once if the first stops on a numerical problem
         (e.g. ``"csdp"``, which gives a clean infeasibility verdict where Clarabel often
@@ -529,7 +602,7 @@ def search_barrier(
     if fallback is not None:
         _sos.make_solver(fallback)
     t0 = time.perf_counter()
-    prog, bar, conds, x = _build(problem)
+    prog, bar, conds, x, _ = _build(problem, objective_points=objective_points)
     build_seconds = time.perf_counter() - t0
     result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, fallback)
     names = "+".join(a[0] for a in attempts)
@@ -563,6 +636,135 @@ def search_barrier(
     if not all(np.all(np.isfinite(v)) for v in values):
         return failed(SearchStatus.NUMERICAL, " (non-finite values in the solution)")
     return BarrierSolution(SearchStatus.FOUND, problem, b_poly, tuple(certs), names, own, seconds, build_seconds)
+
+
+# ----------------------------------------------------------------------------- bilinear alternation
+
+
+def search_multiplier(
+    problem: BarrierProblem, barrier: Polynomial, degree: int, solver: str | None = None
+) -> tuple[Polynomial | None, float, str]:
+    """The multiplier step: for a fixed ``barrier``, the ``L`` of ``dB/dt <= L B`` with the most slack.
+
+    Solves for a free polynomial ``L(z)`` of ``degree`` (any sign) and the largest
+    ``t in [0, 1]`` such that every derivative condition of ``problem`` (with
+    ``derivative_multiplier = L``) holds with every Gram matrix ``>= (gram_margin + t) I``.
+
+    Returns
+    -------
+    (L, t, solver status)
+        ``L`` is None where the program was not solved.
+    """
+    name = "clarabel" if solver is None else solver
+    prog, _bar, _conds, x, free = _build(problem, fixed_barrier=barrier, multiplier_degree=degree)
+    result, status, _seconds, _attempts = _sos.solve_with_fallback(prog, name, None)
+    if status != "solved" or result is None:
+        return None, 0.0, status
+    mult = _sos.from_drake(result.GetSolution(free[0]), x)
+    return mult, float(result.GetSolution(free[1])), status
+
+
+@dataclass(frozen=True)
+class Alternation:
+    """Result of :func:`alternate_barrier`.
+
+    Attributes
+    ----------
+    solution
+        The barrier with the largest sampled volume found (its ``problem`` carries the
+        multiplier ``L`` it was solved with).
+    volumes
+        Fraction of the volume samples with ``B <= 0`` after the first solve and after
+        each B-step (the real volume, not the surrogate).
+    slacks
+        The slack ``t`` of each multiplier step.
+    stopped
+        Why the loop ended.
+    """
+
+    solution: BarrierSolution
+    volumes: tuple[float, ...]
+    slacks: tuple[float, ...]
+    stopped: str
+
+
+def alternate_barrier(
+    problem: BarrierProblem,
+    volume_points: FloatArray,
+    *,
+    rounds: int = 4,
+    multiplier_degree: int = 2,
+    solver: str | None = None,
+    min_gain: float = 0.01,
+    start: BarrierSolution | None = None,
+) -> Alternation:
+    """Grow ``{B <= 0}`` by alternating between B and the multiplier L of ``dB/dt <= L B``.
+
+    The seed paper's section VI-D (and Prajna's non-convex form): the derivative condition
+    ``dB/dt <= L B`` with a sign-free polynomial ``L`` asks for ``dB/dt <= 0`` only on the
+    zero level set; elsewhere ``L B`` loosens it. The program is bilinear in ``(B, L)``.
+
+    1. Solve ``problem`` as given (``L = 0``: the convex form).
+    2. Multiplier step (:func:`search_multiplier`): B fixed, the L with the most slack.
+    3. B-step: L fixed, minimise the mean of B over ``volume_points`` with ``B >= -1`` on
+       the box (the volume surrogate; ``B >= unsafe_margin`` on the unsafe set stops the trivial
+       scaling of B that the paper warns of). The previous B is feasible for the new L,
+       so each step can only improve the surrogate.
+    4. Repeat 2-3 until the real volume (the fraction of ``volume_points`` with ``B <= 0``)
+       grows by less than ``min_gain`` (relative), a step fails, or after ``rounds``.
+
+    ``volume_points`` serve both as the real volume and as the surrogate's points: the
+    B-step minimises the mean of B over them. Pass the samples of the domain where the
+    other barriers are already <= 0, and both follow the certified set (the intersection)
+    rather than this barrier's own sublevel set. ``start``: a solution of step 1 already
+    at hand.
+
+    Returns the solution of largest real volume. Nothing here is a proof: the caller checks
+    the returned solution like any other (its problem holds the L it used).
+    """
+    first = start if start is not None else search_barrier(problem, solver)
+    if first.status is not SearchStatus.FOUND or first.barrier is None:
+        return Alternation(first, (), (), "the convex program (L = 0) has no solution")
+    pts = np.asarray(volume_points, dtype=float)
+
+    def volume(sol: BarrierSolution) -> float:
+        assert sol.barrier is not None
+        return float(np.mean(sol.barrier.evaluate(pts) <= 0.0))
+
+    best, best_vol = first, volume(first)
+    volumes, slacks = [best_vol], []
+    stopped = f"after {rounds} rounds"
+    seconds = first.seconds
+    for _ in range(rounds):
+        assert best.barrier is not None
+        t0 = time.perf_counter()
+        mult, slack, status = search_multiplier(best.problem, best.barrier, multiplier_degree, solver)
+        seconds += time.perf_counter() - t0
+        if mult is None:
+            stopped = f"multiplier step failed ({status})"
+            break
+        slacks.append(slack)
+        step = dataclasses.replace(
+            problem, derivative_multiplier=mult, volume_objective=True, gram_margin=max(problem.gram_margin, 1e-4)
+        )
+        sol = search_barrier(step, solver, objective_points=volume_points)
+        seconds += sol.seconds
+        if sol.status is not SearchStatus.FOUND or sol.barrier is None:
+            stopped = f"B-step failed ({sol.status.name})"
+            break
+        vol = volume(sol)
+        volumes.append(vol)
+        if vol > best_vol:
+            gain = vol / max(best_vol, 1e-12) - 1.0
+            best, best_vol = sol, vol
+            if gain < min_gain:
+                stopped = f"volume grew by {100 * gain:.2g} % < {100 * min_gain:g} %"
+                break
+        else:
+            stopped = "volume stopped growing"
+            break
+    best = dataclasses.replace(best, seconds=seconds)
+    return Alternation(best, tuple(volumes), tuple(slacks), stopped)
 
 
 # ----------------------------------------------------------------------------- parsing

@@ -22,6 +22,7 @@ proofs (``proof.guards``); the certified set is then ``{max over barriers and gu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -103,6 +104,23 @@ def _sos_dict(c: SosCertificate, exact: dict[str, ExactCheck] | None = None) -> 
             _exact_json(exact.get(f"{label}.multiplier[{k}]")) for k in range(len(c.multipliers))
         ]
     return out
+
+
+def _proof_sos(solution: Any, opts: Any) -> tuple[SosCertificate, ...]:
+    """The SOS identities the file's proof needs.
+
+    The alternation's B-steps also bound B below (``"lower"``, the surrogate's side
+    condition); that is no part of the safety claim and is written only where
+    ``proof.options.volume_objective`` asks for it.
+    """
+    keep_lower = bool(getattr(opts, "volume_objective", False))
+    return tuple(c for c in solution.sos if c.condition != "lower" or keep_lower)
+
+
+def _multiplier_entry(solution: Any) -> dict[str, Any]:
+    """``{"derivative_multiplier": L}`` where the barrier was proved with ``dB/dt <= L B`` (else empty)."""
+    mult = solution.problem.derivative_multiplier
+    return {} if mult is None else {"derivative_multiplier": mult.to_dict()}
 
 
 def _set_options(opts: Any) -> dict[str, Any]:
@@ -188,7 +206,8 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
             continue
         barriers.append({"obstacle": r.obstacle, **b.to_dict()})
         ex = exact[r.obstacle].by_name() if r.obstacle in exact else {}
-        proofs.append({"obstacle": r.obstacle, "sos": [_sos_dict(c, ex) for c in r.solution.sos]})
+        proofs.append({"obstacle": r.obstacle, **_multiplier_entry(r.solution),
+                       "sos": [_sos_dict(c, ex) for c in _proof_sos(r.solution, v.options)]})
     guards = tuple(getattr(v, "guards", ()))
     guard_entries = []
     guard_proofs = []
@@ -198,7 +217,8 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
             continue
         guard_entries.append({"guard": _GUARDS[r.obstacle], **b.to_dict()})
         ex = exact[r.obstacle].by_name() if r.obstacle in exact else {}
-        guard_proofs.append({"guard": _GUARDS[r.obstacle], "sos": [_sos_dict(c, ex) for c in r.solution.sos]})
+        guard_proofs.append({"guard": _GUARDS[r.obstacle], **_multiplier_entry(r.solution),
+                             "sos": [_sos_dict(c, ex) for c in _proof_sos(r.solution, v.options)]})
     q_gram, q_report = v.q_check
     checks: dict[str, Any] = {
         "summary": v.status.value,
@@ -481,6 +501,9 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
             problem = obstacle_problem(scenario, model, idx, vopts)
         else:
             problem = heading_problem(scenario, model, 1 if idx == -1 else -1, vopts)
+        if "derivative_multiplier" in entry:
+            mult = _poly(entry["derivative_multiplier"], f"{where}.derivative_multiplier", name)
+            problem = dataclasses.replace(problem, derivative_multiplier=mult)
         pts = sample_barrier_sets(scenario, nz, idx, samples, rng, problem)
         sos = _sos_from_file(entry.get("sos"), name, where, len(problem.derivative_variables))
         known = set(problem.conditions())

@@ -157,8 +157,9 @@ def barrier_targets(problem: BarrierProblem, barrier: Polynomial) -> dict[str, P
     """The polynomial that each condition requires to be nonnegative on its set.
 
     ``initial``: ``-B - initial_margin``; ``unsafe``: ``B - unsafe_margin``;
-    ``derivative``: ``-(grad B . (p + q w)) - derivative_rate * B * q`` (q = 1 without a
-    denominator; ``w`` the disturbance indeterminates, if any).
+    ``derivative``: ``-(grad B . (p + q w)) - derivative_rate * B * q + L B q`` (q = 1 without a
+    denominator; ``w`` the disturbance indeterminates, if any; L the problem's
+    ``derivative_multiplier``, 0 if None).
     Computed here from the problem, independently of the solver's program.
     """
     return {
@@ -285,6 +286,8 @@ def check_barrier(
             with np.errstate(divide="ignore", invalid="ignore"):
                 bdot = np.einsum("nk,nk->n", grad, p) / q
             slack = bdot + problem.derivative_rate * b_at(z)
+            if problem.derivative_multiplier is not None:
+                slack = slack - problem.derivative_multiplier.evaluate(z) * b_at(z)
             worst = float(np.max(slack))
             ok = bool(np.all(q > 0) and worst <= 1e-9 * max(1.0, float(np.max(np.abs(bdot)))))
             sample_report["derivative"] = {"n": len(z), "worst_dBdt_plus_rate_B": worst, "min_q": float(np.min(q)),

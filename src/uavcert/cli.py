@@ -105,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--collar", type=float, default=None, help="clearance around obstacles [m] (trusted: 1.5)")
     ver.add_argument("--refine", type=_nonneg_int, default=None,
                      help="rounds of counterexample-guided refitting (trusted: 2, paper: 0)")
+    ver.add_argument("--alternate", type=_nonneg_int, default=None,
+                     help="rounds of B / multiplier alternation that grow each certified set (0: the convex program)")
     ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
     ver.add_argument("--true-loop", type=_nonneg_int, default=None,
                      help=f"true-loop simulations from the certified set (default "
@@ -196,7 +198,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
                                          ("q_degree", args.q_degree), ("solver", args.solver)) if v is not None}
         changes = {k: v for k, v in (("barrier_degree", args.degree), ("solver", args.solver), ("seed", args.seed),
                                      ("true_loop_samples", args.true_loop), ("safe_set_samples", args.safe_samples),
-                                     ("collar", args.collar), ("refine_rounds", args.refine)) if v is not None}
+                                     ("collar", args.collar), ("refine_rounds", args.refine),
+                                     ("alternation_rounds", args.alternate)) if v is not None}
         opts = verify_options(args.method, fit_changes=fit_changes, **changes)
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)

@@ -558,8 +558,9 @@ def exact_barrier_targets(problem: BarrierProblem, barrier: Polynomial | Rationa
     """The targets of :func:`uavcert.check.barrier_targets`, in exact arithmetic.
 
     ``initial``: ``-B - initial_margin``; ``unsafe``: ``B - unsafe_margin``;
-    ``derivative``: ``-(sum_j dB/dz_j (p_j + q w_j)) - derivative_rate * B * q`` (q = 1
-    without a denominator), in the variables ``z`` then one ``w_j`` per disturbed rate
+    ``derivative``: ``-(sum_j dB/dz_j (p_j + q w_j)) - derivative_rate * B * q + L B q``
+    (q = 1 without a denominator; L the problem's ``derivative_multiplier``), in the
+    variables ``z`` then one ``w_j`` per disturbed rate
     (:attr:`~uavcert.barrier.BarrierProblem.derivative_variables`). Every float
     (coefficients, margins, rate) is taken exactly.
     """
@@ -575,6 +576,8 @@ def exact_barrier_targets(problem: BarrierProblem, barrier: Polynomial | Rationa
     rate = to_rational(problem.derivative_rate)
     if rate:
         deriv = deriv - (bar * q) * rate
+    if problem.derivative_multiplier is not None:
+        deriv = deriv + bar * q * _exact(problem.derivative_multiplier)
     dist = _disturbed(problem)
     n = k + len(dist)
     deriv = _lift(deriv, n)

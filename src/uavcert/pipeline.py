@@ -28,6 +28,7 @@ from uavcert.barrier import (
     BarrierProblem,
     BarrierSolution,
     SearchStatus,
+    alternate_barrier,
     parse_polynomial,
     sampled_feasibility,
     search_barrier,
@@ -135,6 +136,14 @@ class VerifyOptions:
         0: no refinement.
     refine_samples, refine_weight, refine_seconds, refine_max_counterexamples
         See ``refine_rounds``.
+    alternation_rounds
+        Grow each barrier's certified set by bilinear alternation between B and the
+        multiplier L of ``dB_i/dt <= L B_i`` (the seed paper's section VI-D; see
+        :func:`uavcert.barrier.alternate_barrier`): at most this many rounds, each a
+        multiplier step and a B-step that minimises the mean of B; stops when the sampled
+        volume of ``{B_i <= 0}`` grows by less than 1 %. 0: the convex program only.
+    alternation_multiplier_degree
+        Degree of L (any sign).
     """
 
     fit: FitOptions = field(default_factory=FitOptions)
@@ -163,6 +172,8 @@ class VerifyOptions:
     refine_weight: float = 20.0
     refine_seconds: float = 120.0
     refine_max_counterexamples: int = 50
+    alternation_rounds: int = 0
+    alternation_multiplier_degree: int = 2
 
     def __post_init__(self) -> None:
         if self.barrier_degree < 2 or self.barrier_degree % 2:
@@ -176,6 +187,8 @@ class VerifyOptions:
             raise ValueError(f"initial_margin must be >= 0, got {self.initial_margin}")
         if self.derivative_region not in ("box", "outside"):
             raise ValueError(f"derivative_region must be 'box' or 'outside', got {self.derivative_region!r}")
+        if self.alternation_rounds < 0 or self.alternation_multiplier_degree < 0:
+            raise ValueError("alternation_rounds and alternation_multiplier_degree must be >= 0")
         if not self.collar >= 0:
             raise ValueError(f"collar must be >= 0 metres, got {self.collar}")
         if self.fit.collar != self.collar:
@@ -199,8 +212,9 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
     kinematics (Chebyshev interpolants with rigorous error bounds), psi' fitted by p5/q2
     outside a 1.5 m collar around the obstacles, the derivative condition for every field
     within the error bands and only outside the grown obstacles, barriers guarding the
-    psi faces (so "leaves the domain" means leaving the x-y box), and up to two rounds of
-    counterexample-guided refitting.
+    psi faces (so "leaves the domain" means leaving the x-y box), up to two rounds of
+    counterexample-guided refitting, and two rounds of the B / multiplier alternation
+    (``dB/dt <= L B`` with L of degree 2) that grow the certified set.
 
     Examples
     --------
@@ -220,6 +234,7 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
             collar=1.5,
             guard_heading=True,
             refine_rounds=2,
+            alternation_rounds=2,
         )
     else:
         raise ValueError(f"unknown method {method!r} (known: {', '.join(PRESETS)})")
@@ -365,6 +380,11 @@ def obstacle_problem(
     obstacle k has ``B_k >= unsafe_margin > 0`` on it: contradiction. So it never enters a
     grown obstacle (the seed paper's max-combination argument, with each condition needed
     only off its own obstacle).
+
+    With a multiplier (``alternation_rounds``) the condition is ``dB_j/dt <= L_j B_j`` for a
+    polynomial ``L_j`` of any sign. Then ``d/dt (B_j e^{-int L_j}) <= 0`` along the
+    trajectory while it is in the derivative region, so ``B_j(t) <= B_j(0) e^{int L_j} <= 0``
+    (Gronwall), and the same argument holds.
     """
     return _problem(scenario, model, index, options)
 
@@ -542,6 +562,56 @@ def _search(job: tuple[BarrierProblem, str | None]) -> BarrierSolution:
     return search_barrier(job[0], solver=job[1])
 
 
+def _alternate(job: tuple[BarrierProblem, BarrierSolution, FloatArray, int, str | None]) -> BarrierSolution:
+    """One round of the B / multiplier alternation for one barrier, from its current solution."""
+    problem, start, points, mult_degree, solver = job
+    alt = alternate_barrier(problem, points, rounds=1, multiplier_degree=mult_degree, solver=solver, start=start)
+    return alt.solution
+
+
+def _grow(
+    problems: Sequence[BarrierProblem],
+    solutions: list[BarrierSolution],
+    opts: VerifyOptions,
+    run: Mapper,
+    say: Callable[[str], None],
+) -> tuple[list[BarrierSolution], list[float]]:
+    """Grow the certified set by rounds of the bilinear alternation (``alternation_rounds``).
+
+    In each round every barrier does one multiplier step and one B-step (in parallel
+    through ``run``), its surrogate and volume taken over the samples of the domain box
+    where all the other barriers are <= 0: so each barrier grows where the certified set
+    (the intersection) can grow. Stops when the certified volume grows by less than 1 %;
+    returns the best round's solutions and the certified volume after each round.
+    """
+    cube = np.random.default_rng([opts.seed, 4]).uniform(-1.0, 1.0, size=(20_000, 3))
+
+    def values(sols: Sequence[BarrierSolution]) -> FloatArray:
+        return np.stack([s.barrier.evaluate(cube) for s in sols if s.barrier is not None])
+
+    current = list(solutions)
+    vals = values(current)
+    history = [float(np.mean(np.all(vals <= 0, axis=0)))]
+    for r in range(opts.alternation_rounds):
+        jobs = []
+        for i in range(len(current)):
+            others = np.all(np.delete(vals, i, axis=0) <= 0, axis=0) if len(current) > 1 else np.ones(len(cube), bool)
+            pts = cube[others] if others.sum() >= 200 else cube
+            jobs.append((problems[i], current[i], pts, opts.alternation_multiplier_degree, opts.solver))
+        new = [s if s.barrier is not None else old for s, old in zip(run(_alternate, jobs), current, strict=True)]
+        new_vals = values(new)
+        vol = float(np.mean(np.all(new_vals <= 0, axis=0)))
+        say(f"alternation round {r + 1}: certified volume {history[-1]:.3f} -> {vol:.3f} (sampled)")
+        history.append(vol)
+        if vol <= history[-2]:
+            break
+        gain = vol / max(history[-2], 1e-12) - 1.0
+        current, vals = new, new_vals
+        if gain < 0.01:
+            break
+    return current, history
+
+
 def _serial_map(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
     return [fn(x) for x in items]
 
@@ -598,6 +668,7 @@ def verify(
             "simulations": true_loop["n"],
             "fit_psi_rms": float(fit_report.rms[2]),
             "extra_states": int(len(extra)),
+            "alternation_volumes": cert["alternation"],
         })
         say(f"round {len(rounds) - 1}: {sum(rounds[-1]['certified'])}/{len(rounds[-1]['certified'])} barriers "
             f"certified, {true_loop['collisions']} of {true_loop['n']} true-loop runs from the certified set collided")
@@ -719,6 +790,12 @@ def _certify(
     for i, sol in zip(todo, run(_search, [(problems[i], opts.solver) for i in todo]), strict=True):
         solutions[i] = sol
     seconds["barriers_wall"] = time.perf_counter() - t_b
+    history: list[float] = []
+    if opts.alternation_rounds and all(x is not None and x.barrier is not None for x in solutions):
+        t_a = time.perf_counter()
+        grown, history = _grow(problems, [x for x in solutions if x is not None], opts, run, say)
+        solutions = list(grown)
+        seconds["alternation_wall"] = time.perf_counter() - t_a
     results: list[ObstacleResult] = []
     guards: list[ObstacleResult] = []
     t_c = 0.0
@@ -765,7 +842,7 @@ def _certify(
               and exact[r.obstacle].ok}
     barriers = [r.solution.barrier if r.obstacle in proved else None for r in results + guards]
     return {"results": results, "guards": guards, "reasons": reasons, "barriers": barriers,
-            "q_check": q_check, "seconds": seconds, "exact": exact}
+            "q_check": q_check, "seconds": seconds, "exact": exact, "alternation": history}
 
 
 def _upstream_states(scenario: Scenario, starts: FloatArray, opts: VerifyOptions) -> FloatArray:
