@@ -140,8 +140,9 @@ class VerifyOptions:
         Grow each barrier's certified set by bilinear alternation between B and the
         multiplier L of ``dB_i/dt <= L B_i`` (the seed paper's section VI-D; see
         :func:`uavcert.barrier.alternate_barrier`): at most this many rounds, each a
-        multiplier step and a B-step that minimises the mean of B; stops when the sampled
-        volume of ``{B_i <= 0}`` grows by less than 1 %. 0: the convex program only.
+        multiplier step and a B-step per barrier that minimises the mean of B over the
+        states where the other barriers are <= 0; stops when the sampled certified volume
+        grows by less than 1 %. 0: the convex program only.
     alternation_multiplier_degree
         Degree of L (any sign).
     """
