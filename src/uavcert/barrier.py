@@ -405,6 +405,18 @@ def _pad(exponents: IntArray, n: int) -> IntArray:
     return out
 
 
+def _mean_weights(exponents: IntArray, points: FloatArray | None) -> FloatArray:
+    """Weights w_e with mean(B) = sum_e w_e c_e for B = sum_e c_e z^e.
+
+    Over the box ``[-1, 1]^k`` (``points`` None): ``prod_j 1 / (e_j + 1)`` if every ``e_j``
+    is even, else 0. Over ``(n, k)`` points: the mean of ``z^e`` over them.
+    """
+    if points is not None:
+        return vandermonde(np.asarray(points, dtype=float).reshape(-1, exponents.shape[1]), exponents).mean(axis=0)
+    even = np.all(exponents % 2 == 0, axis=1)
+    return np.where(even, np.prod(1.0 / (exponents + 1.0), axis=1), 0.0)
+
+
 def _build(
     problem: BarrierProblem,
     fixed_barrier: Polynomial | None = None,
@@ -434,22 +446,13 @@ def _build(
         free_l = (l_free, slack)
     else:
         bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
-    if problem.volume_objective and fixed_barrier is None and objective_points is not None:
-        # The mean of B over the points: linear in B's coefficients.
-        pts = np.asarray(objective_points, dtype=float).reshape(-1, k)
+    if problem.volume_objective and fixed_barrier is None:
+        # The mean of B over the box (or over objective_points): linear in B's coefficients.
         coef_map = bar.monomial_to_coefficient_map()
         monos = list(coef_map)
-        expo = np.array([[int(m.degree(v)) for v in x] for m in monos], dtype=np.int64)
-        weights = vandermonde(pts, expo).mean(axis=0)
-        prog.AddLinearCost(sum((float(wt) * coef_map[m] for wt, m in zip(weights, monos, strict=True)), 0.0))
-    elif problem.volume_objective and fixed_barrier is None:
-        # int_{[-1,1]^k} z^e dz = prod_j (2 / (e_j + 1) if e_j is even else 0): linear in B's coefficients.
-        cost: Any = 0.0
-        for mono, coef in bar.monomial_to_coefficient_map().items():
-            e = [int(mono.degree(v)) for v in x]
-            if all(ej % 2 == 0 for ej in e):
-                cost = cost + coef * float(np.prod([2.0 / (ej + 1) for ej in e]))
-        prog.AddLinearCost(cost / 2.0**k)
+        expo = np.array([[int(m.degree(v)) for v in x] for m in monos], dtype=np.int64).reshape(-1, k)
+        weights = _mean_weights(expo, objective_points)
+        prog.AddLinearCost(sum((float(wt) * coef_map[m] for wt, m in zip(weights, monos, strict=True) if wt), 0.0))
 
     conds = [] if fixed_barrier is not None else [
         _Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree),
@@ -467,24 +470,20 @@ def _build(
         if pj.degree >= 0:
             deriv -= bar.Differentiate(x[j]) * _sos.to_drake(pj, x)
     dd = problem.degree - 1 + field_deg if (problem.degree >= 1 and field_deg >= 0) else 0
-    if problem.derivative_rate != 0:
-        q = problem.denominator
-        if q is None:
-            deriv -= problem.derivative_rate * bar
-            dd = max(dd, problem.degree)
-        else:
-            deriv -= problem.derivative_rate * bar * _sos.to_drake(q, x)
-            dd = max(dd, problem.degree + max(q.degree, 0))
     one = _sos.to_drake(Polynomial.constant(1.0, k), x)
     q_drake = _sos.to_drake(problem.denominator, x) if problem.denominator is not None else one
-    given_l = problem.derivative_multiplier
-    if free_l is not None or given_l is not None:
-        if free_l is not None:
-            l_deg, l_poly = multiplier_degree, free_l[0]
-        else:
-            assert given_l is not None
-            l_deg, l_poly = max(given_l.degree, 0), _sos.to_drake(given_l, x)
-        deriv += bar * q_drake * l_poly
+    # dB/dt <= (L - rate) B: the term (L - rate) B q, with L free (the multiplier step), given, or 0.
+    growth: DrakePolynomial | None = None
+    l_deg = 0
+    if free_l is not None:
+        growth, l_deg = free_l[0], multiplier_degree
+    elif problem.derivative_multiplier is not None:
+        growth = _sos.to_drake(problem.derivative_multiplier, x)
+        l_deg = max(problem.derivative_multiplier.degree, 0)
+    if problem.derivative_rate != 0:
+        growth = (growth if growth is not None else DrakePolynomial()) - problem.derivative_rate * one
+    if growth is not None:
+        deriv += bar * q_drake * growth
         dd = max(dd, problem.degree + l_deg + q_deg)
     for i, j in enumerate(problem.disturbed):
         w_i = _sos.to_drake(Polynomial.variable(k + i, n_all), xw)
