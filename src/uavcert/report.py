@@ -19,10 +19,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.pipeline import Verification, certified_value
+from uavcert.pipeline import Verification, certified_value, true_loop_options
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays, ray_directions
-from uavcert.simulate import Outcome, SimulationResult, closed_loop_field, in_any_obstacle
+from uavcert.simulate import (
+    Outcome,
+    SimulateOptions,
+    SimulationResult,
+    closed_loop_field,
+    in_any_obstacle,
+    simulate,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -34,6 +41,7 @@ __all__ = [
     "draw_scene",
     "plot_field_comparison",
     "plot_level_sets",
+    "true_outcome_slice",
     "plot_level_set_field",
     "plot_fit_quality",
     "write_report",
@@ -203,6 +211,22 @@ def _save(fig: Any, plt: Any, path: str | Path, dpi: int = 120) -> Path:
 LEVEL_COLOURS = ("tab:cyan", "tab:green", "tab:purple", "tab:orange", "tab:pink", "tab:olive", "tab:brown")
 
 
+def true_outcome_slice(
+    scenario: Scenario, psi: float = 0.0, grid: int = 81, options: SimulateOptions | None = None
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Which states of the slice at heading ``psi`` [rad] are truly unsafe: one true-loop run per grid point.
+
+    Returns ``(gx, gy, unsafe)``: the grid [m] (``grid`` points across x, as many per metre
+    along y) and a mask of the states that start inside an obstacle or whose ray-casting
+    trajectory collides or is still in the domain at the horizon (the complement of the
+    empirical safe set of :func:`uavcert.simulate.estimate_safe_fraction`, on a grid).
+    """
+    gx, gy, states = _slice_grid(scenario, grid, psi)
+    res = simulate(scenario, states, options)
+    unsafe = (res.outcome != Outcome.EXITED) | in_any_obstacle(scenario, states[:, :2])
+    return gx, gy, unsafe.reshape(gx.shape)
+
+
 def plot_level_sets(
     v: Verification,
     path: str | Path,
@@ -211,20 +235,32 @@ def plot_level_sets(
     grid: int = 241,
     others: Verification | None = None,
     labels: tuple[str, str] | None = None,
+    truth_grid: int = 81,
 ) -> Path:
     """Fig. 3 / 4: zero-level sets of each B_i (colours) and of max_i B_i (black) at ``psi``.
 
-    The certified set ``{max_i B_i <= 0}`` is shaded. With ``others``, a second
-    verification is drawn beside it (for side-by-side comparisons).
+    The certified set ``{max_i B_i <= 0}`` is shaded yellow. Behind it, grey marks the
+    states of the slice that are truly unsafe (:func:`true_outcome_slice` with
+    ``truth_grid`` points across x; 0 skips it), so the figure shows how much of the truly
+    safe set (white) the certificate covers. With ``others``, a second verification is
+    drawn beside it (for side-by-side comparisons).
     """
     plt = _pyplot()
     items = [v] if others is None else [v, others]
     fig, axes = plt.subplots(1, len(items), figsize=(7 * len(items), 9), squeeze=False)
     names = labels or tuple("" for _ in items)
+    truth: dict[tuple[str, bool], tuple[FloatArray, FloatArray, NDArray[np.bool_]]] = {}
     for ax, ver, label in zip(axes[0], items, names, strict=False):
         sc = ver.scenario
         gx, gy, states = _slice_grid(sc, grid, psi)
         z = ver.model.normalization.to_z(states)
+        if truth_grid:
+            sim = true_loop_options(ver.options)
+            key = (sc.name, sim.exit_through_heading)
+            if key not in truth:
+                truth[key] = true_outcome_slice(sc, psi, truth_grid, sim)
+            tx, ty, unsafe = truth[key]
+            ax.contourf(tx, ty, unsafe.astype(float), levels=[0.5, 1.5], colors=["#b0b0b0"], alpha=0.8)
         draw_scene(ax, sc)
         found = [(o.obstacle, o.solution.barrier) for o in ver.obstacles if o.solution.barrier is not None]
         for i, b in found:
@@ -235,9 +271,10 @@ def plot_level_sets(
             bmax = certified_value(ver.barriers, ver.model.normalization, states).reshape(gx.shape)
             ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=["#ffe08a"], alpha=0.5)
             ax.contour(gx, gy, bmax, levels=[0.0], colors=["k"], linewidths=2.0)
+        grey = ", grey: true loop unsafe" if truth_grid else ""
         ax.set_title(f"{sc.name}{f' ({label})' if label else ''}: {ver.status.name.lower()}, "
                      f"certified {ver.certified_fraction:.1%} of domain"
-                     f"\nzero-level sets at psi = {psi:g} (black: max_i B_i, shaded: certified)")
+                     f"\nat psi = {psi:g}: black max_i B_i = 0, yellow certified{grey}")
     return _save(fig, plt, path)
 
 
