@@ -338,6 +338,7 @@ class SearchStatus(enum.Enum):
     INFEASIBLE = "the solver reports the SOS program infeasible: no barrier of this form and degree"
     NUMERICAL = "the solver stopped on a numerical problem (often infeasibility in disguise)"
     ERROR = "the solver failed"
+    OBSTRUCTED = "not searched: no barrier exists, the fitted model's own trajectories from the initial set collide"
 
 
 _STATUS = {

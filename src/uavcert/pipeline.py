@@ -36,6 +36,7 @@ from uavcert.barrier import (
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
+from uavcert.obstruction import SplitSides, initial_samples, model_collisions, split_sides
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import Scenario
 from uavcert.simulate import (
@@ -63,6 +64,7 @@ __all__ = [
     "certified_mask",
     "certified_value",
     "sample_barrier_sets",
+    "true_loop_options",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -145,6 +147,12 @@ class VerifyOptions:
         grows by less than 1 %. 0: the convex program only.
     alternation_multiplier_degree
         Degree of L (any sign).
+    obstruction_samples
+        States of the initial set from which, before any SOS program, the fitted model and
+        the true loop are run (:mod:`uavcert.obstruction`). If a model trajectory reaches
+        a (grown) obstacle, no certificate of that model exists and the SOS searches are
+        skipped; if a true-loop run comes closer than the collar, no certificate promising
+        that clearance can hold and the verification fails. 0: skip these tests.
     """
 
     fit: FitOptions = field(default_factory=FitOptions)
@@ -175,6 +183,7 @@ class VerifyOptions:
     refine_max_counterexamples: int = 50
     alternation_rounds: int = 0
     alternation_multiplier_degree: int = 2
+    obstruction_samples: int = 500
 
     def __post_init__(self) -> None:
         if self.barrier_degree < 2 or self.barrier_degree % 2:
@@ -195,7 +204,8 @@ class VerifyOptions:
         if self.fit.collar != self.collar:
             # The model is needed (and its error band estimated) exactly outside the collar.
             object.__setattr__(self, "fit", dataclasses.replace(self.fit, collar=self.collar))
-        for name in ("check_samples", "volume_samples", "true_loop_samples", "safe_set_samples", "seed"):
+        for name in ("check_samples", "volume_samples", "true_loop_samples", "safe_set_samples", "seed",
+                     "obstruction_samples"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
 
@@ -297,6 +307,9 @@ class Verification:
         "counterexamples": [[x, y, psi], ...]}``.
     seconds
         Wall time per stage [s].
+    split
+        How true-loop runs from the initial set pass each obstacle, and their clearance
+        (:func:`uavcert.obstruction.split_sides`); None when ``obstruction_samples`` is 0.
     """
 
     status: VerifyStatus
@@ -316,6 +329,7 @@ class Verification:
     guards: tuple[ObstacleResult, ...] = ()
     rounds: tuple[dict[str, Any], ...] = ()
     exact: dict[Any, Any] = field(default_factory=dict)
+    split: SplitSides | None = None
 
     @property
     def verified(self) -> bool:
@@ -530,7 +544,7 @@ def _true_loop(
     starts = starts[:n]
     if len(starts) == 0:
         return {"n": 0, "collisions": 0, "counterexamples": [], "note": "certified set too small to sample"}
-    sim = _sim_options(options)
+    sim = true_loop_options(options)
     uncertain = any(o.position_uncertainty for o in scenario.obstacles)
     if uncertain:
         # Every translation must be safe: spread the runs over random translated environments.
@@ -651,6 +665,12 @@ def verify(
     say("fitting the closed loop")
     model, fit_report = fit_closed_loop(scenario, opts.fit)
     seconds["fit"] = time.perf_counter() - t0
+    sides = None
+    if opts.obstruction_samples and scenario.obstacles:
+        t1 = time.perf_counter()
+        sides = split_sides(scenario, initial_samples(scenario, opts.obstruction_samples, opts.seed),
+                            true_loop_options(opts))
+        seconds["split_sides"] = time.perf_counter() - t1
     rng = np.random.default_rng([opts.seed, 1])
     rounds: list[dict[str, Any]] = []
     extra = np.zeros((0, 3))
@@ -701,7 +721,7 @@ def verify(
     if opts.safe_set_samples:
         t1 = time.perf_counter()
         say("empirical safe set")
-        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, _sim_options(opts))
+        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, true_loop_options(opts))
         seconds["safe_set"] = time.perf_counter() - t1
     tightness = frac / safe.fraction if safe is not None and safe.fraction > 0 else None
     seconds["total"] = time.perf_counter() - t0
@@ -709,6 +729,11 @@ def verify(
         # The certificate's one assumption (the true loop stays in the band) was seen to fail.
         reasons.append(f"band assumption refuted: {true_loop['collisions']} of {true_loop['n']} true-loop runs from "
                        "the certified set collided")
+    if sides is not None and opts.collar > 0 and sides.collar_reason(opts.collar):
+        # A true-loop run from the initial set breaks the clearance the certificate would promise.
+        reasons.append(str(sides.collar_reason(opts.collar)))
+    if sides is not None and reasons and sides.reason():
+        reasons.append(str(sides.reason()))
     status = VerifyStatus.VERIFIED if not reasons and results else VerifyStatus.FAILED
     if not results:
         reasons.append("the scenario has no obstacles: nothing to certify")
@@ -730,11 +755,16 @@ def verify(
         guards=tuple(guards),
         rounds=tuple(rounds),
         exact=cert["exact"],
+        split=sides,
     )
 
 
-def _sim_options(opts: VerifyOptions) -> SimulateOptions:
-    """True-loop simulation settings matching the certificate's reading of "leaves the domain"."""
+def true_loop_options(opts: VerifyOptions) -> SimulateOptions:
+    """True-loop simulation settings matching the certificate's reading of "leaves the domain".
+
+    With ``guard_heading`` only the x-y faces of the domain count as exits (the guards
+    certify that psi stays inside), else every face does, as in the seed paper.
+    """
     if opts.guard_heading:
         return dataclasses.replace(opts.simulate, exit_through_heading=False)
     return opts.simulate
@@ -765,7 +795,20 @@ def _certify(
               for idx, problem in zip(labels, problems, strict=True)]
     todo = list(range(len(problems)))
     solutions: list[BarrierSolution | None] = [None] * len(problems)
-    if opts.precheck:
+    if opts.obstruction_samples:
+        t_o = time.perf_counter()
+        hits = model_collisions(scenario, model, initial_samples(scenario, opts.obstruction_samples, opts.seed),
+                                collar=opts.collar, dt=opts.simulate.dt, horizon=opts.simulate.horizon,
+                                exit_through_heading=not opts.guard_heading)
+        seconds["obstruction"] = time.perf_counter() - t_o
+        why = hits.reason()
+        if why is not None:
+            say(why)
+            reasons.append(why)
+            solutions = [BarrierSolution(SearchStatus.OBSTRUCTED, problem, None, (), "obstruction",
+                                         "skipped (see the reasons)", 0.0) for problem in problems]
+            todo = []
+    if opts.precheck and todo:
         t_p = time.perf_counter()
         for i, problem in enumerate(problems):
             if i >= n_obs and any(solutions[j] is not None for j in range(n_obs)):
@@ -786,7 +829,7 @@ def _certify(
                 )
         todo = [i for i in range(len(problems)) if solutions[i] is None]
     say(f"barriers: {n_obs} obstacles" + (" + 2 heading guards" if opts.guard_heading else "")
-        + (f" ({len(problems) - len(todo)} settled by the sampled LP test)" if len(todo) < len(problems) else ""))
+        + (f" ({len(problems) - len(todo)} settled before the SOS programs)" if len(todo) < len(problems) else ""))
     t_b = time.perf_counter()
     for i, sol in zip(todo, run(_search, [(problems[i], opts.solver) for i in todo]), strict=True):
         solutions[i] = sol
@@ -851,7 +894,7 @@ def _upstream_states(scenario: Scenario, starts: FloatArray, opts: VerifyOptions
     if len(starts) == 0:
         return np.zeros((0, 3))
     rec = simulate(scenario, starts[: opts.refine_max_counterexamples],
-                   dataclasses.replace(_sim_options(opts), record=True))
+                   dataclasses.replace(true_loop_options(opts), record=True))
     assert rec.trajectories is not None
     pts = [starts]
     stride = max(1, rec.trajectories.shape[1] // 40)

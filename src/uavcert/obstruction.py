@@ -1,0 +1,217 @@
+"""Obstructions: facts, found before any SOS program, that rule a certificate out.
+
+Two tests on trajectories from the initial set X0:
+
+* :func:`model_collisions`: the fitted model's own (nominal) trajectories, integrated with
+  RK4. If one of them reaches an obstacle (grown by the collar), no barrier certificate of
+  that model exists at all: along that trajectory ``B <= 0`` would have to hold from X0 to
+  the obstacle, where ``B >= unsafe_margin``. This holds for every form of the derivative
+  condition (``dB/dt <= 0``, ``<= L B``, on the box or outside the obstacles) and for the
+  trusted method, whose band contains the nominal model. The SOS search can be skipped.
+* :func:`split_sides`: on which side the *true* loop passes each obstacle. Take the line
+  through the obstacle's vertex centroid across the goal direction. If every trajectory
+  from X0 crosses it and the crossings fall on both sides of the centroid, then for any
+  closed loop that is continuous in its initial state (every fitted model is) the crossing
+  point moves continuously over the connected X0, so some start crosses at the centroid,
+  inside the obstacle: it collides. A model that follows the true loop on X0 therefore has
+  a colliding trajectory from X0 and no certificate. The true loop escapes this only through
+  its discontinuities (rays that start or stop hitting an edge, the tie in front of an
+  obstacle), on a set of starts too thin for sampling to find. This is a diagnosis from
+  samples, not a proof. The same runs give each obstacle's smallest true-loop clearance
+  from X0: where it is below the collar, no certificate promising that clearance can hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.fit import RationalModel
+from uavcert.geometry import distance_to_polygon, points_in_polygon
+from uavcert.scenario import Scenario
+from uavcert.simulate import Outcome, SimulateOptions, simulate
+
+__all__ = ["ModelCollisions", "model_collisions", "SplitSides", "split_sides", "initial_samples"]
+
+FloatArray = NDArray[np.float64]
+
+
+def initial_samples(scenario: Scenario, n: int, seed: int) -> FloatArray:
+    """``n`` states drawn uniformly from the initial box, ``(n, 3)`` [m, m, rad]."""
+    ini = scenario.initial_set
+    lo = np.array([ini.x[0], ini.y[0], ini.psi[0]])
+    hi = np.array([ini.x[1], ini.y[1], ini.psi[1]])
+    return lo + (hi - lo) * np.random.default_rng(seed).random((n, 3))
+
+
+@dataclass(frozen=True)
+class ModelCollisions:
+    """Result of :func:`model_collisions`.
+
+    Attributes
+    ----------
+    starts
+        ``(n, 3)`` initial states tried.
+    obstacle
+        ``(n,)`` index of the (grown) obstacle each trajectory reached, -1 if none.
+    time
+        ``(n,)`` time of that contact [s] (nan if none).
+    """
+
+    starts: FloatArray
+    obstacle: NDArray[np.int64]
+    time: FloatArray
+
+    @property
+    def n_collided(self) -> int:
+        """How many of the trajectories reached an obstacle."""
+        return int(np.sum(self.obstacle >= 0))
+
+    def reason(self) -> str | None:
+        """One sentence for the user, or None when no trajectory collided."""
+        hit = np.nonzero(self.obstacle >= 0)[0]
+        if len(hit) == 0:
+            return None
+        i = int(hit[0])
+        s = self.starts[i]
+        obs = sorted({int(o) for o in self.obstacle[hit]})
+        return (f"no certificate of this model exists: {len(hit)} of {len(self.starts)} of the fitted model's own "
+                f"trajectories from the initial set reach obstacle(s) {obs} (e.g. from x={s[0]:.3f} m, "
+                f"y={s[1]:.3f} m, psi={s[2]:.4f} rad into obstacle {int(self.obstacle[i])} after "
+                f"{self.time[i]:.2f} s)")
+
+
+def model_collisions(
+    scenario: Scenario,
+    model: RationalModel,
+    starts: FloatArray,
+    *,
+    collar: float = 0.0,
+    dt: float = 0.01,
+    horizon: float | None = None,
+    exit_through_heading: bool = True,
+) -> ModelCollisions:
+    """Integrate the fitted model's nominal field ``model.field`` with RK4 from ``starts``.
+
+    A trajectory stops when it enters an obstacle grown by ``collar`` [m] (recorded) or
+    leaves the domain box (x-y faces, and the psi faces if ``exit_through_heading``), or
+    at ``horizon`` [s] (default: 4 domain diagonals of flight, as :func:`uavcert.simulate`).
+    """
+    x = np.array(starts, dtype=float).reshape(-1, 3)
+    n = len(x)
+    dom = scenario.domain
+    if horizon is None:
+        horizon = 4.0 * float(np.hypot(dom.x[1] - dom.x[0], dom.y[1] - dom.y[0])) / scenario.aircraft.speed
+    obstacle = np.full(n, -1, dtype=np.int64)
+    when = np.full(n, np.nan)
+    alive = np.ones(n, dtype=bool)
+
+    def contact(points: FloatArray) -> NDArray[np.int64]:
+        out = np.full(len(points), -1, dtype=np.int64)
+        for k, poly in enumerate(scenario.polygons):
+            out[(out < 0) & points_in_polygon(points[:, :2], poly, collar)] = k
+        return out
+
+    first = contact(x)
+    obstacle[first >= 0], when[first >= 0] = first[first >= 0], 0.0
+    alive &= first < 0
+    f = model.field
+    for step in range(int(np.ceil(horizon / dt))):
+        if not alive.any():
+            break
+        z = x[alive]
+        k1 = f(z)
+        k2 = f(z + 0.5 * dt * k1)
+        k3 = f(z + 0.5 * dt * k2)
+        k4 = f(z + dt * k3)
+        z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        idx = np.nonzero(alive)[0]
+        x[idx] = z
+        hit = contact(z)
+        obstacle[idx[hit >= 0]], when[idx[hit >= 0]] = hit[hit >= 0], (step + 1) * dt
+        out = (z[:, 0] < dom.x[0]) | (z[:, 0] > dom.x[1]) | (z[:, 1] < dom.y[0]) | (z[:, 1] > dom.y[1])
+        if exit_through_heading:
+            out |= (z[:, 2] < dom.psi[0]) | (z[:, 2] > dom.psi[1])
+        alive[idx[(hit >= 0) | out]] = False
+    return ModelCollisions(np.array(starts, dtype=float).reshape(-1, 3), obstacle, when)
+
+
+@dataclass(frozen=True)
+class SplitSides:
+    """Result of :func:`split_sides`: per obstacle, how true-loop runs from X0 pass it.
+
+    Attributes
+    ----------
+    left, right, missed
+        ``(K,)`` counts of runs crossing the obstacle's line left of its centroid, right of
+        it, or not at all (collided, left the domain or stopped before it).
+    clearance
+        ``(K,)`` smallest distance [m] of any recorded state of any run to each obstacle.
+    """
+
+    left: NDArray[np.int64]
+    right: NDArray[np.int64]
+    missed: NDArray[np.int64]
+    clearance: FloatArray
+
+    def straddled(self) -> list[int]:
+        """Obstacles that every run crosses, some on each side (see the module docstring)."""
+        return [k for k in range(len(self.left)) if self.missed[k] == 0 and self.left[k] and self.right[k]]
+
+    def reason(self) -> str | None:
+        """One sentence for the user, or None when no obstacle is straddled."""
+        st = self.straddled()
+        if not st:
+            return None
+        parts = ", ".join(f"obstacle {k} ({self.left[k]} pass left, {self.right[k]} right)" for k in st)
+        return (f"the initial set straddles the split in front of {parts}: by continuity, any model that "
+                "follows the true loop has a trajectory from the initial set into that obstacle, so no "
+                "certificate of such a model exists (the true loop avoids it only through its discontinuities)")
+
+    def collar_reason(self, collar: float) -> str | None:
+        """One sentence when true-loop runs from X0 come closer than ``collar`` [m] to an obstacle."""
+        close = [k for k in range(len(self.clearance)) if self.clearance[k] < collar]
+        if not close:
+            return None
+        parts = ", ".join(f"obstacle {k} ({self.clearance[k]:.2f} m)" for k in close)
+        return (f"true-loop runs from the initial set come closer than the {collar:g} m collar to {parts}: "
+                "no certificate that promises that clearance can hold for the true loop (try a smaller --collar)")
+
+
+def split_sides(scenario: Scenario, starts: FloatArray, options: SimulateOptions | None = None) -> SplitSides:
+    """Simulate the true loop from ``starts`` and count, per obstacle, the side each run passes it.
+
+    The line of obstacle ``k`` passes through its vertex centroid ``c``, across the goal
+    direction ``d = (-sin psi_G, cos psi_G)``; a run crosses it where ``d . (p - c)``
+    turns from negative to nonnegative, and passes left where then ``e . (p - c) < 0`` with
+    ``e = (cos psi_G, sin psi_G)`` (to the right of ``d``).
+    """
+    opts = options or SimulateOptions()
+    rec = simulate(scenario, np.asarray(starts, dtype=float), SimulateOptions(
+        dt=opts.dt, horizon=opts.horizon, exit_through_heading=opts.exit_through_heading, record=True))
+    assert rec.trajectories is not None
+    g = scenario.controller.goal_heading
+    d = np.array([-np.sin(g), np.cos(g)])
+    e = np.array([np.cos(g), np.sin(g)])
+    k_obs = len(scenario.obstacles)
+    left = np.zeros(k_obs, dtype=np.int64)
+    right = np.zeros(k_obs, dtype=np.int64)
+    missed = np.zeros(k_obs, dtype=np.int64)
+    clearance = np.full(k_obs, np.inf)
+    for traj, outcome in zip(rec.trajectories, rec.outcome, strict=True):
+        t = traj[np.isfinite(traj[:, 0]), :2]
+        for k, poly in enumerate(scenario.polygons):
+            clearance[k] = min(clearance[k], float(np.min(distance_to_polygon(t, poly))))
+        for k, o in enumerate(scenario.obstacles):
+            c = np.asarray(o.vertices, dtype=float).mean(axis=0)
+            a = (t - c) @ d
+            cross = np.nonzero((a[:-1] < 0) & (a[1:] >= 0))[0]
+            if len(cross) == 0 or outcome == Outcome.COLLIDED:
+                missed[k] += 1
+            elif float((t[cross[0] + 1] - c) @ e) < 0:
+                left[k] += 1
+            else:
+                right[k] += 1
+    return SplitSides(left, right, missed, clearance)

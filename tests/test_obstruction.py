@@ -1,0 +1,69 @@
+"""Obstructions found before any SOS program (uavcert.obstruction), with hand-computed answers."""
+
+import numpy as np
+import pytest
+from conftest import SQUARE, make
+
+from uavcert.barrier import SearchStatus
+from uavcert.obstruction import initial_samples, model_collisions, split_sides
+from uavcert.pipeline import VerifyOptions, verify, verify_options
+
+
+class StraightUp:
+    """A stand-in model: x' = 0, y' = 10 m/s, psi' = 0 everywhere."""
+
+    def field(self, states):
+        s = np.asarray(states, dtype=float).reshape(-1, 3)
+        return np.tile([0.0, 10.0, 0.0], (len(s), 1))
+
+
+def test_model_collisions_times_of_straight_flight_into_the_square_and_its_collar():
+    scene = make([SQUARE])  # square x in [-1, 1], y in [4, 6]
+    starts = np.array([[0.0, -8.0, 0.0], [3.0, -8.0, 0.0], [-11.0, -8.0, 0.0]])
+    bare = model_collisions(scene, StraightUp(), starts, dt=0.01)
+    # (0, -8) reaches y = 4 after 12 m at 10 m/s; the others pass beside it.
+    assert bare.obstacle.tolist() == [0, -1, -1]
+    assert bare.time[0] == pytest.approx(1.2, abs=0.011)
+    assert bare.n_collided == 1 and "obstacle 0" in bare.reason()
+    # A 2.5 m collar moves the edges out to x = 3.5 and y = 1.5: both first starts now hit at 0.95 s.
+    grown = model_collisions(scene, StraightUp(), starts, collar=2.5, dt=0.01)
+    assert grown.obstacle.tolist() == [0, 0, -1]
+    assert grown.time[:2] == pytest.approx([0.95, 0.95], abs=0.011)
+    assert model_collisions(scene, StraightUp(), starts[1:], dt=0.01).reason() is None
+
+
+def test_split_sides_sees_mirror_starts_pass_the_square_on_opposite_sides():
+    scene = make([SQUARE])
+    pair = np.array([[-0.5, -9.0, 0.0], [0.5, -9.0, 0.0]])
+    sides = split_sides(scene, pair)
+    # The reactive law is odd under x -> -x: the start left of the centre passes left.
+    assert (sides.left.tolist(), sides.right.tolist(), sides.missed.tolist()) == ([1], [1], [0])
+    assert sides.straddled() == [0] and "obstacle 0 (1 pass left, 1 right)" in sides.reason()
+    one_side = split_sides(scene, np.array([[-0.5, -9.0, 0.0], [-0.7, -9.0, 0.0]]))
+    assert one_side.straddled() == [] and one_side.reason() is None
+    # Clearance is a distance reached along the runs: never more than at the start (13 m below the square).
+    assert 0.0 < sides.clearance[0] < 13.0
+    assert sides.collar_reason(13.0) is not None and sides.collar_reason(0.0) is None
+
+
+def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set():
+    # The square sits dead ahead of the middle of the initial set: by continuity a fitted
+    # (continuous) model flies some start into it.
+    scene = make([SQUARE])
+    opts = verify_options("paper", true_loop_samples=0, safe_set_samples=0, volume_samples=1000)
+    v = verify(scene, opts)
+    assert not v.verified
+    assert v.reasons[0].startswith("no certificate of this model exists")
+    assert all(o.solution.status is SearchStatus.OBSTRUCTED for o in v.obstacles)
+    assert v.split is not None and v.split.straddled() == [0]
+    assert any("straddles the split in front of obstacle 0" in r for r in v.reasons)
+    # The counterexample is checked independently: its start is in the initial set.
+    starts = initial_samples(scene, opts.obstruction_samples, opts.seed)
+    hits = model_collisions(scene, v.model, starts)
+    s = starts[hits.obstacle >= 0][0]
+    assert -1.0 <= s[0] <= 1.0 and -10.0 <= s[1] <= -8.0 and -0.1 <= s[2] <= 0.1
+
+
+def test_obstruction_samples_is_validated():
+    with pytest.raises(ValueError, match="obstruction_samples must be >= 0"):
+        VerifyOptions(obstruction_samples=-1)
