@@ -1,0 +1,25 @@
+"""The true-loop shading of the level-set figures (uavcert.report.true_outcome_slice)."""
+
+import numpy as np
+from conftest import SQUARE, make
+
+from uavcert.report import true_outcome_slice
+from uavcert.simulate import SimulateOptions
+
+
+def test_true_outcome_slice_marks_the_obstacle_and_the_states_dead_ahead_unsafe_and_the_far_side_safe():
+    scene = make([SQUARE])  # square x in [-1, 1], y in [4, 6]; domain x in [-12, 12], y in [-12, 30]
+    gx, gy, unsafe = true_outcome_slice(scene, psi=0.0, grid=25, options=SimulateOptions(dt=0.02))
+    assert gx.shape == gy.shape == unsafe.shape and gx.shape[1] == 25
+    assert np.allclose(gx[0, [0, -1]], [-12.0, 12.0]) and np.allclose(gy[[0, -1], 0], [-12.0, 30.0])
+
+    def at(x, y):
+        i, j = np.argmin(np.abs(gy[:, 0] - y)), np.argmin(np.abs(gx[0] - x))
+        return bool(unsafe[i, j])
+
+    # Inside the square: unsafe by definition. Heading north from 11 m left of it, the square
+    # is 31-39 degrees off to the right: the run turns away from it and leaves the domain.
+    assert at(0.0, 5.0)
+    assert not at(-11.0, -11.0)
+    # Beyond the square (north of it, heading away): nothing ahead, safe.
+    assert not at(0.0, 8.0)
