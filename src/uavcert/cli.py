@@ -228,6 +228,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
               "refitted with counterexamples")
     q_rep = v.q_check[1]
     print(f"  q > 0 on the domain: {'proved' if q_rep['ok'] else 'NOT proved'} (q >= {q_rep['lower_bound']:.3g})")
+    if v.split is not None:
+        n_runs = opts.obstruction_samples
+        both = v.split.straddled()
+        print(f"  initial set, {n_runs} true-loop runs: closest approach to an obstacle "
+              f"{float(min(v.split.clearance)):.2f} m"
+              + (f"; obstacle(s) {both} passed on both sides" if both else "; every obstacle passed on one side"))
     for o in v.obstacles:
         word = "certified" if o.certified else "NOT certified"
         why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"
@@ -258,6 +264,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         figs = write_report(v, out)
         print(f"  report: {figs['html']}")
     print(f"  certificate: {path}")
+    for r in v.reasons:
+        if not r.startswith(("obstacle ", "heading guard ")):  # those are on their own lines above
+            print(f"  why: {r}")
     why = "" if v.verified else f" ({'; '.join(v.reasons)[:300]})"
     print(f"status: {'verified' if v.verified else 'failed'}{why}")
     return EXIT_OK if v.verified else EXIT_FAILED
