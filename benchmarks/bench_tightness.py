@@ -6,7 +6,7 @@ tightness, time (with its ratio to the paper method in the same process) and tru
 collisions from the certified set. Writes `out/tightness/<scenario>-paper-vs-default.png`,
 the certified sets of the paper method and of the default (trusted) side by side at psi = 0.
 
-Run:  python benchmarks/bench_tightness.py [--only corridor] [--degrees 4,6]
+Run:  python benchmarks/bench_tightness.py [--only corridor] [--degrees 4,6] [--figures-only]
 """
 
 from __future__ import annotations
@@ -41,10 +41,14 @@ def main() -> None:
     ap.add_argument("--only", default=None)
     ap.add_argument("--degrees", default="4", help="barrier degrees for the paper method, e.g. 4,6")
     ap.add_argument("--sims", type=int, default=2000)
+    ap.add_argument("--figures-only", action="store_true",
+                    help="run only the paper method and the default, for the side-by-side figures")
     args = ap.parse_args()
     named = [("forest3", load_scenario("forest3")), ("corridor", load_scenario("corridor"))]
     named += [(f"random-k{k}-s{s}", random_forest(k, seed=s)) for k, s in RANDOM]
     options = dict(OPTIONS)
+    if args.figures_only:
+        options = {k: options[k] for k in ("paper", "default (trusted)")}
     for d in (int(x) for x in args.degrees.split(",")):
         if d != 4:
             options[f"paper, degree {d}"] = ("paper", {"barrier_degree": d})
