@@ -264,9 +264,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         figs = write_report(v, out)
         print(f"  report: {figs['html']}")
     print(f"  certificate: {path}")
-    for r in v.reasons:
-        if not r.startswith(("obstacle ", "heading guard ")):  # those are on their own lines above
-            print(f"  why: {r}")
+    for reason in v.reasons:
+        if not reason.startswith(("obstacle ", "heading guard ")):  # those are on their own lines above
+            print(f"  why: {reason}")
     why = "" if v.verified else f" ({'; '.join(v.reasons)[:300]})"
     print(f"status: {'verified' if v.verified else 'failed'}{why}")
     return EXIT_OK if v.verified else EXIT_FAILED
