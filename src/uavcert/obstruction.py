@@ -23,6 +23,7 @@ Two tests on trajectories from the initial set X0:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +32,7 @@ from numpy.typing import NDArray
 from uavcert.fit import RationalModel
 from uavcert.geometry import distance_to_polygon, points_in_polygon
 from uavcert.scenario import Scenario
-from uavcert.simulate import Outcome, SimulateOptions, simulate
+from uavcert.simulate import Outcome, SimulateOptions, default_horizon, simulate
 
 __all__ = ["ModelCollisions", "model_collisions", "SplitSides", "split_sides", "initial_samples"]
 
@@ -40,10 +41,7 @@ FloatArray = NDArray[np.float64]
 
 def initial_samples(scenario: Scenario, n: int, seed: int) -> FloatArray:
     """``n`` states drawn uniformly from the initial box, ``(n, 3)`` [m, m, rad]."""
-    ini = scenario.initial_set
-    lo = np.array([ini.x[0], ini.y[0], ini.psi[0]])
-    hi = np.array([ini.x[1], ini.y[1], ini.psi[1]])
-    return lo + (hi - lo) * np.random.default_rng(seed).random((n, 3))
+    return scenario.initial_set.sample(np.random.default_rng(seed), n)
 
 
 @dataclass(frozen=True)
@@ -103,7 +101,7 @@ def model_collisions(
     n = len(x)
     dom = scenario.domain
     if horizon is None:
-        horizon = 4.0 * float(np.hypot(dom.x[1] - dom.x[0], dom.y[1] - dom.y[0])) / scenario.aircraft.speed
+        horizon = default_horizon(scenario)
     obstacle = np.full(n, -1, dtype=np.int64)
     when = np.full(n, np.nan)
     alive = np.ones(n, dtype=bool)
@@ -188,9 +186,8 @@ def split_sides(scenario: Scenario, starts: FloatArray, options: SimulateOptions
     turns from negative to nonnegative, and passes left where then ``e . (p - c) < 0`` with
     ``e = (cos psi_G, sin psi_G)`` (to the right of ``d``).
     """
-    opts = options or SimulateOptions()
-    rec = simulate(scenario, np.asarray(starts, dtype=float), SimulateOptions(
-        dt=opts.dt, horizon=opts.horizon, exit_through_heading=opts.exit_through_heading, record=True))
+    opts = dataclasses.replace(options or SimulateOptions(), record=True)
+    rec = simulate(scenario, np.asarray(starts, dtype=float), opts)
     assert rec.trajectories is not None
     g = scenario.controller.goal_heading
     d = np.array([-np.sin(g), np.cos(g)])

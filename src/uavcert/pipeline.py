@@ -729,11 +729,14 @@ def verify(
         # The certificate's one assumption (the true loop stays in the band) was seen to fail.
         reasons.append(f"band assumption refuted: {true_loop['collisions']} of {true_loop['n']} true-loop runs from "
                        "the certified set collided")
-    if sides is not None and opts.collar > 0 and sides.collar_reason(opts.collar):
-        # A true-loop run from the initial set breaks the clearance the certificate would promise.
-        reasons.append(str(sides.collar_reason(opts.collar)))
-    if sides is not None and reasons and sides.reason():
-        reasons.append(str(sides.reason()))
+    if sides is not None:
+        # A true-loop run from the initial set that breaks the clearance the certificate
+        # would promise fails it; the split diagnosis only explains a failure.
+        too_close, split = sides.collar_reason(opts.collar), sides.reason()
+        if too_close is not None:
+            reasons.append(too_close)
+        if split is not None and reasons:
+            reasons.append(split)
     status = VerifyStatus.VERIFIED if not reasons and results else VerifyStatus.FAILED
     if not results:
         reasons.append("the scenario has no obstacles: nothing to certify")

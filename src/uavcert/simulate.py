@@ -43,6 +43,7 @@ __all__ = [
     "estimate_safe_fraction",
     "wilson_interval",
     "in_any_obstacle",
+    "default_horizon",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -181,7 +182,8 @@ def in_any_obstacle(scenario: Scenario, points: FloatArray) -> NDArray[np.bool_]
     return inside
 
 
-def _default_horizon(scenario: Scenario) -> float:
+def default_horizon(scenario: Scenario) -> float:
+    """The default horizon of :func:`simulate` [s]: 4 domain diagonals of flight."""
     d = scenario.domain
     return 4.0 * math.hypot(d.x[1] - d.x[0], d.y[1] - d.y[0]) / scenario.aircraft.speed
 
@@ -255,7 +257,7 @@ def _simulate_chunk(
 ) -> SimulationResult:
     n = s.shape[0]
     dt = opts.dt
-    horizon = opts.horizon if opts.horizon is not None else _default_horizon(scenario)
+    horizon = opts.horizon if opts.horizon is not None else default_horizon(scenario)
     n_steps = int(math.ceil(horizon / dt - 1e-9))
     lo, hi = scenario.domain.lower.copy(), scenario.domain.upper.copy()
     if not opts.exit_through_heading:
