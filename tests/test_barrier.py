@@ -135,7 +135,7 @@ def check_certificates(solution: BarrierSolution, rng: np.random.Generator) -> N
 # ----------------------------------------------------------------------------- known answers
 
 
-@pytest.mark.parametrize("solver", ["clarabel", "csdp"])
+@pytest.mark.parametrize("solver", ["clarabel", "drake-clarabel", "csdp"])
 def test_prajna_example_barrier_is_found_and_holds(solver):
     prob = prajna_problem()
     sol = search_barrier(prob, solver)

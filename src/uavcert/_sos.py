@@ -33,6 +33,7 @@ from pydrake.solvers import (
 from pydrake.symbolic import Expression, Monomial, Variable
 from pydrake.symbolic import Polynomial as DrakePolynomial
 
+from . import _clarabel
 from .errors import SolverError
 from .polynomial import Polynomial
 
@@ -55,13 +56,28 @@ __all__ = [
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
 
-SOLVERS = ("clarabel", "scs", "csdp", "mosek")
-"""Solver names accepted by :func:`make_solver` (``None`` means ``"clarabel"``)."""
+SOLVERS = ("clarabel", "drake-clarabel", "scs", "csdp", "mosek")
+"""Solver names accepted by :func:`make_solver` (``None`` means ``"clarabel"``).
+
+``"clarabel"`` solves through the ``clarabel`` package with its faer factorisation
+(:mod:`uavcert._clarabel`, several times faster on SOS programs) where that package is
+installed and the program translates, else through Drake's bundled Clarabel;
+``"drake-clarabel"`` always uses Drake's.
+"""
 
 STATUSES = ("solved", "infeasible", "numerical", "error")
 """The status vocabulary of :func:`solve`."""
 
-_CLASSES = {"clarabel": ClarabelSolver, "scs": ScsSolver, "csdp": CsdpSolver, "mosek": MosekSolver}
+_CLASSES = {
+    "clarabel": ClarabelSolver,
+    "drake-clarabel": ClarabelSolver,
+    "scs": ScsSolver,
+    "csdp": CsdpSolver,
+    "mosek": MosekSolver,
+}
+
+Result = MathematicalProgramResult | _clarabel.ConicResult
+"""A solve's answer: pydrake's own, or :class:`uavcert._clarabel.ConicResult` (same methods)."""
 
 _STATUS_OF_RESULT = {
     SolutionResult.kSolutionFound: "solved",
@@ -128,7 +144,7 @@ def make_solver(name: str | None) -> Any:
     return solver
 
 
-def solver_status_name(result: MathematicalProgramResult) -> str:
+def solver_status_name(result: Result) -> str:
     """The solver's own verdict, e.g. ``"kSolverSpecificError (Clarabel: InsufficientProgress)"``."""
     name = result.get_solution_result().name
     try:
@@ -149,7 +165,7 @@ def solve(
     prog: MathematicalProgram,
     solver_name: str | None,
     options: SolverOptions | None = None,
-) -> tuple[MathematicalProgramResult | None, str, float]:
+) -> tuple[Result | None, str, float]:
     """Solve ``prog``; return ``(result, status, seconds)``.
 
     ``status`` is one of :data:`STATUSES`; ``result`` is ``None`` only when the solver
@@ -162,14 +178,33 @@ def solve(
     """
     solver = make_solver(solver_name)
     start = time.perf_counter()
-    try:
-        result = solver.Solve(prog, None, options)
-    except (RuntimeError, ValueError):
-        return None, "error", time.perf_counter() - start
+    direct = _direct(prog, options) if solver_name is None or str(solver_name).strip().lower() == "clarabel" else None
+    if direct is not None:
+        result: Result = direct
+    else:
+        try:
+            result = solver.Solve(prog, None, options)
+        except (RuntimeError, ValueError):
+            return None, "error", time.perf_counter() - start
     seconds = time.perf_counter() - start
     if result.is_success():
         return result, "solved", seconds
     return result, _STATUS_OF_RESULT.get(result.get_solution_result(), "error"), seconds
+
+
+def _direct(prog: MathematicalProgram, options: SolverOptions | None) -> _clarabel.ConicResult | None:
+    """The ``clarabel`` package's answer, or None where Drake's Clarabel must answer instead.
+
+    None when the package is missing, solver options were given (they are Drake's), the
+    program holds a part :mod:`uavcert._clarabel` does not translate, or the package
+    raised; the caller then solves the same program through Drake.
+    """
+    if options is not None or not _clarabel.available():
+        return None
+    try:
+        return _clarabel.solve(prog)
+    except Exception:  # noqa: BLE001 - any failure of the fast path falls back to Drake's solver
+        return None
 
 
 def solve_with_fallback(
@@ -177,7 +212,7 @@ def solve_with_fallback(
     solver_name: str | None,
     fallback: str | None = "csdp",
     options: SolverOptions | None = None,
-) -> tuple[MathematicalProgramResult | None, str, float, list[tuple[str, str, str, float]]]:
+) -> tuple[Result | None, str, float, list[tuple[str, str, str, float]]]:
     """:func:`solve`, retried once with ``fallback`` when the first try ends ``"numerical"``.
 
     Returns ``(result, status, seconds, attempts)`` where ``result`` and ``status`` come
