@@ -24,6 +24,7 @@ from uavcert.simulate import (
 simulate_module = importlib.import_module("uavcert.simulate")
 
 Z95 = 1.959963984540054
+SQUARE_OBSTACLE = [[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]]
 OFF = {"kind": "reactive", "c1": 0.0, "c2": 0.0, "c3": 12.0, "goal_heading": 0.0}  # u = 0
 
 
@@ -334,3 +335,44 @@ def test_estimate_safe_fraction(corridor_scene):
     assert e.interval[0] <= e.fraction <= e.interval[1]
     with pytest.raises(ValueError):
         estimate_safe_fraction(corridor_scene, n=0)
+
+
+# ------------------------------------------------------------------ clearance
+
+
+def test_clearance_of_straight_flights_against_shapely(make_scenario, rng):
+    """u = 0: each run is a segment from its start to its exit (or hit) point, so its clearance
+    is shapely's segment-polygon distance, sampled at the steps: never below it, and at most
+    half a step (v dt / 2) above it."""
+    s = make_scenario([SQUARE_OBSTACLE], controller=OFF)
+    starts = np.column_stack(
+        [rng.uniform(-5, 5, size=60), rng.uniform(-10, 3, size=60), rng.uniform(-1.2, 1.2, size=60)]
+    )
+    starts = starts[~in_any_obstacle(s, starts)]
+    opts = SimulateOptions(dt=0.01, exit_through_heading=False, track_clearance=True)
+    res = simulate(s, starts, opts)
+    square = Polygon(SQUARE_OBSTACLE)
+    for start, end, outcome, c in zip(starts, res.end_state, res.outcome, res.clearance, strict=True):
+        if outcome == Outcome.COLLIDED:
+            assert c == 0.0
+            continue
+        exact = LineString([start[:2], end[:2]]).distance(square)
+        assert exact - 1e-9 <= c <= exact + 10.0 * opts.dt / 2
+    assert np.any(res.outcome == Outcome.COLLIDED) and np.any(res.outcome == Outcome.EXITED)
+    # By hand: flying up the line x = 3 passes the square's edge x = 1 at 2 m.
+    hand = simulate(s, [[3.0, -5.0, 0.0], [2.5, -5.0, 0.0]], opts)
+    np.testing.assert_allclose(hand.clearance, [2.0, 1.5], atol=1e-12)
+    assert simulate(s, starts[:3]).clearance is None  # off unless asked for
+
+
+def test_fraction_with_clearance(corridor_scene):
+    e = estimate_safe_fraction(corridor_scene, n=60, seed=2,
+                               options=SimulateOptions(dt=0.05, track_clearance=True))
+    r = e.result
+    assert e.fraction_with_clearance(0.0) == e.fraction
+    for d in (0.5, 1.5, 3.0):
+        assert e.fraction_with_clearance(d) == np.sum((r.outcome != Outcome.COLLIDED) & (r.clearance >= d)) / 60
+    values = [e.fraction_with_clearance(d) for d in (0.0, 0.5, 1.0, 2.0, 4.0, 7.0)]
+    assert values == sorted(values, reverse=True) and values[-1] == 0.0  # no state of |x| <= 6 is 7 m from both walls
+    with pytest.raises(ValueError, match="track_clearance"):
+        estimate_safe_fraction(corridor_scene, n=5, seed=0).fraction_with_clearance(1.0)

@@ -1,5 +1,6 @@
 """The trusted method: exact kinematics, error bands, collars, heading guards, refinement."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,14 +11,15 @@ from uavcert import load_scenario
 from uavcert.campaign import process_map
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.fit import FitOptions, fit_closed_loop, trig_interpolant
-from uavcert.pipeline import verify, verify_options
+from uavcert.pipeline import true_loop_options, verify, verify_options
+from uavcert.simulate import Outcome, simulate, wilson_interval
 
 
 @pytest.fixture(scope="module")
 def trusted(tmp_path_factory):
     opts = verify_options(
         "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
-        true_loop_samples=300, safe_set_samples=0, refine_rounds=0, alternation_rounds=0,
+        true_loop_samples=300, safe_set_samples=1000, refine_rounds=0, alternation_rounds=0,
     )
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
     path = write_certificate(v, tmp_path_factory.mktemp("trusted") / "certificate.json")
@@ -30,6 +32,27 @@ def test_trusted_corridor_verifies_with_guards_and_exact_proofs(trusted):
     assert len(v.guards) == 2 and all(g.certified for g in v.guards)
     assert v.exact["q"].ok and all(v.exact[k].ok for k in (0, 1, -1, -2))
     assert v.true_loop["collisions"] == 0 and v.true_loop["n"] > 0
+
+
+def test_true_runs_from_the_certified_set_keep_the_collar(trusted):
+    """The trusted certificate promises the 1.5 m collar: check it on the true loop, and the bound it implies."""
+    v, path = trusted
+    s = load_scenario("corridor")
+    states = s.domain.sample(np.random.default_rng(5), 20000)
+    inside = states[v.barrier_max(states) <= 0][:400]
+    assert len(inside) == 400
+    sim = dataclasses.replace(true_loop_options(v.options), track_clearance=True)
+    res = simulate(s, inside, sim)
+    assert res.clearance.min() >= v.options.collar - s.aircraft.speed * sim.dt / 2
+    # The certified set lies inside the collar-safe set, so its fraction is at most that one's
+    # (up to sampling); the collar-safe set lies inside the safe set.
+    c = v.collar_safe_fraction
+    assert c is not None and c <= v.safe.fraction
+    assert v.certified_fraction <= wilson_interval(round(c * v.safe.n), v.safe.n)[1]
+    assert v.collar_tightness == pytest.approx(v.certified_fraction / c)
+    r = v.safe.result  # an independent tally of the same runs
+    assert c == np.mean((r.outcome != Outcome.COLLIDED) & (r.clearance >= 1.5))
+    assert json.loads(path.read_text())["checks"]["empirical_collar_safe_fraction"] == pytest.approx(c)
 
 
 def test_band_and_kinematics_are_recorded_and_sound(trusted):

@@ -246,6 +246,8 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
         "empirical_safe_fraction": None if v.safe is None else v.safe.fraction,
         "empirical_safe_interval": None if v.safe is None else list(v.safe.interval),
         "tightness": v.tightness,
+        "empirical_collar_safe_fraction": v.collar_safe_fraction,
+        "collar_tightness": v.collar_tightness,
         "true_loop": v.true_loop,
         "fit": {
             "rms": v.fit_report.rms.tolist(),

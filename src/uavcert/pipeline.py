@@ -301,7 +301,9 @@ class Verification:
     safe
         Empirical safe fraction of the true loop (None if skipped).
     tightness
-        ``certified_fraction / safe.fraction`` (None without ``safe``).
+        ``certified_fraction / safe.fraction`` (None without ``safe``). With a collar,
+        :attr:`collar_safe_fraction` and :attr:`collar_tightness` measure against the
+        states whose true trajectory keeps the collar's clearance.
     true_loop
         True-loop simulations from the certified set: ``{"n", "collisions",
         "counterexamples": [[x, y, psi], ...]}``.
@@ -335,6 +337,23 @@ class Verification:
     def verified(self) -> bool:
         """True only when :attr:`status` is ``VERIFIED``."""
         return self.status is VerifyStatus.VERIFIED
+
+    @property
+    def collar_safe_fraction(self) -> float | None:
+        """Fraction of the domain whose true trajectory keeps the collar (None without a collar).
+
+        A certificate that promises the collar's clearance cannot contain other states,
+        so this is, as far as sampling tells, the most it could certify.
+        """
+        if self.safe is None or self.options.collar <= 0 or self.safe.result.clearance is None:
+            return None
+        return self.safe.fraction_with_clearance(self.options.collar)
+
+    @property
+    def collar_tightness(self) -> float | None:
+        """``certified_fraction / collar_safe_fraction``: how much of what the collar allows is certified."""
+        c = self.collar_safe_fraction
+        return self.certified_fraction / c if c else None
 
     @property
     def barriers(self) -> tuple[Polynomial | None, ...]:
@@ -721,7 +740,8 @@ def verify(
     if opts.safe_set_samples:
         t1 = time.perf_counter()
         say("empirical safe set")
-        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, true_loop_options(opts))
+        sim = dataclasses.replace(true_loop_options(opts), track_clearance=opts.collar > 0)
+        safe = estimate_safe_fraction(scenario, opts.safe_set_samples, opts.seed, sim)
         seconds["safe_set"] = time.perf_counter() - t1
     tightness = frac / safe.fraction if safe is not None and safe.fraction > 0 else None
     seconds["total"] = time.perf_counter() - t0

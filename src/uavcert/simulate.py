@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavcert.controller import yaw_rate
-from uavcert.geometry import points_in_polygon, segment_polygon_entry
+from uavcert.geometry import distance_to_polygon, points_in_polygon, segment_polygon_entry
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays
 
@@ -78,6 +78,9 @@ class SimulateOptions:
         (the domain box reading of FORMATS.md); if False only the x-y box counts.
     record
         Keep every step's state in :attr:`SimulationResult.trajectories`.
+    track_clearance
+        Keep each trajectory's smallest distance to the obstacles in
+        :attr:`SimulationResult.clearance` (costs about a quarter more time).
     chunk
         Trajectories integrated together (bounds memory).
     """
@@ -86,6 +89,7 @@ class SimulateOptions:
     horizon: float | None = None
     exit_through_heading: bool = True
     record: bool = False
+    track_clearance: bool = False
     chunk: int = 4096
 
     def __post_init__(self) -> None:
@@ -117,6 +121,11 @@ class SimulationResult:
         ``(n,)`` time [s] at which the trajectory stopped.
     trajectories
         ``(n, steps + 1, 3)`` states (NaN after the stop) if recorded, else None.
+    clearance
+        With ``track_clearance``: ``(n,)`` smallest distance [m] from the trajectory to any
+        obstacle, over its start, every RK4 step and its end point (0 where it collided;
+        inf without obstacles). Between steps (``speed * dt`` apart, 0.1 m by default) it
+        may come closer by at most half a step. Else None.
     """
 
     starts: FloatArray
@@ -126,6 +135,7 @@ class SimulationResult:
     obstacle: NDArray[np.int64]
     end_time: FloatArray
     trajectories: FloatArray | None = None
+    clearance: FloatArray | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -246,6 +256,8 @@ def simulate(
         obstacle=np.concatenate([p.obstacle for p in parts]),
         end_time=np.concatenate([p.end_time for p in parts]),
         trajectories=trajectories,
+        clearance=np.concatenate([p.clearance for p in parts if p.clearance is not None]) if opts.track_clearance
+        else None,
     )
 
 
@@ -270,6 +282,7 @@ def _simulate_chunk(
     traj = np.full((n, n_steps + 1, 3), np.nan) if opts.record else None
     if traj is not None:
         traj[:, 0] = s
+    clearance = _clearance(scenario, s[:, :2], np.full(n, np.inf)) if opts.track_clearance else None
 
     # Trajectories that start in an obstacle have collided; outside the domain, exited.
     active = np.ones(n, dtype=bool)
@@ -329,6 +342,10 @@ def _simulate_chunk(
             if traj is not None:
                 traj[g, step + 1] = p
         keep = ~(collided | exited)
+        if clearance is not None:
+            g = idx[exited]
+            clearance[g] = _clearance(scenario, end_state[g, :2], clearance[g])
+            clearance[idx[keep]] = _clearance(scenario, nxt[keep, :2], clearance[idx[keep]])
         if progress is not None and idx.size - int(keep.sum()):
             progress(idx.size - int(keep.sum()))
         idx, cur = idx[keep], nxt[keep]
@@ -336,10 +353,20 @@ def _simulate_chunk(
             end_state[idx] = cur
             if progress is not None and idx.size:
                 progress(idx.size)
+    if clearance is not None:
+        clearance[outcome == Outcome.COLLIDED] = 0.0
     return SimulationResult(
         starts=s, outcome=outcome, end_state=end_state, hit_point=hit_point,
-        obstacle=obstacle, end_time=end_time, trajectories=traj,
+        obstacle=obstacle, end_time=end_time, trajectories=traj, clearance=clearance,
     )
+
+
+def _clearance(scenario: Scenario, points: FloatArray, so_far: FloatArray) -> FloatArray:
+    """``min(so_far, distance of each point to the nearest obstacle)`` [m]."""
+    out = so_far.copy()
+    for poly in scenario.polygons:
+        out = np.minimum(out, distance_to_polygon(points, poly))
+    return out
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -394,6 +421,24 @@ class SafeSetEstimate:
     n_horizon: int
     seed: int
     result: SimulationResult
+
+    def fraction_with_clearance(self, clearance: float) -> float:
+        """Fraction of the domain box whose true trajectory never comes closer than ``clearance`` [m].
+
+        A certificate that promises that clearance (the trusted collar) cannot contain any
+        other state, so this fraction bounds its certified fraction, as far as sampling
+        tells. ``fraction_with_clearance(0)`` is :attr:`fraction`.
+
+        Raises
+        ------
+        ValueError
+            The estimate was made without ``track_clearance``.
+        """
+        res = self.result
+        if res.clearance is None:
+            raise ValueError("this estimate was simulated without SimulateOptions(track_clearance=True)")
+        ok = (res.outcome != Outcome.COLLIDED) & (res.clearance >= clearance)
+        return float(np.sum(ok)) / self.n
 
 
 def estimate_safe_fraction(
