@@ -367,6 +367,7 @@ def test_corridor_file_carries_and_rechecks_the_exact_proof(corridor_cert):
     assert res.exact_seconds < 5.0
     text = "\n".join(res.summary_lines())
     assert "obstacle 0: float check proved; exact check ok" in text
+    assert res.summary_lines()[0] == "conditions: barrier degree 4, dB/dt condition on the whole domain box"
 
 
 @pytest.mark.parametrize("which", ["largest", "constant"])

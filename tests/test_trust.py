@@ -95,6 +95,10 @@ def test_trusted_file_rechecks_exactly_and_a_nudge_fails(trusted, tmp_path):
     _, path = trusted
     res = check_certificate(path)
     assert res.ok, res.reasons
+    # The summary states the conditions as the file's proof.options give them.
+    assert res.summary_lines()[0] == (
+        "conditions: barrier degree 4, dB/dt condition outside each (grown) obstacle, collar 1.5 m, "
+        "for every field within model.disturbance, heading guards (slab 0.05)")
     data = read_certificate(path)
     coef = data["barriers"][0]["coefficients"]
     k = int(np.argmax(np.abs(coef)))

@@ -363,6 +363,9 @@ class FileCheck:
     guards
         Per heading-guard entry (``-1``: psi_max, ``-2``: psi_min): the float check; their
         exact checks are in ``exact`` under the same keys.
+    conditions
+        One line on what was re-proved, read from ``proof.options`` (degree, where the
+        derivative condition holds, collar, band, guards).
     """
 
     ok: bool
@@ -375,10 +378,11 @@ class FileCheck:
     exact_seconds: float = 0.0
     exact_mode: str = "projected"
     guards: dict[int, BarrierCheck] = field(default_factory=dict)
+    conditions: str = ""
 
     def summary_lines(self) -> list[str]:
-        """One line per obstacle and one for q: float and exact verdicts, with the exact-check time."""
-        lines = []
+        """The conditions' shape, one line per obstacle and one for q: float and exact verdicts, with times."""
+        lines = [self.conditions] if self.conditions else []
         if self.exact_q is not None:
             ex = "proved exactly" if self.exact_q.ok else f"NOT proved exactly ({self.exact_q.reason})"
             lines.append(f"q > 0: {ex} ({self.exact_q.seconds:.2f} s)")
@@ -583,7 +587,21 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         exact_seconds=exact_q.seconds + sum(e.seconds for e in exact_results.values()),
         exact_mode=mode,
         guards=guard_results,
+        conditions=_conditions_text(vopts, disturbance),
     )
+
+
+def _conditions_text(opts: VerifyOptions, disturbance: tuple[float, ...]) -> str:
+    """One line on the shape of the re-proved conditions, from ``proof.options``."""
+    region = "outside each (grown) obstacle" if opts.derivative_region == "outside" else "on the whole domain box"
+    parts = [f"barrier degree {opts.barrier_degree}", f"dB/dt condition {region}"]
+    if opts.collar:
+        parts.append(f"collar {opts.collar:g} m")
+    if opts.robust and any(disturbance):
+        parts.append("for every field within model.disturbance")
+    if opts.guard_heading:
+        parts.append(f"heading guards (slab {opts.heading_slab:g})")
+    return "conditions: " + ", ".join(parts)
 
 
 def _has_exact(proof: dict[str, Any]) -> bool:
