@@ -3,8 +3,10 @@
 For forest3, corridor and five random forests (3 to 6 obstacles, seeds 1-5), runs `verify`
 with the paper's method and with each option of the tightness issue, and prints status,
 tightness, time (with its ratio to the paper method in the same process) and true-loop
-collisions from the certified set. Writes `out/tightness/<scenario>-paper-vs-default.png`,
-the certified sets of the paper method and of the default (trusted) side by side at psi = 0.
+collisions from the certified set; for the trusted options also the fraction of the domain
+whose true runs keep the collar, and the certified share of it. Writes
+`out/tightness/<scenario>-paper-vs-default.png`, the certified sets of the paper method and
+of the default (trusted) side by side at psi = 0.
 
 Run:  python benchmarks/bench_tightness.py [--only corridor] [--degrees 4,6] [--figures-only]
 """
@@ -38,7 +40,7 @@ OPTIONS = {
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", default=None)
+    ap.add_argument("--only", default=None, help="comma-separated scenario names (default: all)")
     ap.add_argument("--degrees", default="4", help="barrier degrees for the paper method, e.g. 4,6")
     ap.add_argument("--sims", type=int, default=2000)
     ap.add_argument("--figures-only", action="store_true",
@@ -54,9 +56,9 @@ def main() -> None:
             options[f"paper, degree {d}"] = ("paper", {"barrier_degree": d})
     out = Path("out/tightness")
     print(f"{'scenario':14s} {'option':22s} {'status':9s} {'certified':>9s} {'tightness':>9s} {'collisions':>11s} "
-          f"{'time [s]':>8s} {'x paper':>7s}")
+          f"{'time [s]':>8s} {'x paper':>7s} {'collar-safe':>11s} {'of it':>6s}")
     for name, sc in named:
-        if args.only and name != args.only:
+        if args.only and name not in args.only.split(","):
             continue
         base = None
         runs = {}
@@ -70,8 +72,11 @@ def main() -> None:
             tl = v.true_loop
             coll = f"{tl['collisions']}/{tl['n']}" if tl["n"] else "-"
             tight = "-" if v.tightness is None else f"{v.tightness:.3f}"
+            # With a collar: the fraction whose true runs keep it, and the certified share of that.
+            cs = "-" if v.collar_safe_fraction is None else f"{v.collar_safe_fraction:.3f}"
+            ct = "-" if v.collar_tightness is None else f"{v.collar_tightness:.3f}"
             print(f"{name:14s} {label:22s} {v.status.name.lower():9s} {v.certified_fraction:9.3f} {tight:>9s} "
-                  f"{coll:>11s} {dt:8.1f} {dt / base:7.2f}", flush=True)
+                  f"{coll:>11s} {dt:8.1f} {dt / base:7.2f} {cs:>11s} {ct:>6s}", flush=True)
         plot_level_sets(runs["paper"], out / f"{name}-paper-vs-default.png", others=runs["default (trusted)"],
                         labels=("paper method", "default: trusted"))
 
