@@ -435,3 +435,47 @@ def test_missing_identity_fails(corridor_cert):
     short = BarrierSolution(SearchStatus.FOUND, sol.problem, sol.barrier, sol.sos[:-1], "x", "x", 0.0)
     res = exact_check_barrier(short, exact_obstacle_sets(v.scenario, nz.center, nz.half_width, 0))
     assert not res.ok and any("no SOS identity" in x for x in res.reasons)
+
+
+# ----------------------------------------------------------------------------- guard regions
+
+
+def _in_pieces(pieces, z):
+    inside = np.zeros(len(z), dtype=bool)
+    for piece in pieces:
+        ok = np.ones(len(z), dtype=bool)
+        for g in piece:
+            ok &= exact.to_polynomial(g).evaluate(z) >= 0
+        inside |= ok
+    return inside
+
+
+def test_guard_region_outside_is_the_box_minus_every_obstacle(make_scenario):
+    """Two obstacles inside the domain: a square (4 outer edges) and a triangle (3), so
+    4 x 3 = 12 pieces, whose union is the box minus both polygons (shapely, independently)."""
+    from shapely.geometry import Point, Polygon
+
+    tri = [[4.0, 10.0], [8.0, 10.0], [6.0, 14.0]]
+    s = make_scenario([[[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]], tri])
+    d = s.domain
+    c, h = (d.lower + d.upper) / 2, (d.upper - d.lower) / 2
+    out = exact.exact_heading_sets(s, c, h, 1, guard_region="outside")
+    box = exact.exact_heading_sets(s, c, h, 1)
+    assert len(box["domain"]) == 1 and len(out["domain"]) == 12
+    assert out["unsafe"] == box["unsafe"] and out["initial"] == box["initial"]
+    states = d.sample(np.random.default_rng(4), 4000)
+    z = (states - c) / h
+    polys = [Polygon(o.vertices) for o in s.obstacles]
+    free = np.array([not any(p.covers(Point(x, y)) for p in polys) for x, y in states[:, :2]])
+    np.testing.assert_array_equal(_in_pieces(out["domain"], z), free)
+    assert _in_pieces(box["domain"], z).all()
+
+
+def test_guard_region_outside_falls_back_to_the_box_beyond_the_cap():
+    s = load_scenario("forest3")  # 4 x 3 x 5 = 60 pieces > GUARD_PIECES_MAX
+    d = s.domain
+    c, h = (d.lower + d.upper) / 2, (d.upper - d.lower) / 2
+    assert exact.GUARD_PIECES_MAX < 60
+    assert exact.exact_heading_sets(s, c, h, -1, guard_region="outside") == exact.exact_heading_sets(s, c, h, -1)
+    with pytest.raises(ValueError, match="guard_region"):
+        exact.exact_heading_sets(s, c, h, -1, guard_region="inside")

@@ -98,7 +98,8 @@ def test_trusted_file_rechecks_exactly_and_a_nudge_fails(trusted, tmp_path):
     # The summary states the conditions as the file's proof.options give them.
     assert res.summary_lines()[0] == (
         "conditions: barrier degree 4, dB/dt condition outside each (grown) obstacle, collar 1.5 m, "
-        "for every field within model.disturbance, heading guards (slab 0.05)")
+        "for every field within model.disturbance, heading guards (slab 0.05, their dB/dt condition outside the "
+        "grown obstacles)")
     data = read_certificate(path)
     coef = data["barriers"][0]["coefficients"]
     k = int(np.argmax(np.abs(coef)))
@@ -185,3 +186,22 @@ def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
                           volume_samples=5000, true_loop_samples=50, safe_set_samples=0)
     v = verify(load_scenario("corridor"), opts)
     assert not v.verified and any("band assumption refuted" in r for r in v.reasons)
+
+
+def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(trusted, tmp_path):
+    """guard_region="outside" (the trusted default): one guard piece on the corridor (between
+    the grown walls); the file records it, and `uavcert check` re-proves the guards on that piece."""
+    v, _ = trusted
+    assert v.options.guard_region == "outside" and v.verified, v.reasons
+    assert all(len(g.problem.domain) == 1 and len(g.problem.domain[0]) == 5 for g in v.guards)  # box + 2 walls
+    path = write_certificate(v, tmp_path / "certificate.json")
+    data = read_certificate(path)
+    assert data["proof"]["options"]["guard_region"] == "outside"
+    res = check_certificate(path)
+    assert res.ok, res.reasons
+    assert "their dB/dt condition outside the grown obstacles" in res.summary_lines()[0]
+    # The same proofs read as box guards must fail: the pieces differ.
+    data["proof"]["options"]["guard_region"] = "box"
+    wrong = tmp_path / "box.json"
+    wrong.write_text(json.dumps(data))
+    assert not check_certificate(wrong).ok

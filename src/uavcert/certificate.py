@@ -69,7 +69,7 @@ _PROOF_OPTIONS = ("barrier_degree", "multiplier_degree", "unsafe_margin", "initi
 # and mean these defaults.
 _SET_OPTIONS: dict[str, Any] = {
     "derivative_region": "box", "collar": 0.0, "robust": False, "guard_heading": False, "heading_slab": 0.05,
-    "volume_objective": False,
+    "volume_objective": False, "guard_region": "box",
 }
 _GUARDS = {-1: "psi_max", -2: "psi_min"}
 _GUARD_INDEX = {v: k for k, v in _GUARDS.items()}
@@ -147,7 +147,8 @@ def _exact_results(v: Verification) -> tuple[dict[int, ExactBarrierCheck], Exact
     for r in tuple(v.obstacles) + tuple(getattr(v, "guards", ())):
         if r.obstacle not in obstacles and r.solution.barrier is not None:
             sets = exact_sets(v.scenario, nz.center, nz.half_width, r.obstacle, collar=so["collar"],
-                              derivative_region=so["derivative_region"], heading_slab=so["heading_slab"])
+                              derivative_region=so["derivative_region"], heading_slab=so["heading_slab"],
+                              guard_region=so["guard_region"])
             obstacles[r.obstacle] = exact_check_barrier(r.solution, sets)
     return obstacles, q_chk
 
@@ -525,7 +526,8 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         (results if idx >= 0 else guard_results)[idx] = chk
         grams = _exact_grams(entry["sos"], name, where) if stored else None
         sets = exact_sets(scenario, nz.center, nz.half_width, idx, collar=so["collar"],
-                          derivative_region=so["derivative_region"], heading_slab=so["heading_slab"])
+                          derivative_region=so["derivative_region"], heading_slab=so["heading_slab"],
+                          guard_region=so["guard_region"])
         ex = exact_check_barrier(solution, sets, exact_grams=grams)
         exact_results[idx] = ex
         if not chk.ok:
@@ -600,7 +602,8 @@ def _conditions_text(opts: VerifyOptions, disturbance: tuple[float, ...]) -> str
     if opts.robust and any(disturbance):
         parts.append("for every field within model.disturbance")
     if opts.guard_heading:
-        parts.append(f"heading guards (slab {opts.heading_slab:g})")
+        where = ", their dB/dt condition outside the grown obstacles" if opts.guard_region == "outside" else ""
+        parts.append(f"heading guards (slab {opts.heading_slab:g}{where})")
     return "conditions: " + ", ".join(parts)
 
 

@@ -58,6 +58,7 @@ the polynomials and the scenario.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import time
@@ -471,15 +472,34 @@ def exact_obstacle_sets(
     }
 
 
+GUARD_PIECES_MAX = 16
+"""Most derivative pieces a heading guard gets with ``guard_region="outside"``; beyond, the box."""
+
+
 def exact_heading_sets(
-    scenario: Scenario, center: ArrayLike, half_width: ArrayLike, side: int, *, heading_slab: float = 0.05
+    scenario: Scenario,
+    center: ArrayLike,
+    half_width: ArrayLike,
+    side: int,
+    *,
+    heading_slab: float = 0.05,
+    guard_region: str = "box",
+    collar: float = 0.0,
 ) -> dict[str, Any]:
     """The sets of :func:`uavcert.pipeline.heading_problem` (the guard of psi face ``side``), exactly.
 
     ``"unsafe"``: the slab ``(side * z_psi - (1 - w)) / w >= 0`` (``w = heading_slab``,
     exact), then the domain's x, y and psi intervals; ``"initial"``: the initial box;
-    ``"domain"``: the domain box. Keys and forms as in :func:`exact_obstacle_sets`.
+    ``"domain"``: the domain box (``guard_region="box"``), or with ``"outside"`` the
+    part of it outside every obstacle grown by ``collar``: one piece per choice of one
+    outer edge half-plane of each obstacle (the ``"outside"`` pieces of
+    :func:`exact_obstacle_sets`), "box and those half-planes". That is enough for the
+    max-combination argument (a trajectory from the certified set is outside every grown
+    obstacle until it first touches one). Beyond :data:`GUARD_PIECES_MAX` pieces the box
+    is kept. Keys and forms as in :func:`exact_obstacle_sets`.
     """
+    if guard_region not in ("box", "outside"):
+        raise ValueError(f"guard_region must be 'box' or 'outside', got {guard_region!r}")
     if side not in (1, -1):
         raise ValueError(f"side must be +1 or -1, got {side}")
     c, h = _normalisation(center, half_width)
@@ -490,10 +510,20 @@ def exact_heading_sets(
     zp = RationalPolynomial.variable(2, 3)
     slab = (zp * side - (1 - w)) * (1 / w)
     domain_box = _box(dom.lower, dom.upper, c, h)
+    pieces: tuple[tuple[RationalPolynomial, ...], ...] = (domain_box,)
+    if guard_region == "outside" and scenario.obstacles:
+        # Each obstacle's outside pieces are "box and one outer half-plane": keep the half-planes.
+        outer = [
+            [piece[len(domain_box):] for piece in
+             exact_obstacle_sets(scenario, center, half_width, i, collar=collar, derivative_region="outside")["domain"]]
+            for i in range(len(scenario.obstacles))
+        ]
+        if math.prod(len(o) for o in outer) <= GUARD_PIECES_MAX:
+            pieces = tuple(domain_box + tuple(g for part in combo for g in part) for combo in itertools.product(*outer))
     return {
         "initial": _box(ini.lower, ini.upper, c, h),
         "unsafe": (slab, *domain_box),
-        "domain": (domain_box,),
+        "domain": pieces,
     }
 
 
@@ -506,6 +536,7 @@ def exact_sets(
     collar: float = 0.0,
     derivative_region: str = "box",
     heading_slab: float = 0.05,
+    guard_region: str = "box",
 ) -> dict[str, Any]:
     """Exact sets of barrier ``index``: an obstacle (``>= 0``) or a heading guard (``-1``: psi_max, ``-2``: psi_min).
 
@@ -516,7 +547,8 @@ def exact_sets(
         return exact_obstacle_sets(scenario, center, half_width, index, collar=collar,
                                    derivative_region=derivative_region)
     if index in (-1, -2):
-        return exact_heading_sets(scenario, center, half_width, 1 if index == -1 else -1, heading_slab=heading_slab)
+        return exact_heading_sets(scenario, center, half_width, 1 if index == -1 else -1, heading_slab=heading_slab,
+                                  guard_region=guard_region, collar=collar)
     raise ValueError(f"barrier index must be >= 0 (obstacle) or -1 / -2 (heading guard), got {index}")
 
 

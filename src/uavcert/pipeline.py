@@ -114,6 +114,11 @@ class VerifyOptions:
         x-y box.
     heading_slab
         Width of those slabs in normalised units (fraction of the psi half-range).
+    guard_region
+        Where the guards' derivative condition is imposed: ``"box"``, the whole domain box;
+        ``"outside"``, only outside every obstacle grown by the collar, which is all the
+        max-combination argument needs (:func:`uavcert.exact.exact_heading_sets`; up to
+        :data:`uavcert.exact.GUARD_PIECES_MAX` pieces, else the box).
     derivative_region
         ``"box"``: dB_i/dt <= 0 on the whole domain box (the paper); ``"outside"``: only
         outside obstacle i (see :func:`obstacle_problem`).
@@ -171,6 +176,7 @@ class VerifyOptions:
     robust: bool = False
     guard_heading: bool = False
     heading_slab: float = 0.05
+    guard_region: str = "box"
     derivative_region: str = "box"
     collar: float = 0.0
     volume_objective: bool = False
@@ -197,6 +203,8 @@ class VerifyOptions:
             raise ValueError(f"initial_margin must be >= 0, got {self.initial_margin}")
         if self.derivative_region not in ("box", "outside"):
             raise ValueError(f"derivative_region must be 'box' or 'outside', got {self.derivative_region!r}")
+        if self.guard_region not in ("box", "outside"):
+            raise ValueError(f"guard_region must be 'box' or 'outside', got {self.guard_region!r}")
         if self.alternation_rounds < 0 or self.alternation_multiplier_degree < 0:
             raise ValueError("alternation_rounds and alternation_multiplier_degree must be >= 0")
         if not self.collar >= 0:
@@ -223,7 +231,8 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
     kinematics (Chebyshev interpolants with rigorous error bounds), psi' fitted by p5/q2
     outside a 1.5 m collar around the obstacles, the derivative condition for every field
     within the error bands and only outside the grown obstacles, barriers guarding the
-    psi faces (so "leaves the domain" means leaving the x-y box), up to two rounds of
+    psi faces (so "leaves the domain" means leaving the x-y box; their condition, too,
+    only outside the grown obstacles), up to two rounds of
     counterexample-guided refitting, and two rounds of the B / multiplier alternation
     (``dB/dt <= L B`` with L of degree 2) that grow the certified set.
 
@@ -244,6 +253,7 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
             derivative_region="outside",
             collar=1.5,
             guard_heading=True,
+            guard_region="outside",
             refine_rounds=2,
             alternation_rounds=2,
         )
@@ -449,7 +459,8 @@ def _problem(scenario: Scenario, model: RationalModel, index: int, options: Veri
     nz = model.normalization
     initial, unsafe, pieces = _float_sets(
         exact_sets(scenario, nz.center, nz.half_width, index, collar=options.collar,
-                   derivative_region=options.derivative_region, heading_slab=options.heading_slab)
+                   derivative_region=options.derivative_region, heading_slab=options.heading_slab,
+                   guard_region=options.guard_region)
     )
     return BarrierProblem(
         variables=("z_x", "z_y", "z_psi"),
@@ -897,7 +908,8 @@ def _certify(
         ex = exact_check_barrier(
             r.solution,
             exact_sets(scenario, nz.center, nz.half_width, r.obstacle, collar=opts.collar,
-                       derivative_region=opts.derivative_region, heading_slab=opts.heading_slab),
+                       derivative_region=opts.derivative_region, heading_slab=opts.heading_slab,
+                       guard_region=opts.guard_region),
         )
         exact[r.obstacle] = ex
         if not ex.ok:
