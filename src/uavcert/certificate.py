@@ -44,7 +44,6 @@ from uavcert.exact import (
     ExactCheck,
     exact_check_barrier,
     exact_check_positive,
-    exact_sets,
     gram_from_json,
     gram_to_json,
 )
@@ -52,6 +51,7 @@ from uavcert.fit import FitOptions, RationalModel
 from uavcert.pipeline import (
     Verification,
     VerifyOptions,
+    barrier_sets,
     certified_mask,
     heading_problem,
     obstacle_problem,
@@ -136,7 +136,6 @@ def _exact_results(v: Verification) -> tuple[dict[int, ExactBarrierCheck], Exact
     """
     given = getattr(v, "exact", None)
     nz = v.model.normalization
-    so = _set_options(v.options)
     obstacles: dict[int, ExactBarrierCheck] = {}
     q_chk: ExactCheck | None = None
     if isinstance(given, dict):
@@ -146,9 +145,7 @@ def _exact_results(v: Verification) -> tuple[dict[int, ExactBarrierCheck], Exact
         q_chk = exact_check_positive(v.model.q, v.model.q_gram, v.model.q_basis)
     for r in tuple(v.obstacles) + tuple(getattr(v, "guards", ())):
         if r.obstacle not in obstacles and r.solution.barrier is not None:
-            sets = exact_sets(v.scenario, nz.center, nz.half_width, r.obstacle, collar=so["collar"],
-                              derivative_region=so["derivative_region"], heading_slab=so["heading_slab"],
-                              guard_region=so["guard_region"])
+            sets = barrier_sets(v.scenario, nz, r.obstacle, v.options)
             obstacles[r.obstacle] = exact_check_barrier(r.solution, sets)
     return obstacles, q_chk
 
@@ -525,10 +522,7 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         chk = check_barrier(solution, pts)
         (results if idx >= 0 else guard_results)[idx] = chk
         grams = _exact_grams(entry["sos"], name, where) if stored else None
-        sets = exact_sets(scenario, nz.center, nz.half_width, idx, collar=so["collar"],
-                          derivative_region=so["derivative_region"], heading_slab=so["heading_slab"],
-                          guard_region=so["guard_region"])
-        ex = exact_check_barrier(solution, sets, exact_grams=grams)
+        ex = exact_check_barrier(solution, barrier_sets(scenario, nz, idx, vopts), exact_grams=grams)
         exact_results[idx] = ex
         if not chk.ok:
             reasons.append(f"{label}: " + "; ".join(chk.reasons))

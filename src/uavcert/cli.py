@@ -248,10 +248,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if v.safe is not None:
         tight = "n/a" if v.tightness is None else f"{v.tightness:.3f}"
         print(f"  empirical safe fraction (true loop): {v.safe.fraction:.3f}; tightness {tight}")
-        if v.collar_safe_fraction is not None:
-            ct = "n/a" if v.collar_tightness is None else f"{v.collar_tightness:.3f}"
-            print(f"  true-loop states that keep the {v.options.collar:g} m collar: {v.collar_safe_fraction:.3f} "
-                  f"(the most a certificate promising that clearance can cover); certified share of them {ct}")
+        collar = v.collar_summary()
+        if collar is not None:
+            print(f"  {collar}")
     tl = v.true_loop
     if tl["n"]:
         assumption = (

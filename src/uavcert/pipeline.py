@@ -65,6 +65,7 @@ __all__ = [
     "certified_value",
     "sample_barrier_sets",
     "true_loop_options",
+    "barrier_sets",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -365,6 +366,15 @@ class Verification:
         c = self.collar_safe_fraction
         return self.certified_fraction / c if c else None
 
+    def collar_summary(self) -> str | None:
+        """One line on :attr:`collar_safe_fraction` and :attr:`collar_tightness` (None without a collar)."""
+        c = self.collar_safe_fraction
+        if c is None:
+            return None
+        ct = "n/a" if self.collar_tightness is None else f"{self.collar_tightness:.3f}"
+        return (f"true-loop states that keep the {self.options.collar:g} m collar: {c:.3f} (the most a certificate "
+                f"promising that clearance can cover); certified share of them {ct}")
+
     @property
     def barriers(self) -> tuple[Polynomial | None, ...]:
         """Barriers defining the certified set: one per obstacle, then the heading guards.
@@ -450,18 +460,27 @@ def heading_problem(scenario: Scenario, model: RationalModel, side: int, options
     return _problem(scenario, model, -1 if side == 1 else -2, options)
 
 
+def barrier_sets(
+    scenario: Scenario, normalization: Normalization, index: int, options: VerifyOptions
+) -> dict[str, Any]:
+    """The exact sets of barrier ``index`` (obstacle ``>= 0``, guard -1 / -2) under ``options``.
+
+    :func:`uavcert.exact.exact_sets` with the options that shape the sets (collar,
+    derivative and guard regions, heading slab): the one place the solver's programs, the
+    exact check after the solve and the re-check of a file all take their sets from.
+    """
+    return exact_sets(scenario, normalization.center, normalization.half_width, index, collar=options.collar,
+                      derivative_region=options.derivative_region, heading_slab=options.heading_slab,
+                      guard_region=options.guard_region)
+
+
 def _problem(scenario: Scenario, model: RationalModel, index: int, options: VerifyOptions) -> BarrierProblem:
     """Barrier ``index`` (an obstacle, or -1 / -2 for the psi_max / psi_min guard) as SOS program data.
 
     The sets are :func:`uavcert.exact.exact_sets` rounded to floats, so the solver and the
     exact checker work on the same sets.
     """
-    nz = model.normalization
-    initial, unsafe, pieces = _float_sets(
-        exact_sets(scenario, nz.center, nz.half_width, index, collar=options.collar,
-                   derivative_region=options.derivative_region, heading_slab=options.heading_slab,
-                   guard_region=options.guard_region)
-    )
+    initial, unsafe, pieces = _float_sets(barrier_sets(scenario, model.normalization, index, options))
     return BarrierProblem(
         variables=("z_x", "z_y", "z_psi"),
         field=tuple(model.p),
@@ -695,17 +714,19 @@ def verify(
     say("fitting the closed loop")
     model, fit_report = fit_closed_loop(scenario, opts.fit)
     seconds["fit"] = time.perf_counter() - t0
+    # The initial states of the obstruction tests: the true loop runs from them once, the
+    # fitted model of every refinement round again.
+    starts = initial_samples(scenario, opts.obstruction_samples, opts.seed) if opts.obstruction_samples else None
     sides = None
-    if opts.obstruction_samples and scenario.obstacles:
+    if starts is not None and scenario.obstacles:
         t1 = time.perf_counter()
-        sides = split_sides(scenario, initial_samples(scenario, opts.obstruction_samples, opts.seed),
-                            true_loop_options(opts))
+        sides = split_sides(scenario, starts, true_loop_options(opts))
         seconds["split_sides"] = time.perf_counter() - t1
     rng = np.random.default_rng([opts.seed, 1])
     rounds: list[dict[str, Any]] = []
     extra = np.zeros((0, 3))
     while True:
-        cert = _certify(scenario, model, opts, run, rng, say)
+        cert = _certify(scenario, model, opts, run, rng, say, starts)
         for key, val in cert["seconds"].items():
             seconds[key] = seconds.get(key, 0.0) + val
         t1 = time.perf_counter()
@@ -811,8 +832,12 @@ def _certify(
     run: Mapper,
     rng: np.random.Generator,
     say: Callable[[str], None],
+    starts: FloatArray | None = None,
 ) -> dict[str, Any]:
-    """Search and check every barrier for one model; returns results, guards, reasons, barriers."""
+    """Search and check every barrier for one model; returns results, guards, reasons, barriers.
+
+    ``starts``: initial states for the model's obstruction test (None: no test).
+    """
     seconds: dict[str, float] = {}
     nz = model.normalization
     cube = rng.uniform(-1, 1, size=(max(opts.check_samples, 1), 3))
@@ -829,11 +854,10 @@ def _certify(
               for idx, problem in zip(labels, problems, strict=True)]
     todo = list(range(len(problems)))
     solutions: list[BarrierSolution | None] = [None] * len(problems)
-    if opts.obstruction_samples:
+    if starts is not None:
         t_o = time.perf_counter()
-        hits = model_collisions(scenario, model, initial_samples(scenario, opts.obstruction_samples, opts.seed),
-                                collar=opts.collar, dt=opts.simulate.dt, horizon=opts.simulate.horizon,
-                                exit_through_heading=not opts.guard_heading)
+        hits = model_collisions(scenario, model, starts, collar=opts.collar, dt=opts.simulate.dt,
+                                horizon=opts.simulate.horizon, exit_through_heading=not opts.guard_heading)
         seconds["obstruction"] = time.perf_counter() - t_o
         why = hits.reason()
         if why is not None:
@@ -907,9 +931,7 @@ def _certify(
             continue
         ex = exact_check_barrier(
             r.solution,
-            exact_sets(scenario, nz.center, nz.half_width, r.obstacle, collar=opts.collar,
-                       derivative_region=opts.derivative_region, heading_slab=opts.heading_slab,
-                       guard_region=opts.guard_region),
+            barrier_sets(scenario, nz, r.obstacle, opts),
         )
         exact[r.obstacle] = ex
         if not ex.ok:

@@ -375,10 +375,9 @@ def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
         f"(95% {v.safe.interval[0]:.3f}-{v.safe.interval[1]:.3f}); tightness "
         f"{'n/a' if v.tightness is None else f'{v.tightness:.3f}'}</li>"
     )
-    if v.collar_safe_fraction is not None:
-        safe += (f"<li>true-loop states that keep the {v.options.collar:g} m collar: {v.collar_safe_fraction:.3f} "
-                 f"(the most a certificate promising that clearance can cover); certified share "
-                 f"{'n/a' if v.collar_tightness is None else f'{v.collar_tightness:.3f}'}</li>")
+    collar = v.collar_summary()
+    if collar is not None:
+        safe += f"<li>{html.escape(collar)}</li>"
     fr = v.fit_report
     if v.options.robust:
         band = v.model.info.get("psi_rate_band")
