@@ -1,12 +1,17 @@
 """Obstructions found before any SOS program (uavcert.obstruction), with hand-computed answers."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import SQUARE, make
 
+from uavcert import load_scenario
 from uavcert.barrier import SearchStatus
-from uavcert.obstruction import initial_samples, model_collisions, split_sides
-from uavcert.pipeline import VerifyOptions, verify, verify_options
+from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides
+from uavcert.pipeline import VerifyOptions, true_loop_options, verify, verify_options
+from uavcert.report import plot_split
+from uavcert.simulate import Outcome, simulate
 
 
 class StraightUp:
@@ -46,7 +51,51 @@ def test_split_sides_sees_mirror_starts_pass_the_square_on_opposite_sides():
     assert sides.collar_reason(13.0) is not None and sides.collar_reason(0.0) is None
 
 
-def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set():
+def test_split_search_finds_the_head_on_crash_between_mirror_starts():
+    # Between two mirror starts the segment's midpoint (0, -9, 0) flies straight at the
+    # square's centre: every ray pair is mirrored, so the yaw rate is 0 and it hits y = 4.
+    scene = make([SQUARE])
+    pair = np.array([[-0.5, -9.0, 0.0], [0.5, -9.0, 0.0]])
+    found = split_search(scene, split_sides(scene, pair), pair)
+    assert found is not None and found.crash is not None and found.crash_obstacle == 0
+    assert found.obstacles == (0,) and "the initial set is not safe" in found.reason()
+    # The counterexample, checked independently: on the segment, and its own true run collides.
+    assert found.crash[1:] == pytest.approx([-9.0, 0.0]) and -0.5 < found.crash[0] < 0.5
+    alone = simulate(scene, found.crash[None, :])
+    assert alone.outcome[0] == Outcome.COLLIDED and alone.obstacle[0] == 0
+    assert alone.end_time[0] == pytest.approx(found.crash_time)
+    # The first round's middle point is the midpoint itself: 13 m of straight flight to y = 4 at 10 m/s.
+    assert found.crash[0] == 0.0 and found.crash_time == pytest.approx(1.3, abs=0.011)
+
+
+def test_split_search_needs_a_straddle():
+    scene = make([SQUARE])
+    one_side = np.array([[-0.5, -9.0, 0.0], [-0.7, -9.0, 0.0]])
+    assert split_search(scene, split_sides(scene, one_side), one_side) is None
+
+
+def test_split_search_on_forest3_closes_in_on_a_jump_of_the_true_loop():
+    # forest3's initial set passes obstacle 0 on both sides. The search shrinks the pair to
+    # two starts 1e-12 apart that still pass on opposite sides, none colliding: the true loop
+    # is discontinuous in its start there.
+    scene = load_scenario("forest3")
+    starts = initial_samples(scene, 60, 0)
+    sim = true_loop_options(verify_options("trusted"))  # psi faces are not exits (the guards' reading)
+    sides = split_sides(scene, starts, sim)
+    assert 0 in sides.straddled()
+    found = split_search(scene, sides, starts, sim)
+    assert found is not None and found.crash is None and found.reason() is None
+    k = found.obstacles.index(0)
+    a, b = found.brackets[k]
+    assert np.max(np.abs(a - b)) < 1e-10 and found.width[k] <= 1e-12
+    # Re-simulated on their own: one passes left, the other right, and neither collides.
+    again = split_sides(scene, found.brackets[k], sim)
+    assert (again.left[0], again.right[0], again.missed[0]) == (1, 1, 0)
+    assert not np.any(simulate(scene, found.brackets[k], sim).outcome == Outcome.COLLIDED)
+    assert 0.0 < found.clearance[k] < 5.0 and "no colliding start" in found.summary()
+
+
+def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set(tmp_path):
     # The square sits dead ahead of the middle of the initial set: by continuity a fitted
     # (continuous) model flies some start into it.
     scene = make([SQUARE])
@@ -57,6 +106,16 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
     assert all(o.solution.status is SearchStatus.OBSTRUCTED for o in v.obstacles)
     assert v.split is not None and v.split.straddled() == [0]
     assert any("straddles the split in front of obstacle 0" in r for r in v.reasons)
+    # The search across the split ran; its last pair, re-simulated, passes on opposite sides.
+    found = v.split_search
+    assert found is not None and found.obstacles == (0,) and found.runs > 0
+    again = split_sides(scene, found.brackets[0], true_loop_options(opts))
+    assert (again.left[0], again.right[0]) == (1, 1)
+    # ... and is drawn; a verification with nothing straddled draws nothing.
+    png = plot_split(v, tmp_path / "split.png")
+    assert png is not None and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot_split(dataclasses.replace(v, split_search=None), tmp_path / "none.png") is None
+    assert not (tmp_path / "none.png").exists()
     # The counterexample is checked independently: its start is in the initial set.
     starts = initial_samples(scene, opts.obstruction_samples, opts.seed)
     hits = model_collisions(scene, v.model, starts)

@@ -234,6 +234,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         print(f"  initial set, {n_runs} true-loop runs: closest approach to an obstacle "
               f"{float(min(v.split.clearance)):.2f} m"
               + (f"; obstacle(s) {both} passed on both sides" if both else "; every obstacle passed on one side"))
+    if v.split_search is not None:
+        print(f"  {v.split_search.summary()}")
     for o in v.obstacles:
         word = "certified" if o.certified else "NOT certified"
         why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"

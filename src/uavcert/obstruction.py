@@ -32,9 +32,12 @@ from numpy.typing import NDArray
 from uavcert.fit import RationalModel
 from uavcert.geometry import distance_to_polygon, points_in_polygon
 from uavcert.scenario import Scenario
-from uavcert.simulate import Outcome, SimulateOptions, default_horizon, simulate
+from uavcert.simulate import Outcome, SimulateOptions, SimulationResult, default_horizon, simulate
 
-__all__ = ["ModelCollisions", "model_collisions", "SplitSides", "split_sides", "initial_samples"]
+__all__ = [
+    "ModelCollisions", "model_collisions", "SplitSides", "split_sides", "SplitSearch", "split_search",
+    "initial_samples",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -147,12 +150,15 @@ class SplitSides:
         it, or not at all (collided, left the domain or stopped before it).
     clearance
         ``(K,)`` smallest distance [m] of any recorded state of any run to each obstacle.
+    side
+        ``(n, K)`` per run and obstacle: -1 passed left, +1 right, 0 missed (None if not kept).
     """
 
     left: NDArray[np.int64]
     right: NDArray[np.int64]
     missed: NDArray[np.int64]
     clearance: FloatArray
+    side: NDArray[np.int8] | None = None
 
     def straddled(self) -> list[int]:
         """Obstacles that every run crosses, some on each side (see the module docstring)."""
@@ -186,29 +192,169 @@ def split_sides(scenario: Scenario, starts: FloatArray, options: SimulateOptions
     turns from negative to nonnegative, and passes left where then ``e . (p - c) < 0`` with
     ``e = (cos psi_G, sin psi_G)`` (to the right of ``d``).
     """
+    side, clearance, _ = _passes(scenario, np.asarray(starts, dtype=float), options)
+    return SplitSides(
+        np.sum(side == -1, axis=0), np.sum(side == 1, axis=0), np.sum(side == 0, axis=0),
+        np.min(clearance, axis=0) if len(side) else np.full(len(scenario.obstacles), np.inf), side,
+    )
+
+
+def _passes(
+    scenario: Scenario, starts: FloatArray, options: SimulateOptions | None
+) -> tuple[NDArray[np.int8], FloatArray, SimulationResult]:
+    """True-loop runs from ``starts``, per run and obstacle: side and smallest distance [m].
+
+    The side is -1 (passed left), +1 (right) or 0 (missed), as in :func:`split_sides`; the
+    recorded simulation is returned too.
+    """
     opts = dataclasses.replace(options or SimulateOptions(), record=True)
-    rec = simulate(scenario, np.asarray(starts, dtype=float), opts)
+    rec = simulate(scenario, starts.reshape(-1, 3), opts)
     assert rec.trajectories is not None
     g = scenario.controller.goal_heading
     d = np.array([-np.sin(g), np.cos(g)])
     e = np.array([np.cos(g), np.sin(g)])
     k_obs = len(scenario.obstacles)
-    left = np.zeros(k_obs, dtype=np.int64)
-    right = np.zeros(k_obs, dtype=np.int64)
-    missed = np.zeros(k_obs, dtype=np.int64)
-    clearance = np.full(k_obs, np.inf)
-    for traj, outcome in zip(rec.trajectories, rec.outcome, strict=True):
+    side = np.zeros((len(rec.outcome), k_obs), dtype=np.int8)
+    clearance = np.full((len(rec.outcome), k_obs), np.inf)
+    centres = [np.asarray(o.vertices, dtype=float).mean(axis=0) for o in scenario.obstacles]
+    for i, (traj, outcome) in enumerate(zip(rec.trajectories, rec.outcome, strict=True)):
         t = traj[np.isfinite(traj[:, 0]), :2]
         for k, poly in enumerate(scenario.polygons):
-            clearance[k] = min(clearance[k], float(np.min(distance_to_polygon(t, poly))))
-        for k, o in enumerate(scenario.obstacles):
-            c = np.asarray(o.vertices, dtype=float).mean(axis=0)
+            clearance[i, k] = float(np.min(distance_to_polygon(t, poly)))
+        if outcome == Outcome.COLLIDED:
+            continue
+        for k, c in enumerate(centres):
             a = (t - c) @ d
             cross = np.nonzero((a[:-1] < 0) & (a[1:] >= 0))[0]
-            if len(cross) == 0 or outcome == Outcome.COLLIDED:
-                missed[k] += 1
-            elif float((t[cross[0] + 1] - c) @ e) < 0:
-                left[k] += 1
+            if len(cross):
+                side[i, k] = -1 if float((t[cross[0] + 1] - c) @ e) < 0 else 1
+    return side, clearance, rec
+
+
+@dataclass(frozen=True)
+class SplitSearch:
+    """Result of :func:`split_search`: the true loop bisected across each straddled split.
+
+    Attributes
+    ----------
+    obstacles
+        The straddled obstacles searched, in order.
+    brackets
+        ``(len(obstacles), 2, 3)`` initial states [m, m, rad]: per obstacle the last pair
+        found, the first passing it on the left, the second on the right.
+    width
+        ``(len(obstacles),)`` largest coordinate difference within each last pair, in units
+        of the initial box's half-widths (0 where a pair shrank to one floating-point state).
+    clearance
+        ``(len(obstacles),)`` smallest distance [m] to that obstacle of any run of the search.
+    crash
+        ``(3,)`` a state of the initial set whose true run collided, or None.
+    crash_obstacle, crash_time
+        The obstacle it hit and when [s] (-1 and nan without a crash).
+    runs
+        True-loop runs made by the search.
+    """
+
+    obstacles: tuple[int, ...]
+    brackets: FloatArray
+    width: FloatArray
+    clearance: FloatArray
+    crash: FloatArray | None
+    crash_obstacle: int
+    crash_time: float
+    runs: int
+
+    def reason(self) -> str | None:
+        """One sentence when the search found a colliding start (a counterexample), else None."""
+        if self.crash is None:
+            return None
+        s = self.crash
+        return (f"the initial set is not safe: the true loop from x={s[0]!r} m, y={s[1]!r} m, psi={s[2]!r} rad "
+                f"(found by bisection across the split in front of the straddled obstacle(s) "
+                f"{list(self.obstacles)}) collides with obstacle {self.crash_obstacle} after {self.crash_time:.2f} s, "
+                "so no certificate of the true loop can contain the initial set")
+
+    def summary(self) -> str:
+        """One line for the user: the counterexample, or how the true loop switches sides."""
+        if self.crash is not None:
+            return (f"bisection across the split found a colliding start ({self.runs} runs): "
+                    f"obstacle {self.crash_obstacle} after {self.crash_time:.2f} s")
+        parts = ", ".join(f"obstacle {k}: starts {w:.0e} apart, closest {c:.2f} m"
+                          for k, w, c in zip(self.obstacles, self.width, self.clearance, strict=True))
+        how = ("the true loop jumps from one side to the other" if np.all(self.width <= 1e-9) else
+               "it stopped where runs between the two sides leave the domain or time out")
+        return f"bisection across the split ({self.runs} runs) found no colliding start; {how} ({parts})"
+
+
+def split_search(
+    scenario: Scenario,
+    sides: SplitSides,
+    starts: FloatArray,
+    options: SimulateOptions | None = None,
+    *,
+    points: int = 7,
+    rounds: int = 16,
+    tolerance: float = 1e-12,
+) -> SplitSearch | None:
+    """Look for a colliding start of the initial set on the split of each straddled obstacle.
+
+    For each obstacle that ``sides`` (from ``starts``) finds straddled, take the closest
+    pair of starts passing it on opposite sides (in half-widths of the initial box, which
+    is convex, so the segment between them lies in it) and cut the segment at ``points``
+    interior states, simulated together with the true loop. The pair shrinks to the
+    first neighbours that pass on opposite sides, for ``rounds`` rounds or until it is
+    ``tolerance`` wide; it stops early where the runs between the two sides pass neither
+    (they leave the domain or time out). Any run that collides is a counterexample: the initial set is not
+    safe. If the true loop were continuous in its initial state, the crossing point would
+    move continuously along the segment and the search would close in on a collision; a
+    pair that shrinks to nothing without one shows that the true loop jumps from one side
+    to the other (a discontinuity of the ray-casting controller), which no continuous
+    model can follow. None when no obstacle is straddled.
+    """
+    straddled = sides.straddled()
+    if not straddled:
+        return None
+    if sides.side is None:
+        raise ValueError("split_search needs the per-run sides of split_sides")
+    start = np.asarray(starts, dtype=float).reshape(-1, 3)
+    box = scenario.initial_set
+    half = 0.5 * (np.array([box.x[1], box.y[1], box.psi[1]]) - np.array([box.x[0], box.y[0], box.psi[0]]))
+    half = np.where(half > 0, half, 1.0)
+    a, b = np.zeros((len(straddled), 3)), np.zeros((len(straddled), 3))
+    for i, k in enumerate(straddled):
+        left, right = start[sides.side[:, k] == -1] / half, start[sides.side[:, k] == 1] / half
+        gap = np.max(np.abs(left[:, None, :] - right[None, :, :]), axis=2)
+        il, ir = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        a[i], b[i] = left[il] * half, right[ir] * half
+    clearance = np.full(len(straddled), np.inf)
+    active = np.ones(len(straddled), dtype=bool)
+    frac = np.arange(1, points + 1) / (points + 1)
+    runs = 0
+    for _ in range(rounds):
+        active &= np.max(np.abs(b - a) / half, axis=1) > tolerance
+        idx = np.nonzero(active)[0]
+        if len(idx) == 0:
+            break
+        z = a[idx, None, :] + frac[None, :, None] * (b[idx] - a[idx])[:, None, :]
+        side, clear, rec = _passes(scenario, z.reshape(-1, 3), options)
+        runs += len(side)
+        for n, i in enumerate(idx.tolist()):
+            clearance[i] = min(clearance[i], float(np.min(clear[n * points:(n + 1) * points, straddled[i]])))
+        hit = np.nonzero(rec.outcome == Outcome.COLLIDED)[0]
+        if len(hit):
+            j = int(hit[0])
+            return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), np.max(np.abs(b - a) / half, axis=1),
+                               clearance, z.reshape(-1, 3)[j].copy(), int(rec.obstacle[j]), float(rec.end_time[j]),
+                               runs)
+        for n, i in enumerate(idx.tolist()):
+            k = straddled[i]
+            block = slice(n * points, (n + 1) * points)
+            row = np.concatenate([[-1], side[block, k], [1]])
+            pts = np.concatenate([a[i][None], z[n], b[i][None]])
+            change = np.nonzero((row[:-1] == -1) & (row[1:] == 1))[0]  # neighbours passing left, then right
+            if len(change):
+                a[i], b[i] = pts[change[0]], pts[change[0] + 1]
             else:
-                right[k] += 1
-    return SplitSides(left, right, missed, clearance)
+                active[i] = False  # runs between pass neither side (left the domain, timed out): stop
+    return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), np.max(np.abs(b - a) / half, axis=1),
+                       clearance, None, -1, float("nan"), runs)

@@ -36,7 +36,7 @@ from uavcert.barrier import (
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
-from uavcert.obstruction import SplitSides, initial_samples, model_collisions, split_sides
+from uavcert.obstruction import SplitSearch, SplitSides, initial_samples, model_collisions, split_search, split_sides
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import Scenario
 from uavcert.simulate import (
@@ -323,6 +323,10 @@ class Verification:
     split
         How true-loop runs from the initial set pass each obstacle, and their clearance
         (:func:`uavcert.obstruction.split_sides`); None when ``obstruction_samples`` is 0.
+    split_search
+        The true loop bisected across the split of each straddled obstacle, looking for a
+        colliding start of the initial set (:func:`uavcert.obstruction.split_search`);
+        None when no obstacle is straddled.
     """
 
     status: VerifyStatus
@@ -343,6 +347,7 @@ class Verification:
     rounds: tuple[dict[str, Any], ...] = ()
     exact: dict[Any, Any] = field(default_factory=dict)
     split: SplitSides | None = None
+    split_search: SplitSearch | None = None
 
     @property
     def verified(self) -> bool:
@@ -717,11 +722,14 @@ def verify(
     # The initial states of the obstruction tests: the true loop runs from them once, the
     # fitted model of every refinement round again.
     starts = initial_samples(scenario, opts.obstruction_samples, opts.seed) if opts.obstruction_samples else None
-    sides = None
+    sides, search = None, None
     if starts is not None and scenario.obstacles:
         t1 = time.perf_counter()
         sides = split_sides(scenario, starts, true_loop_options(opts))
         seconds["split_sides"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        search = split_search(scenario, sides, starts, true_loop_options(opts))
+        seconds["split_search"] = time.perf_counter() - t1
     rng = np.random.default_rng([opts.seed, 1])
     rounds: list[dict[str, Any]] = []
     extra = np.zeros((0, 3))
@@ -785,6 +793,10 @@ def verify(
         # A true-loop run from the initial set that breaks the clearance the certificate
         # would promise fails it; the split diagnosis only explains a failure.
         too_close, split = sides.collar_reason(opts.collar), sides.reason()
+        crash = search.reason() if search is not None else None
+        if crash is not None and (opts.robust or reasons):
+            # A colliding start of the initial set refutes any certificate of the true loop.
+            reasons.append(crash)
         if too_close is not None:
             reasons.append(too_close)
         if split is not None and reasons:
@@ -811,6 +823,7 @@ def verify(
         rounds=tuple(rounds),
         exact=cert["exact"],
         split=sides,
+        split_search=search,
     )
 
 

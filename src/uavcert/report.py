@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -350,6 +351,46 @@ def plot_fit_quality(v: Verification, path: str | Path, *, grid: int = 121) -> P
     return _save(fig, plt, path)
 
 
+def plot_split(v: Verification, path: str | Path) -> Path | None:
+    """Write the true runs from the last pair of :attr:`Verification.split_search` (PNG).
+
+    For each straddled obstacle, the two starts of the initial set that the bisection left
+    (about 1e-13 apart when the true loop jumps there) pass it on opposite sides: drawn in
+    two colours over the scene, with the colliding run in red if the search found one.
+    None (nothing written) when no obstacle is straddled.
+    """
+    search = v.split_search
+    if search is None:
+        return None
+    sc = v.scenario
+    opts = dataclasses.replace(true_loop_options(v.options), record=True)
+    starts = search.brackets.reshape(-1, 3)
+    if search.crash is not None:
+        starts = np.concatenate([starts, search.crash[None, :]])
+    rec = simulate(sc, starts, opts)
+    assert rec.trajectories is not None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 9))
+    draw_scene(ax, sc)
+    for i, k in enumerate(search.obstacles):
+        ax.annotate(f"{k}", np.asarray(sc.obstacles[k].vertices, dtype=float).mean(axis=0), color="w",
+                    ha="center", va="center", fontsize=10, weight="bold")
+        for j, colour in ((0, "tab:purple"), (1, "tab:orange")):
+            t = rec.trajectories[2 * i + j]
+            t = t[np.isfinite(t[:, 0])]
+            label = (f"obstacle {k}: passes {'left' if j == 0 else 'right'} (starts {search.width[i]:.0e} apart)"
+                     if i == 0 or j == 0 else None)
+            ax.plot(t[:, 0], t[:, 1], color=colour, lw=1.4 - 0.6 * j, label=label)
+    if search.crash is not None:
+        t = rec.trajectories[-1]
+        t = t[np.isfinite(t[:, 0])]
+        ax.plot(t[:, 0], t[:, 1], color="tab:red", lw=1.6, label="colliding start found")
+    ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
+    what = "a colliding start" if search.crash is not None else "the true loop jumps"
+    ax.set_title(f"{sc.name}: bisection across the split ({what})", fontsize=10)
+    return _save(fig, plt, path, dpi=130)
+
+
 def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
     """Write Fig. 2, 3/4, 5, 6 and ``report.html`` for a verification into ``out_dir``."""
     import html
@@ -362,6 +403,9 @@ def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
         "psi_x": plot_level_set_field(v, out / "psi_x.png"),
         "fit": plot_fit_quality(v, out / "fit.png"),
     }
+    split = plot_split(v, out / "split.png")
+    if split is not None:
+        figs["split"] = split
     def row(o: Any, name: str) -> str:
         return (f"<tr><td>{html.escape(name)}</td><td>{'certified' if o.certified else 'not certified'}</td>"
                 f"<td>{html.escape(o.solution.solver)} / {html.escape(o.solution.solver_status)}</td>"
