@@ -13,6 +13,7 @@ from uavcert.cli import main
 from uavcert.fit import FitOptions
 from uavcert.pipeline import BarrierStatus, VerifyOptions, find_barrier, verify
 from uavcert.polynomial import Polynomial
+from uavcert.report import write_report
 
 FAST = VerifyOptions(
     fit=FitOptions(samples=4000), check_samples=3000, volume_samples=20000, true_loop_samples=150, safe_set_samples=200
@@ -101,6 +102,19 @@ def test_check_rejects_a_missing_barrier(corridor_run, tmp_path):
     assert not res.ok and any("no barrier" in r for r in res.reasons)
 
 
+def test_report_writes_one_level_set_figure_per_heading(corridor_run, tmp_path):
+    v, _ = corridor_run
+    figs = write_report(v, tmp_path, psi_slices=(0.0, 0.4))
+    assert figs["level_sets"].name == "level_sets.png"
+    assert figs["level_sets psi = +0.40"].name == "level_sets_psi+0.40.png"
+    for p in figs.values():
+        assert p.exists() and p.stat().st_size > 0
+    assert "level_sets_psi+0.40.png" in figs["html"].read_text()
+    assert "split" not in figs  # nothing straddled in the corridor
+    with pytest.raises(ValueError, match="outside the domain's psi range"):
+        write_report(v, tmp_path / "bad", psi_slices=(2.0,))
+
+
 def test_cli_verify_exit_codes(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["verify", "corridor", "--method", "paper", "--out", str(out), "--samples", "3000", "--true-loop", "50",
@@ -121,6 +135,8 @@ def test_cli_verify_exit_codes(tmp_path, capsys):
         ["verify", "corridor", "--samples", "0"],
         ["verify", "corridor", "--q-degree", "5"],
         ["verify", "corridor", "--alternate", "-1"],
+        ["verify", "corridor", "--psi-slices", "0,abc"],
+        ["verify", "corridor", "--psi-slices", "0,2.0"],  # the corridor's psi range is [-1.3, 1.3]
         ["verify", "no-such-scenario"],
         ["check", "/nonexistent/certificate.json"],
         ["frobnicate"],

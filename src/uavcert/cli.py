@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -51,6 +52,17 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+def _headings(text: str) -> tuple[float, ...]:
+    """``"0,0.3,-0.3"`` -> ``(0.0, 0.3, -0.3)`` [rad]: finite numbers, at least one."""
+    try:
+        values = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated headings in rad, got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"headings must be finite numbers [rad], got {text!r}")
+    return values
 
 
 def _nonneg_int(text: str) -> int:
@@ -115,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"Monte Carlo states for the empirical safe fraction (0: skip; default "
                           f"{_default(VerifyOptions, 'safe_set_samples')})")
     ver.add_argument("--no-figures", action="store_true", help="write only certificate.json")
+    ver.add_argument("--psi-slices", type=_headings, default=(0.0,), metavar="PSI[,PSI...]",
+                     help="headings [rad] of the level-set figures, comma-separated (default 0)")
     ver.add_argument("--workers", type=_positive_int, default=None,
                      help="worker processes for the per-obstacle SOS programs (default: all cores)")
 
@@ -204,6 +218,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    lo, hi = scenario.domain.psi
+    outside = [p for p in args.psi_slices if not lo <= p <= hi]
+    if outside:
+        print(f"uavcert verify: error: --psi-slices: {outside[0]:g} rad is outside the psi range "
+              f"[{lo:g}, {hi:g}] of the domain of {args.scenario}", file=sys.stderr)
+        return EXIT_USAGE
     out = args.out if args.out is not None else Path("out") / scenario.name
     from uavcert.campaign import process_map
     from uavcert.pipeline import verify
@@ -266,7 +286,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from uavcert.report import write_report
 
-        figs = write_report(v, out)
+        figs = write_report(v, out, psi_slices=args.psi_slices)
         print(f"  report: {figs['html']}")
     print(f"  certificate: {path}")
     for reason in v.reasons:

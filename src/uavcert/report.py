@@ -391,18 +391,35 @@ def plot_split(v: Verification, path: str | Path) -> Path | None:
     return _save(fig, plt, path, dpi=130)
 
 
-def write_report(v: Verification, out_dir: str | Path) -> dict[str, Path]:
-    """Write Fig. 2, 3/4, 5, 6 and ``report.html`` for a verification into ``out_dir``."""
+def level_sets_name(psi: float) -> str:
+    """File name of the level-set figure at heading ``psi`` [rad]: ``level_sets.png`` at 0.
+
+    >>> level_sets_name(0.0), level_sets_name(-0.3)
+    ('level_sets.png', 'level_sets_psi-0.30.png')
+    """
+    return "level_sets.png" if psi == 0 else f"level_sets_psi{psi:+.2f}.png"
+
+
+def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[float, ...] = (0.0,)) -> dict[str, Path]:
+    """Write Fig. 2, 3/4, 5, 6 and ``report.html`` for a verification into ``out_dir``.
+
+    ``psi_slices``: the headings [rad] of the level-set figures (Fig. 3/4), one file each
+    (:func:`level_sets_name`); each must lie in the domain's psi range.
+    """
     import html
 
+    lo, hi = v.scenario.domain.psi
+    for psi in psi_slices:
+        if not lo <= psi <= hi:
+            raise ValueError(f"psi slice {psi:g} rad is outside the domain's psi range [{lo:g}, {hi:g}]")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figs = {
-        "field": plot_field_comparison(v, out / "field.png"),
-        "level_sets": plot_level_sets(v, out / "level_sets.png"),
-        "psi_x": plot_level_set_field(v, out / "psi_x.png"),
-        "fit": plot_fit_quality(v, out / "fit.png"),
-    }
+    figs = {"field": plot_field_comparison(v, out / "field.png")}
+    for psi in dict.fromkeys(float(p) for p in psi_slices):
+        key = "level_sets" if psi == 0 else f"level_sets psi = {psi:+.2f}"
+        figs[key] = plot_level_sets(v, out / level_sets_name(psi), psi=psi)
+    figs["psi_x"] = plot_level_set_field(v, out / "psi_x.png")
+    figs["fit"] = plot_fit_quality(v, out / "fit.png")
     split = plot_split(v, out / "split.png")
     if split is not None:
         figs["split"] = split
