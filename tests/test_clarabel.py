@@ -7,6 +7,7 @@ Each program is solved three ways: the closed form by hand, Drake's bundled Clar
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -108,9 +109,23 @@ def test_untranslated_program_falls_back_to_drake():
     prog.AddLinearCost(s)
     with pytest.raises(_clarabel.Unsupported):
         _clarabel.solve(prog)
-    result, status, _ = _sos.solve(prog, "clarabel")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an expected decline is silent
+        result, status, _ = _sos.solve(prog, "clarabel")
     assert status == "solved" and isinstance(result, MathematicalProgramResult)
     assert result.GetSolution(s) == pytest.approx(math.e, rel=1e-5)
+
+
+def test_a_failure_of_the_fast_path_is_said_and_drake_answers(monkeypatch):
+    def broken(prog, **kwargs):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(_clarabel, "solve", broken)
+    prog, _ = _every_kind()
+    with pytest.warns(RuntimeWarning, match="ZeroDivisionError: boom"):
+        result, status, _ = _sos.solve(prog, "clarabel")
+    assert status == "solved" and isinstance(result, MathematicalProgramResult)
+    assert "faer" not in _sos.solver_status_name(result)
 
 
 def test_status_text_names_the_direct_backend():

@@ -15,6 +15,7 @@ functions only, so the status vocabulary and the monomial conventions live in on
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -203,7 +204,13 @@ def _direct(prog: MathematicalProgram, options: SolverOptions | None) -> _clarab
         return None
     try:
         return _clarabel.solve(prog)
-    except Exception:  # noqa: BLE001 - any failure of the fast path falls back to Drake's solver
+    except _clarabel.Unsupported:
+        return None
+    except Exception as exc:  # noqa: BLE001 - any failure of the fast path falls back to Drake's solver
+        # Not expected: say so once per kind of failure (the answer then comes from Drake's
+        # Clarabel, whose status text reads "Clarabel" instead of "Clarabel-faer").
+        warnings.warn(f"uavcert: the clarabel package's solve failed ({type(exc).__name__}: {exc}); "
+                      "solving with Drake's Clarabel instead", RuntimeWarning, stacklevel=2)
         return None
 
 
