@@ -7,8 +7,8 @@ states of the initial set (the states `verify` uses, seed 0):
   follows it must fly some start into them);
 * bisection: for a straddled obstacle, the true loop bisected between the closest pair of
   starts passing on opposite sides (`split_search`): "crash" if a start collides (the
-  initial set is not safe), else how far apart the last pair is (1e-13: the true loop jumps
-  there) and its closest approach [m];
+  initial set is not safe), else how far apart the last pair is (1e-13: along that segment
+  the true loop jumps sides, to simulation precision) and its closest approach [m];
 * clearance: the true loop's smallest distance to any obstacle [m], against the trusted
   collar of 1.5 m;
 * model hits: how many of the fitted model's own trajectories reach an obstacle (grown by

@@ -110,7 +110,7 @@ def test_untranslated_program_falls_back_to_drake():
     with pytest.raises(_clarabel.Unsupported):
         _clarabel.solve(prog)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # an expected decline is silent
+        warnings.simplefilter("error", RuntimeWarning)  # an expected decline is silent
         result, status, _ = _sos.solve(prog, "clarabel")
     assert status == "solved" and isinstance(result, MathematicalProgramResult)
     assert result.GetSolution(s) == pytest.approx(math.e, rel=1e-5)

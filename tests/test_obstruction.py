@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import SQUARE, make
 
-from uavcert import load_scenario
+from uavcert import load_scenario, obstruction
 from uavcert.barrier import SearchStatus
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides
 from uavcert.pipeline import VerifyOptions, true_loop_options, verify, verify_options
@@ -66,6 +66,64 @@ def test_split_search_finds_the_head_on_crash_between_mirror_starts():
     assert alone.end_time[0] == pytest.approx(found.crash_time)
     # The first round's middle point is the midpoint itself: 13 m of straight flight to y = 4 at 10 m/s.
     assert found.crash[0] == 0.0 and found.crash_time == pytest.approx(1.3, abs=0.011)
+
+
+class _Record:
+    """The two fields of a SimulationResult that split_search reads."""
+
+    def __init__(self, n):
+        self.outcome = np.full(n, int(Outcome.EXITED), dtype=np.int8)
+        self.obstacle = np.full(n, -1)
+        self.end_time = np.full(n, np.nan)
+
+
+def test_split_search_batches_several_obstacles_with_known_jumps(monkeypatch):
+    # A stand-in true loop: obstacle k is passed left when x < jump[k], right otherwise;
+    # obstacle 2 is passed on neither side for x in (0.45, 0.55), around its jump, so its
+    # search must stop with that gap inside its last pair.
+    jump = np.array([-0.3, 0.1, 0.5])
+
+    def fake(scenario, z, options):
+        z = np.asarray(z, dtype=float).reshape(-1, 3)
+        side = np.where(z[:, :1] < jump[None, :], -1, 1).astype(np.int8)
+        side[(z[:, 0] > 0.45) & (z[:, 0] < 0.55), 2] = 0
+        return side, np.abs(z[:, :1] - jump[None, :]), _Record(len(z))
+
+    monkeypatch.setattr(obstruction, "_passes", fake)
+    scene = make([SQUARE, [[5.0, 4.0], [7.0, 4.0], [7.0, 6.0]], [[-7.0, 4.0], [-5.0, 4.0], [-6.0, 6.0]]])
+    starts = np.array([[-0.9, -9.0, 0.0], [0.9, -9.0, 0.0]])
+    sides = split_sides(scene, starts)
+    assert sides.straddled() == [0, 1, 2]
+    found = split_search(scene, sides, starts)
+    assert found is not None and found.crash is None and found.stop == ("closed", "closed", "neither side")
+    for i in (0, 1):  # each pair closes on its own jump, to the tolerance (the box's x half-width is 1 m)
+        a, b = found.brackets[i]
+        assert a[0] < jump[i] <= b[0] and b[0] - a[0] <= 1e-12
+        assert found.clearance[i] < 1e-11
+    a, b = found.brackets[2]  # obstacle 2's pair stops with the gap between its ends
+    assert a[0] <= 0.45 and b[0] >= 0.55 and found.width[2] > 0.1
+    assert "runs between pass neither side" in found.summary()
+    with pytest.raises(ValueError, match="same starts"):
+        split_search(scene, sides, starts[:1])
+    with pytest.raises(ValueError, match="points"):
+        split_search(scene, sides, starts, points=0)
+
+
+def test_verify_fails_the_trusted_method_on_a_colliding_start_of_the_initial_set():
+    # A thin initial set across the head-on square's tie (x = 0, psi = 0): starts near the
+    # tie fly into the square, so no certificate of the true loop exists.
+    scene = make([SQUARE], initial_set={"x": [-1.0, 1.0], "y": [-9.0, -8.999], "psi": [-1e-9, 1e-9]})
+    v = verify(scene, verify_options("trusted", true_loop_samples=0, safe_set_samples=0, volume_samples=1000))
+    assert not v.verified
+    crash = [r for r in v.reasons if r.startswith("the initial set is not safe")]
+    assert len(crash) == 1 and "np.float64" not in crash[0]
+    start = v.split.crash if v.split.crash is not None else v.split_search.crash
+    # Independently: the start is in the initial set, its true run collides, and the printed
+    # coordinates reproduce it exactly.
+    assert bool(scene.initial_set.contains(start[None, :])[0])
+    assert simulate(scene, start[None, :], true_loop_options(v.options)).outcome[0] == Outcome.COLLIDED
+    printed = [float(t.split("=")[1]) for t in crash[0].split(" rad")[0].split("from ")[1].split(" m, ")]
+    assert printed == start.tolist()
 
 
 def test_split_search_needs_a_straddle():

@@ -207,8 +207,8 @@ def _direct(prog: MathematicalProgram, options: SolverOptions | None) -> _clarab
     except _clarabel.Unsupported:
         return None
     except Exception as exc:  # noqa: BLE001 - any failure of the fast path falls back to Drake's solver
-        # Not expected: say so once per kind of failure (the answer then comes from Drake's
-        # Clarabel, whose status text reads "Clarabel" instead of "Clarabel-faer").
+        # Not expected: say so (Python shows each distinct message once per process); the
+        # answer then comes from Drake's Clarabel, whose status reads "Clarabel", not "Clarabel-faer".
         warnings.warn(f"uavcert: the clarabel package's solve failed ({type(exc).__name__}: {exc}); "
                       "solving with Drake's Clarabel instead", RuntimeWarning, stacklevel=2)
         return None

@@ -128,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
                           f"{_default(VerifyOptions, 'safe_set_samples')})")
     ver.add_argument("--no-figures", action="store_true", help="write only certificate.json")
     ver.add_argument("--psi-slices", type=_headings, default=(0.0,), metavar="PSI[,PSI...]",
-                     help="headings [rad] of the level-set figures, comma-separated (default 0)")
+                     help="headings [rad] of the level-set figures, comma-separated (default 0; write "
+                          "--psi-slices=-0.4,0.4 when the list starts with a minus sign)")
     ver.add_argument("--workers", type=_positive_int, default=None,
                      help="worker processes for the per-obstacle SOS programs (default: all cores)")
 
@@ -218,11 +219,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    lo, hi = scenario.domain.psi
-    outside = [p for p in args.psi_slices if not lo <= p <= hi]
-    if outside:
-        print(f"uavcert verify: error: --psi-slices: {outside[0]:g} rad is outside the psi range "
-              f"[{lo:g}, {hi:g}] of the domain of {args.scenario}", file=sys.stderr)
+    from uavcert.report import check_psi_slices
+
+    try:
+        check_psi_slices(args.psi_slices, scenario.domain.psi)
+    except ValueError as exc:
+        print(f"uavcert verify: error: --psi-slices: {exc} (scenario {args.scenario})", file=sys.stderr)
         return EXIT_USAGE
     out = args.out if args.out is not None else Path("out") / scenario.name
     from uavcert.campaign import process_map
@@ -256,6 +258,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
               + (f"; obstacle(s) {both} passed on both sides" if both else "; every obstacle passed on one side"))
     if v.split_search is not None:
         print(f"  {v.split_search.summary()}")
+    if v.split is not None and v.split.crash is not None:
+        print(f"  a sampled start of the initial set collides in the true loop (obstacle {v.split.crash_obstacle} "
+              f"after {v.split.crash_time:.2f} s)")
     for o in v.obstacles:
         word = "certified" if o.certified else "NOT certified"
         why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from uavcert.fit import RationalModel
 from uavcert.geometry import distance_to_polygon, points_in_polygon
@@ -152,6 +153,9 @@ class SplitSides:
         ``(K,)`` smallest distance [m] of any recorded state of any run to each obstacle.
     side
         ``(n, K)`` per run and obstacle: -1 passed left, +1 right, 0 missed (None if not kept).
+    crash
+        ``(3,)`` the first start whose true run collided, or None; ``crash_obstacle`` and
+        ``crash_time`` [s] say where and when (-1 and nan without one).
     """
 
     left: NDArray[np.int64]
@@ -159,6 +163,15 @@ class SplitSides:
     missed: NDArray[np.int64]
     clearance: FloatArray
     side: NDArray[np.int8] | None = None
+    crash: FloatArray | None = None
+    crash_obstacle: int = -1
+    crash_time: float = float("nan")
+
+    def crash_reason(self) -> str | None:
+        """One sentence when a sampled start of the initial set collided (a counterexample), else None."""
+        if self.crash is None:
+            return None
+        return _crash_sentence(self.crash, self.crash_obstacle, self.crash_time, "a sampled start of the initial set")
 
     def straddled(self) -> list[int]:
         """Obstacles that every run crosses, some on each side (see the module docstring)."""
@@ -192,11 +205,24 @@ def split_sides(scenario: Scenario, starts: FloatArray, options: SimulateOptions
     turns from negative to nonnegative, and passes left where then ``e . (p - c) < 0`` with
     ``e = (cos psi_G, sin psi_G)`` (to the right of ``d``).
     """
-    side, clearance, _ = _passes(scenario, np.asarray(starts, dtype=float), options)
+    start = np.asarray(starts, dtype=float).reshape(-1, 3)
+    side, clearance, rec = _passes(scenario, start, options)
+    hit = np.nonzero(rec.outcome == Outcome.COLLIDED)[0]
+    j = int(hit[0]) if len(hit) else -1
     return SplitSides(
         np.sum(side == -1, axis=0), np.sum(side == 1, axis=0), np.sum(side == 0, axis=0),
         np.min(clearance, axis=0) if len(side) else np.full(len(scenario.obstacles), np.inf), side,
+        start[j].copy() if j >= 0 else None, int(rec.obstacle[j]) if j >= 0 else -1,
+        float(rec.end_time[j]) if j >= 0 else float("nan"),
     )
+
+
+def _crash_sentence(start: FloatArray, obstacle: int, when: float, found: str) -> str:
+    """The counterexample sentence shared by :class:`SplitSides` and :class:`SplitSearch`."""
+    x, y, psi = (float(v) for v in start)
+    return (f"the initial set is not safe: the true loop from x={x!r} m, y={y!r} m, psi={psi!r} rad ({found}) "
+            f"collides with obstacle {obstacle} after {when:.2f} s, so no certificate of the true loop can contain "
+            "the initial set")
 
 
 def _passes(
@@ -247,10 +273,17 @@ class SplitSearch:
         of the initial box's half-widths (0 where a pair shrank to one floating-point state).
     clearance
         ``(len(obstacles),)`` smallest distance [m] to that obstacle of any run of the search.
+    stop
+        ``(len(obstacles),)`` why each search ended: ``"closed"`` (the pair is narrower than
+        the tolerance: the runs switch sides there to simulation precision), ``"neither
+        side"`` (runs between the two pass neither side: they leave the domain or time
+        out), ``"rounds"`` (the rounds ran out) or ``"crash"``.
     crash
         ``(3,)`` a state of the initial set whose true run collided, or None.
     crash_obstacle, crash_time
         The obstacle it hit and when [s] (-1 and nan without a crash).
+    crash_segment
+        The straddled obstacle on whose segment the crash was found (-1 without one).
     runs
         True-loop runs made by the search.
     """
@@ -259,31 +292,33 @@ class SplitSearch:
     brackets: FloatArray
     width: FloatArray
     clearance: FloatArray
+    stop: tuple[str, ...]
     crash: FloatArray | None
     crash_obstacle: int
     crash_time: float
+    crash_segment: int
     runs: int
 
     def reason(self) -> str | None:
         """One sentence when the search found a colliding start (a counterexample), else None."""
         if self.crash is None:
             return None
-        s = self.crash
-        return (f"the initial set is not safe: the true loop from x={s[0]!r} m, y={s[1]!r} m, psi={s[2]!r} rad "
-                f"(found by bisection across the split in front of the straddled obstacle(s) "
-                f"{list(self.obstacles)}) collides with obstacle {self.crash_obstacle} after {self.crash_time:.2f} s, "
-                "so no certificate of the true loop can contain the initial set")
+        return _crash_sentence(self.crash, self.crash_obstacle, self.crash_time,
+                               f"a start of the initial set found by bisection across the split in front of "
+                               f"obstacle {self.crash_segment}")
 
     def summary(self) -> str:
-        """One line for the user: the counterexample, or how the true loop switches sides."""
+        """One line for the user: the counterexample, or how each search ended."""
         if self.crash is not None:
-            return (f"bisection across the split found a colliding start ({self.runs} runs): "
-                    f"obstacle {self.crash_obstacle} after {self.crash_time:.2f} s")
-        parts = ", ".join(f"obstacle {k}: starts {w:.0e} apart, closest {c:.2f} m"
-                          for k, w, c in zip(self.obstacles, self.width, self.clearance, strict=True))
-        how = ("the true loop jumps from one side to the other" if np.all(self.width <= 1e-9) else
-               "it stopped where runs between the two sides leave the domain or time out")
-        return f"bisection across the split ({self.runs} runs) found no colliding start; {how} ({parts})"
+            return (f"bisection across the split of obstacle {self.crash_segment} found a colliding start "
+                    f"({self.runs} runs): it hits obstacle {self.crash_obstacle} after {self.crash_time:.2f} s")
+        how = {"closed": "the runs switch sides between starts {w:.0e} apart",
+               "neither side": "stopped {w:.0e} apart: runs between pass neither side",
+               "rounds": "rounds ran out {w:.0e} apart"}
+        parts = "; ".join(f"obstacle {k}: {how[st].format(w=w)}, closest {c:.2f} m"
+                          for k, w, c, st in zip(self.obstacles, self.width, self.clearance, self.stop, strict=True))
+        return (f"bisection across the split ({self.runs} runs) found no colliding start on the segments "
+                f"searched ({parts})")
 
 
 def split_search(
@@ -304,49 +339,66 @@ def split_search(
     interior states, simulated together with the true loop. The pair shrinks to the
     first neighbours that pass on opposite sides, for ``rounds`` rounds or until it is
     ``tolerance`` wide; it stops early where the runs between the two sides pass neither
-    (they leave the domain or time out). Any run that collides is a counterexample: the initial set is not
-    safe. If the true loop were continuous in its initial state, the crossing point would
-    move continuously along the segment and the search would close in on a collision; a
-    pair that shrinks to nothing without one shows that the true loop jumps from one side
-    to the other (a discontinuity of the ray-casting controller), which no continuous
-    model can follow. None when no obstacle is straddled.
+    (they leave the domain or time out). Any run that collides is a counterexample: the
+    initial set is not safe. If the true loop were continuous in its initial state along
+    the segment, the crossing point would move continuously and the search would close in
+    on a collision. A pair that shrinks to nothing without one shows that, along this
+    segment, the runs switch sides between neighbouring floating-point starts (a jump of
+    the ray-casting controller, to simulation precision), which no continuous model can
+    follow. It does not show that the initial set is safe: colliding starts may lie off
+    the segment (on the tests' head-on square they lie on the tie x = 0, psi = 0). None
+    when no obstacle is straddled.
     """
+    if isinstance(points, bool) or not isinstance(points, int) or points < 1:
+        raise ValueError(f"points must be an integer >= 1, got {points!r}")
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
+    if not tolerance >= 0:
+        raise ValueError(f"tolerance must be >= 0, got {tolerance!r}")
     straddled = sides.straddled()
     if not straddled:
         return None
-    if sides.side is None:
-        raise ValueError("split_search needs the per-run sides of split_sides")
     start = np.asarray(starts, dtype=float).reshape(-1, 3)
+    if sides.side is None or len(sides.side) != len(start):
+        raise ValueError("split_search needs the per-run sides of split_sides for the same starts")
     box = scenario.initial_set
-    half = 0.5 * (np.array([box.x[1], box.y[1], box.psi[1]]) - np.array([box.x[0], box.y[0], box.psi[0]]))
-    half = np.where(half > 0, half, 1.0)
+    lo, hi = box.lower, box.upper
+    half = np.where(box.half_width > 0, box.half_width, 1.0)
     a, b = np.zeros((len(straddled), 3)), np.zeros((len(straddled), 3))
     for i, k in enumerate(straddled):
-        left, right = start[sides.side[:, k] == -1] / half, start[sides.side[:, k] == 1] / half
-        gap = np.max(np.abs(left[:, None, :] - right[None, :, :]), axis=2)
-        il, ir = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        a[i], b[i] = left[il] * half, right[ir] * half
+        left, right = start[sides.side[:, k] == -1], start[sides.side[:, k] == 1]
+        gap, nearest = cKDTree(right / half).query(left / half, p=np.inf)
+        il = int(np.argmin(gap))
+        a[i], b[i] = left[il], right[int(nearest[il])]
     clearance = np.full(len(straddled), np.inf)
+    stop = ["rounds"] * len(straddled)
     active = np.ones(len(straddled), dtype=bool)
     frac = np.arange(1, points + 1) / (points + 1)
     runs = 0
-    for _ in range(rounds):
-        active &= np.max(np.abs(b - a) / half, axis=1) > tolerance
-        idx = np.nonzero(active)[0]
-        if len(idx) == 0:
+
+    def result(crash: FloatArray | None = None, obstacle: int = -1, when: float = float("nan"),
+               segment: int = -1) -> SplitSearch:
+        return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), np.max(np.abs(b - a) / half, axis=1),
+                           clearance, tuple(stop), crash, obstacle, when, segment, runs)
+
+    for done in range(rounds + 1):
+        for i in np.nonzero(active & (np.max(np.abs(b - a) / half, axis=1) <= tolerance))[0].tolist():
+            active[i], stop[i] = False, "closed"
+        idx = np.nonzero(active)[0].tolist()
+        if not idx or done == rounds:
             break
-        z = a[idx, None, :] + frac[None, :, None] * (b[idx] - a[idx])[:, None, :]
+        z = np.clip(a[idx, None, :] + frac[None, :, None] * (b[idx] - a[idx])[:, None, :], lo, hi)
         side, clear, rec = _passes(scenario, z.reshape(-1, 3), options)
         runs += len(side)
-        for n, i in enumerate(idx.tolist()):
+        for n, i in enumerate(idx):
             clearance[i] = min(clearance[i], float(np.min(clear[n * points:(n + 1) * points, straddled[i]])))
         hit = np.nonzero(rec.outcome == Outcome.COLLIDED)[0]
         if len(hit):
             j = int(hit[0])
-            return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), np.max(np.abs(b - a) / half, axis=1),
-                               clearance, z.reshape(-1, 3)[j].copy(), int(rec.obstacle[j]), float(rec.end_time[j]),
-                               runs)
-        for n, i in enumerate(idx.tolist()):
+            stop[idx[j // points]] = "crash"
+            return result(z.reshape(-1, 3)[j].copy(), int(rec.obstacle[j]), float(rec.end_time[j]),
+                          straddled[idx[j // points]])
+        for n, i in enumerate(idx):
             k = straddled[i]
             block = slice(n * points, (n + 1) * points)
             row = np.concatenate([[-1], side[block, k], [1]])
@@ -355,6 +407,5 @@ def split_search(
             if len(change):
                 a[i], b[i] = pts[change[0]], pts[change[0] + 1]
             else:
-                active[i] = False  # runs between pass neither side (left the domain, timed out): stop
-    return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), np.max(np.abs(b - a) / half, axis=1),
-                       clearance, None, -1, float("nan"), runs)
+                active[i], stop[i] = False, "neither side"
+    return result()

@@ -326,7 +326,8 @@ class Verification:
     split_search
         The true loop bisected across the split of each straddled obstacle, looking for a
         colliding start of the initial set (:func:`uavcert.obstruction.split_search`);
-        None when no obstacle is straddled.
+        None when no obstacle is straddled, ``obstruction_samples`` is 0 or the scenario
+        has no obstacles.
     """
 
     status: VerifyStatus
@@ -793,9 +794,10 @@ def verify(
         # A true-loop run from the initial set that breaks the clearance the certificate
         # would promise fails it; the split diagnosis only explains a failure.
         too_close, split = sides.collar_reason(opts.collar), sides.reason()
-        crash = search.reason() if search is not None else None
+        crash = sides.crash_reason() or (search.reason() if search is not None else None)
         if crash is not None and (opts.robust or reasons):
-            # A colliding start of the initial set refutes any certificate of the true loop.
+            # A colliding start of the initial set refutes any certificate of the true loop (a
+            # trusted one); the paper's certificate is about the model, so there it explains only.
             reasons.append(crash)
         if too_close is not None:
             reasons.append(too_close)

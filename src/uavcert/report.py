@@ -378,46 +378,67 @@ def plot_split(v: Verification, path: str | Path) -> Path | None:
         for j, colour in ((0, "tab:purple"), (1, "tab:orange")):
             t = rec.trajectories[2 * i + j]
             t = t[np.isfinite(t[:, 0])]
-            label = (f"obstacle {k}: passes {'left' if j == 0 else 'right'} (starts {search.width[i]:.0e} apart)"
-                     if i == 0 or j == 0 else None)
+            label = f"passes the numbered obstacle {'left' if j == 0 else 'right'}" if i == 0 else None
             ax.plot(t[:, 0], t[:, 1], color=colour, lw=1.4 - 0.6 * j, label=label)
     if search.crash is not None:
         t = rec.trajectories[-1]
         t = t[np.isfinite(t[:, 0])]
         ax.plot(t[:, 0], t[:, 1], color="tab:red", lw=1.6, label="colliding start found")
-    ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
-    what = "a colliding start" if search.crash is not None else "the true loop jumps"
+    ax.legend(loc="lower right", fontsize=8, framealpha=0.9,
+              title="last pairs: " + ", ".join(f"{w:.0e}" for w in search.width) + " apart")
+    what = ("a colliding start" if search.crash is not None else
+            "the runs switch sides" if all(st == "closed" for st in search.stop) else "no colliding start")
     ax.set_title(f"{sc.name}: bisection across the split ({what})", fontsize=10)
     return _save(fig, plt, path, dpi=130)
 
 
 def level_sets_name(psi: float) -> str:
-    """File name of the level-set figure at heading ``psi`` [rad]: ``level_sets.png`` at 0.
+    """File name of the level-set figure at heading ``psi`` [rad], to 0.01 rad.
 
-    >>> level_sets_name(0.0), level_sets_name(-0.3)
-    ('level_sets.png', 'level_sets_psi-0.30.png')
+    >>> level_sets_name(0.0), level_sets_name(-0.3), level_sets_name(0.004)
+    ('level_sets.png', 'level_sets_psi-0.30.png', 'level_sets.png')
     """
-    return "level_sets.png" if psi == 0 else f"level_sets_psi{psi:+.2f}.png"
+    tag = f"{psi:+.2f}"
+    return "level_sets.png" if tag in ("+0.00", "-0.00") else f"level_sets_psi{tag}.png"
+
+
+def check_psi_slices(psi_slices: tuple[float, ...], psi_range: tuple[float, float]) -> None:
+    """Raise ValueError unless ``psi_slices`` [rad] are fit for :func:`write_report`.
+
+    That is: at least one heading, each inside ``psi_range``, and no two sharing a figure
+    name (:func:`level_sets_name`).
+    """
+    if not psi_slices:
+        raise ValueError("give at least one heading")
+    lo, hi = psi_range
+    seen: dict[str, float] = {}
+    for psi in psi_slices:
+        if not lo <= psi <= hi:
+            raise ValueError(f"{psi:g} rad is outside the domain's psi range [{lo:g}, {hi:g}]")
+        name = level_sets_name(psi)
+        if name in seen and seen[name] != psi:
+            raise ValueError(f"headings {seen[name]:g} and {psi:g} rad would share the figure {name} "
+                             "(keep them at least 0.01 rad apart)")
+        seen[name] = psi
 
 
 def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[float, ...] = (0.0,)) -> dict[str, Path]:
-    """Write Fig. 2, 3/4, 5, 6 and ``report.html`` for a verification into ``out_dir``.
+    """Write Fig. 2, 3/4, 5, 6, the bisection figure and ``report.html`` into ``out_dir``.
 
     ``psi_slices``: the headings [rad] of the level-set figures (Fig. 3/4), one file each
-    (:func:`level_sets_name`); each must lie in the domain's psi range.
+    (:func:`level_sets_name`; checked by :func:`check_psi_slices`). ``split.png``
+    (:func:`plot_split`) is written only when the initial set straddles an obstacle.
     """
     import html
 
-    lo, hi = v.scenario.domain.psi
-    for psi in psi_slices:
-        if not lo <= psi <= hi:
-            raise ValueError(f"psi slice {psi:g} rad is outside the domain's psi range [{lo:g}, {hi:g}]")
+    check_psi_slices(tuple(psi_slices), v.scenario.domain.psi)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figs = {"field": plot_field_comparison(v, out / "field.png")}
     for psi in dict.fromkeys(float(p) for p in psi_slices):
-        key = "level_sets" if psi == 0 else f"level_sets psi = {psi:+.2f}"
-        figs[key] = plot_level_sets(v, out / level_sets_name(psi), psi=psi)
+        name = level_sets_name(psi)
+        key = "level_sets" if name == "level_sets.png" else f"level_sets psi = {psi:+.2f}"
+        figs[key] = plot_level_sets(v, out / name, psi=psi)
     figs["psi_x"] = plot_level_set_field(v, out / "psi_x.png")
     figs["fit"] = plot_fit_quality(v, out / "fit.png")
     split = plot_split(v, out / "split.png")
@@ -452,11 +473,16 @@ def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[floa
     else:
         meaning = ("every state with max_i B_i <= 0 is safe for the fitted model p/q until it leaves the domain; "
                    "the true ray-casting loop is only approximated by the model.")
+    why = "".join(f"<li>{html.escape(r)}</li>" for r in v.reasons
+                  if not r.startswith(("obstacle ", "heading guard ")))  # those are in the table
+    why = f"<p>Why:</p><ul>{why}</ul>" if why else ""
+    if v.split_search is not None:
+        safe += f"<li>initial set: {html.escape(v.split_search.summary())}</li>"
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>uavcert: {html.escape(v.scenario.name)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} img{{max-width:100%}}
 td,th{{border:1px solid #ccc;padding:3px 8px}} table{{border-collapse:collapse}}</style></head><body>
 <h1>uavcert verification: {html.escape(v.scenario.name)}</h1>
-<p><b>{html.escape(v.status.value)}</b></p>
+<p><b>{html.escape(v.status.value)}</b></p>{why}
 <p>What this means: {html.escape(meaning)} {tl.get('collisions', 0)} of {tl.get('n', 0)}
 true-loop simulations started in the certified set collided.</p>
 <ul><li>certified fraction of the domain: {v.certified_fraction:.3f}
