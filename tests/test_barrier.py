@@ -470,6 +470,14 @@ def test_sampled_lp_test_is_necessary_and_settles_a_hopeless_case():
                               unsafe=(P("0.01 - (x-1)^2 - y^2", v),), domain=((P("4-x^2", v), P("4-y^2", v)),))
     pts = {"initial": disc(0, 0, 0.1, 500), "unsafe": disc(1, 0, 0.1, 500), "domain": rng.uniform(-2, 2, (2000, 2))}
     assert not sampled_feasibility(hopeless, pts).feasible_on_samples
+    # The same sets with the field given at the samples instead: x' = -1 flies X0 away from
+    # Xu, and B = x - 1/2 separates them (B <= -0.4 on X0, >= 0.4 on Xu, dB/dt = -1).
+    away = np.tile([-1.0, 0.0], (len(pts["domain"]), 1))
+    assert sampled_feasibility(hopeless, pts, field_values=away).feasible_on_samples
+    # Given as values, the problem's own field x' = 1 gives the same verdict as the polynomials.
+    assert not sampled_feasibility(hopeless, pts, field_values=-away).feasible_on_samples
+    with pytest.raises(ValueError, match="field_values"):
+        sampled_feasibility(hopeless, pts, field_values=away[:10])
     prajna = BarrierProblem(
         variables=v, field=(P("y", v), P("-x + x^3/3 - y", v)), initial=(P("0.25 - (x - 1.5)^2 - y^2", v),),
         unsafe=(P("0.16 - (x + 1)^2 - (y + 1)^2", v),), domain=((P("9 - x^2", v), P("9 - y^2", v)),),

@@ -998,7 +998,12 @@ class SampledTest:
 
 
 def sampled_feasibility(
-    problem: BarrierProblem, samples: dict[str, FloatArray], *, tol: float = 1e-7, coef_bound: float = 1e3
+    problem: BarrierProblem,
+    samples: dict[str, FloatArray],
+    *,
+    tol: float = 1e-7,
+    coef_bound: float = 1e3,
+    field_values: FloatArray | None = None,
 ) -> SampledTest:
     """A cheap necessary test for :func:`search_barrier`: an LP on sampled states (scipy HiGHS).
 
@@ -1009,6 +1014,10 @@ def sampled_feasibility(
     samples
         ``(n, k)`` points of the initial set, the unsafe set and the derivative region
         (keys ``"initial"``, ``"unsafe"``, ``"domain"``).
+    field_values
+        ``(n, k)`` values of the vector field at ``samples["domain"]``, used instead of
+        ``problem.field / problem.denominator`` (with q = 1), e.g. the true closed loop's
+        field to ask whether any model could do better. None: the problem's field.
 
     Returns
     -------
@@ -1039,8 +1048,14 @@ def sampled_feasibility(
         rows.append(np.hstack([-vu, np.ones((len(xu), 1))]))  # t - B <= 0
         rhs.append(np.zeros(len(xu)))
     if len(xd):
-        p = np.stack([pj.evaluate(xd) for pj in problem.field], axis=1)
-        q = problem.denominator.evaluate(xd) if problem.denominator is not None else np.ones(len(xd))
+        if field_values is not None:
+            p = np.asarray(field_values, dtype=float)
+            if p.shape != xd.shape:
+                raise ValueError(f"field_values: expected shape {xd.shape} (the domain samples), got {p.shape}")
+            q = np.ones(len(xd))
+        else:
+            p = np.stack([pj.evaluate(xd) for pj in problem.field], axis=1)
+            q = problem.denominator.evaluate(xd) if problem.denominator is not None else np.ones(len(xd))
         grads = []
         for j in range(k):
             d = mons.copy()
