@@ -478,6 +478,9 @@ def test_sampled_lp_test_is_necessary_and_settles_a_hopeless_case():
     assert not sampled_feasibility(hopeless, pts, field_values=-away).feasible_on_samples
     with pytest.raises(ValueError, match="field_values"):
         sampled_feasibility(hopeless, pts, field_values=away[:10])
+    # An LP stopped by its time limit rules nothing out.
+    cut = sampled_feasibility(hopeless, pts, time_limit=1e-9)
+    assert not cut.settled and cut.feasible_on_samples and np.isnan(cut.margin)
     prajna = BarrierProblem(
         variables=v, field=(P("y", v), P("-x + x^3/3 - y", v)), initial=(P("0.25 - (x - 1.5)^2 - y^2", v),),
         unsafe=(P("0.16 - (x + 1)^2 - (y + 1)^2", v),), domain=((P("9 - x^2", v), P("9 - y^2", v)),),

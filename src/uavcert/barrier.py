@@ -984,7 +984,10 @@ class SampledTest:
         conditions imply these, is infeasible (B may be rescaled, so any SOS solution
         gives ``t* > 0``).
     feasible_on_samples
-        ``margin > tol``.
+        ``margin > tol``; also True when the LP was not settled (nothing is ruled out).
+    settled
+        False when the LP solver stopped without an answer (its time limit, or a
+        numerical failure); then ``margin`` is nan.
     seconds
         Wall time [s].
     n
@@ -995,6 +998,7 @@ class SampledTest:
     feasible_on_samples: bool
     seconds: float
     n: dict[str, int]
+    settled: bool = True
 
 
 def sampled_feasibility(
@@ -1004,6 +1008,7 @@ def sampled_feasibility(
     tol: float = 1e-7,
     coef_bound: float = 1e3,
     field_values: FloatArray | None = None,
+    time_limit: float | None = None,
 ) -> SampledTest:
     """A cheap necessary test for :func:`search_barrier`: an LP on sampled states (scipy HiGHS).
 
@@ -1018,6 +1023,9 @@ def sampled_feasibility(
         ``(n, k)`` values of the vector field at ``samples["domain"]``, used instead of
         ``problem.field / problem.denominator`` (with q = 1), e.g. the true closed loop's
         field to ask whether any model could do better. None: the problem's field.
+    time_limit
+        Seconds the LP solver may take (None: no limit). An LP stopped by it is not
+        settled: ``feasible_on_samples`` is then True, as nothing was ruled out.
 
     Returns
     -------
@@ -1081,11 +1089,13 @@ def sampled_feasibility(
     cost = np.zeros(m + 1)
     cost[-1] = -1.0
     bounds = [(-coef_bound, coef_bound)] * m + [(None, 1.0)]
-    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs",
+                  options={} if time_limit is None else {"time_limit": float(time_limit)})
     margin = float(-res.fun) if res.status == 0 else float("nan")
     return SampledTest(
         margin=margin,
         feasible_on_samples=bool(not (res.status == 0 and margin <= tol)),
         seconds=time.perf_counter() - t0,
         n={"initial": len(x0), "unsafe": len(xu), "domain": len(xd)},
+        settled=res.status == 0,
     )
