@@ -416,3 +416,17 @@ def test_malloc_thresholds_are_restored_once_in_dask_like_workers(monkeypatch):
     first = engine.restore_malloc_thresholds()
     assert first is (sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc")
     assert engine.restore_malloc_thresholds() is False  # once per process
+
+
+def _blas_threads(_: int) -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return sorted({int(info["num_threads"]) for info in threadpool_info()})
+
+
+def test_worker_processes_run_one_blas_thread_each():
+    # Two workers already fill this machine: their BLAS / OpenMP pools get one thread each.
+    from uavcert.campaign import execute, process_map
+
+    assert process_map(2)(_blas_threads, [0, 1]) == [[1], [1]]
+    assert [r for _, r, _ in execute(_blas_threads, [0, 1], workers=2)] == [[1], [1]]

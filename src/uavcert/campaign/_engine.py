@@ -28,6 +28,18 @@ def _mp_context() -> Any:
     return multiprocessing.get_context(method)
 
 
+def _one_thread_per_worker() -> None:
+    """Pool initializer: one BLAS / OpenMP thread in each worker process.
+
+    The workers already share the cores; OpenBLAS's own threads on top of them
+    (two per process here, unless ``OPENBLAS_NUM_THREADS`` says otherwise) made each SOS
+    program of ``verify corridor`` take about 1.8x as long on 2 cores.
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
 def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]:
     """A ``map``-like function that runs each call in a pool of worker processes.
 
@@ -47,7 +59,7 @@ def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], S
         if n_workers <= 1 or len(jobs) <= 1:
             return [fn(x) for x in jobs]
         with concurrent.futures.ProcessPoolExecutor(
-            max_workers=min(n_workers, len(jobs)), mp_context=_mp_context()
+            max_workers=min(n_workers, len(jobs)), mp_context=_mp_context(), initializer=_one_thread_per_worker
         ) as pool:
             return list(pool.map(fn, jobs))
 
@@ -100,7 +112,7 @@ def execute(
                 yield i, None, exc
         return
     with concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(n_workers, len(jobs)), mp_context=_mp_context()
+        max_workers=min(n_workers, len(jobs)), mp_context=_mp_context(), initializer=_one_thread_per_worker
     ) as pool:
         futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
         try:
