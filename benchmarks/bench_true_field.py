@@ -3,9 +3,11 @@
 For the forests that the true loop does not straddle (random k4-s2, k5-s3, k6-s4; pass
 others with --only), builds the paper method's barrier problems with the derivative
 condition outside each obstacle (no collar, no band) at each degree, draws 12,000 states
-per set (seed 0), and runs `barrier.sampled_feasibility` twice on the same states: with the
-fitted model p/q, and with the true ray-casting field (`simulate.closed_loop_field`) given
-as `field_values`. With --rates it repeats the true-field test for `dB/dt <= lambda B`.
+per set (seed 0; the derivative samples also get 2,000 of the initial ones, and lose those
+inside any obstacle), and runs
+`barrier.sampled_feasibility` twice on the same states: with the fitted model p/q, and
+with the true ray-casting field (`simulate.closed_loop_field`) given as `field_values`.
+With --rates it repeats the true-field test for `dB/dt <= lambda B`.
 Prints per obstacle whether an LP solution exists ("yes": a barrier exists on the samples,
 "no": none exists, of that degree and form, even on them, "?": the LP ran out of its
 --time-limit) and the time of the true-field test as a ratio to the model's test in the
@@ -29,7 +31,7 @@ from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.barrier import SampledTest, sampled_feasibility  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
 from uavcert.pipeline import model_problems, sample_barrier_sets, verify_options  # noqa: E402
-from uavcert.simulate import closed_loop_field  # noqa: E402
+from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]
 
@@ -52,7 +54,7 @@ def main() -> None:
     ap.add_argument("--degrees", default="4,6", help="barrier degrees")
     ap.add_argument("--rates", default="", help="lambda values for dB/dt <= lambda B (true field only)")
     ap.add_argument("--samples", type=int, default=12000, help="states per set")
-    ap.add_argument("--time-limit", type=float, default=300.0, help="seconds per LP ('?' when it runs out)")
+    ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per LP ('?' when it runs out)")
     args = ap.parse_args()
     rates = [float(r) for r in args.rates.split(",") if r]
     print(f"{'scenario':14s} {'deg':>3s} {'obstacle':>8s} {'model':>6s} {'true':>6s} "
@@ -67,6 +69,17 @@ def main() -> None:
             rng = np.random.default_rng(0)
             for i, problem in enumerate(problems):
                 pts = sample_barrier_sets(sc, nz, i, args.samples, rng, problem)
+                # The derivative condition holds on the initial set too, but uniform domain
+                # samples put only a handful there, where B < 0 and a rate bites hardest: add
+                # the initial samples that lie in the derivative region (still a necessary test).
+                x0 = pts["initial"][: args.samples // 6]
+                inside = np.zeros(len(x0), dtype=bool)
+                for piece in problem.domain:
+                    inside |= np.all([g.evaluate(x0) >= 0 for g in piece] or [np.ones(len(x0), bool)], axis=0)
+                dom = np.concatenate([pts["domain"], x0[inside]])
+                # The argument needs the condition only outside every obstacle (a trajectory
+                # ends at its first contact), so no state inside one is asked about.
+                pts = {**pts, "domain": dom[~in_any_obstacle(sc, nz.from_z(dom)[:, :2])]}
                 t0 = time.perf_counter()
                 by_model = sampled_feasibility(problem, pts, time_limit=args.time_limit)
                 t_model = time.perf_counter() - t0

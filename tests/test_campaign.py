@@ -426,7 +426,11 @@ def _blas_threads(_: int) -> list[int]:
 
 def test_worker_processes_run_one_blas_thread_each():
     # Two workers already fill this machine: their BLAS / OpenMP pools get one thread each.
+    from threadpoolctl import threadpool_limits
+
     from uavcert.campaign import execute, process_map
 
-    assert process_map(2)(_blas_threads, [0, 1]) == [[1], [1]]
-    assert [r for _, r, _ in execute(_blas_threads, [0, 1], workers=2)] == [[1], [1]]
+    with threadpool_limits(limits=2):  # the parent runs two, so the workers' one is their own
+        assert _blas_threads(0) == [2]
+        assert process_map(2)(_blas_threads, [0, 1]) == [[1], [1]]
+        assert [r for _, r, _ in execute(_blas_threads, [0, 1], workers=2)] == [[1], [1]]

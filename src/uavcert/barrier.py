@@ -1023,6 +1023,7 @@ def sampled_feasibility(
         ``(n, k)`` values of the vector field at ``samples["domain"]``, used instead of
         ``problem.field / problem.denominator`` (with q = 1), e.g. the true closed loop's
         field to ask whether any model could do better. None: the problem's field.
+        The problem's disturbance band, if any, is still added on top.
     time_limit
         Seconds the LP solver may take (None: no limit). An LP stopped by it is not
         settled: ``feasible_on_samples`` is then True, as nothing was ruled out.

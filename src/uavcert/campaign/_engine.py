@@ -35,6 +35,8 @@ def _one_thread_per_worker() -> None:
     (two per process here, unless ``OPENBLAS_NUM_THREADS`` says otherwise) made each SOS
     program of ``verify corridor`` take about 1.8x as long on 2 cores.
     """
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")  # for libraries loaded later in the worker
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
