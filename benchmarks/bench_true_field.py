@@ -73,10 +73,7 @@ def main() -> None:
                 # samples put only a handful there, where B < 0 and a rate bites hardest: add
                 # the initial samples that lie in the derivative region (still a necessary test).
                 x0 = pts["initial"][: args.samples // 6]
-                inside = np.zeros(len(x0), dtype=bool)
-                for piece in problem.domain:
-                    inside |= np.all([g.evaluate(x0) >= 0 for g in piece] or [np.ones(len(x0), bool)], axis=0)
-                dom = np.concatenate([pts["domain"], x0[inside]])
+                dom = np.concatenate([pts["domain"], x0[problem.in_domain(x0)]])
                 # The argument needs the condition only outside every obstacle (a trajectory
                 # ends at its first contact), so no state inside one is asked about.
                 pts = {**pts, "domain": dom[~in_any_obstacle(sc, nz.from_z(dom)[:, :2])]}

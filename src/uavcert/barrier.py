@@ -248,6 +248,20 @@ class BarrierProblem:
         """Number of variables ``k``."""
         return len(self.variables)
 
+    def in_domain(self, points: FloatArray) -> NDArray[np.bool_]:
+        """``(n,)`` mask: which of the ``(n, k)`` points lie in some piece of :attr:`domain`.
+
+        That is where the derivative condition is imposed.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, self.n_vars)
+        keep = np.zeros(len(points), dtype=bool)
+        for piece in self.domain:
+            ok = np.ones(len(points), dtype=bool)
+            for g in piece:
+                ok &= g.evaluate(points) >= 0
+            keep |= ok
+        return keep
+
     @property
     def disturbed(self) -> tuple[int, ...]:
         """Indices ``j`` of the variables whose rate carries a disturbance ``w_j``."""

@@ -376,16 +376,22 @@ def split_search(
     frac = np.arange(1, points + 1) / (points + 1)
     runs = 0
 
+    def width() -> FloatArray:
+        return np.max(np.abs(b - a) / half, axis=1)
+
+    def close_narrow() -> None:
+        for i in np.nonzero(active & (width() <= tolerance))[0].tolist():
+            active[i], stop[i] = False, "closed"
+
     def result(crash: FloatArray | None = None, obstacle: int = -1, when: float = float("nan"),
                segment: int = -1) -> SplitSearch:
-        return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), np.max(np.abs(b - a) / half, axis=1),
-                           clearance, tuple(stop), crash, obstacle, when, segment, runs)
+        return SplitSearch(tuple(straddled), np.stack([a, b], axis=1), width(), clearance, tuple(stop), crash,
+                           obstacle, when, segment, runs)
 
-    for done in range(rounds + 1):
-        for i in np.nonzero(active & (np.max(np.abs(b - a) / half, axis=1) <= tolerance))[0].tolist():
-            active[i], stop[i] = False, "closed"
+    for _ in range(rounds):
+        close_narrow()
         idx = np.nonzero(active)[0].tolist()
-        if not idx or done == rounds:
+        if not idx:
             break
         z = np.clip(a[idx, None, :] + frac[None, :, None] * (b[idx] - a[idx])[:, None, :], lo, hi)
         side, clear, rec = _passes(scenario, z.reshape(-1, 3), options)
@@ -408,4 +414,5 @@ def split_search(
                 a[i], b[i] = pts[change[0]], pts[change[0] + 1]
             else:
                 active[i], stop[i] = False, "neither side"
+    close_narrow()  # a pair that closed in the last round
     return result()

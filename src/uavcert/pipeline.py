@@ -552,16 +552,10 @@ def sample_barrier_sets(
         bounds = np.stack([nz.to_z(lo[None])[0], nz.to_z(hi[None])[0]], axis=1)
         unsafe = _rejection_sample(problem.unsafe, bounds, n, rng)
     domain = nz.to_z(dom.sample(rng, 2 * n))
-    keep = np.zeros(len(domain), dtype=bool)
-    for piece in problem.domain:
-        ok = np.ones(len(domain), dtype=bool)
-        for g in piece:
-            ok &= g.evaluate(domain) >= 0
-        keep |= ok
     return {
         "initial": nz.to_z(scenario.initial_set.sample(rng, n)),
         "unsafe": unsafe,
-        "domain": domain[keep][:n],
+        "domain": domain[problem.in_domain(domain)][:n],
     }
 
 
@@ -725,11 +719,12 @@ def verify(
     starts = initial_samples(scenario, opts.obstruction_samples, opts.seed) if opts.obstruction_samples else None
     sides, search = None, None
     if starts is not None and scenario.obstacles:
+        sim = true_loop_options(opts)
         t1 = time.perf_counter()
-        sides = split_sides(scenario, starts, true_loop_options(opts))
+        sides = split_sides(scenario, starts, sim)
         seconds["split_sides"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        search = split_search(scenario, sides, starts, true_loop_options(opts))
+        search = split_search(scenario, sides, starts, sim)
         seconds["split_search"] = time.perf_counter() - t1
     rng = np.random.default_rng([opts.seed, 1])
     rounds: list[dict[str, Any]] = []
