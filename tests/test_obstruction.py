@@ -1,13 +1,15 @@
 """Obstructions found before any SOS program (uavcert.obstruction), with hand-computed answers."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 from conftest import SQUARE, make
 
-from uavcert import load_scenario, obstruction
+from uavcert import load_scenario, obstruction, pipeline
 from uavcert.barrier import SearchStatus
+from uavcert.certificate import certificate_dict
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides
 from uavcert.pipeline import VerifyOptions, true_loop_options, verify, verify_options
 from uavcert.report import plot_split
@@ -124,6 +126,12 @@ def test_verify_fails_the_trusted_method_on_a_colliding_start_of_the_initial_set
     assert simulate(scene, start[None, :], true_loop_options(v.options)).outcome[0] == Outcome.COLLIDED
     printed = [float(t.split("=")[1]) for t in crash[0].split(" rad")[0].split("from ")[1].split(" m, ")]
     assert printed == start.tolist()
+    # The certificate file records the same counterexample, in plain JSON numbers.
+    rec = json.loads(json.dumps(certificate_dict(v)["checks"]["initial_set"]))
+    hit = rec["collision"] or rec["bisection"]["collision"]
+    assert hit["start"] == start.tolist() and hit["obstacle"] == 0 and hit["time"] > 0
+    assert rec["runs"] == v.options.obstruction_samples
+    assert rec["left"][0] + rec["right"][0] + rec["missed"][0] == rec["runs"]
 
 
 def test_split_search_needs_a_straddle():
@@ -169,6 +177,10 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
     assert found is not None and found.obstacles == (0,) and found.runs > 0
     again = split_sides(scene, found.brackets[0], true_loop_options(opts))
     assert (again.left[0], again.right[0]) == (1, 1)
+    # The certificate records the straddle and the last pair (which passes on opposite sides).
+    rec = certificate_dict(v)["checks"]["initial_set"]
+    assert rec["straddled"] == [0] and rec["left"][0] > 0 and rec["right"][0] > 0
+    assert rec["bisection"]["obstacles"][0]["last_pair"] == found.brackets[0].tolist()
     # ... and is drawn; a verification with nothing straddled draws nothing.
     png = plot_split(v, tmp_path / "split.png")
     assert png is not None and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -184,3 +196,21 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
 def test_obstruction_samples_is_validated():
     with pytest.raises(ValueError, match="obstruction_samples must be >= 0"):
         VerifyOptions(obstruction_samples=-1)
+
+
+def test_the_precheck_lp_runs_under_its_time_limit(monkeypatch):
+    seen = []
+    real = pipeline.sampled_feasibility
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("time_limit"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "sampled_feasibility", spy)
+    scene = make([SQUARE], initial_set={"x": [-9.0, -8.0], "y": [-9.0, -8.0], "psi": [-0.1, 0.1]})
+    opts = verify_options("paper", true_loop_samples=0, safe_set_samples=0, volume_samples=200, check_samples=200,
+                          precheck_seconds=7.5)
+    verify(scene, opts)
+    assert seen == [7.5]
+    with pytest.raises(ValueError, match="precheck_seconds must be positive"):
+        verify_options("paper", precheck_seconds=0.0)

@@ -193,6 +193,26 @@ def _model_dict(v: Verification) -> dict[str, Any]:
     return d
 
 
+def _initial_set_dict(v: Verification) -> dict[str, Any] | None:
+    """``checks.initial_set``: the true loop's runs from sampled initial states (None if not run).
+
+    A collision here is a counterexample for the true loop. It fails a trusted certificate;
+    the paper method's certificate is about the fitted model, so there it is only recorded.
+    """
+    split = getattr(v, "split", None)
+    if split is None:
+        return None
+    search = getattr(v, "split_search", None)
+    return {
+        **split.to_dict(),
+        "bisection": None if search is None else search.to_dict(),
+        "note": "true ray-casting closed loop simulated from states sampled uniformly in the initial set: per "
+                "obstacle how many runs passed it on the left or right of its centroid or missed its line, their "
+                "smallest distance [m], the first colliding start (a counterexample for the true loop), and the "
+                "bisection between starts that pass a straddled obstacle on opposite sides",
+    }
+
+
 def certificate_dict(v: Verification) -> dict[str, Any]:
     """The certificate of a :class:`~uavcert.pipeline.Verification` as a JSON-ready dict."""
     barriers = []
@@ -247,6 +267,7 @@ def certificate_dict(v: Verification) -> dict[str, Any]:
         "empirical_collar_safe_fraction": v.collar_safe_fraction,
         "collar_tightness": v.collar_tightness,
         "true_loop": v.true_loop,
+        "initial_set": _initial_set_dict(v),
         "fit": {
             "rms": v.fit_report.rms.tolist(),
             "max_abs": v.fit_report.max_abs.tolist(),

@@ -167,6 +167,18 @@ class SplitSides:
     crash_obstacle: int = -1
     crash_time: float = float("nan")
 
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready record (plain floats and ints): counts, clearances [m], straddled obstacles, the crash."""
+        return {
+            "runs": int(self.left[0] + self.right[0] + self.missed[0]) if len(self.left) else 0,
+            "left": [int(v) for v in self.left],
+            "right": [int(v) for v in self.right],
+            "missed": [int(v) for v in self.missed],
+            "clearance": [float(v) for v in self.clearance],
+            "straddled": self.straddled(),
+            "collision": _crash_dict(self.crash, self.crash_obstacle, self.crash_time),
+        }
+
     def crash_reason(self) -> str | None:
         """One sentence when a sampled start of the initial set collided (a counterexample), else None."""
         if self.crash is None:
@@ -223,6 +235,13 @@ def _crash_sentence(start: FloatArray, obstacle: int, when: float, found: str) -
     return (f"the initial set is not safe: the true loop from x={x!r} m, y={y!r} m, psi={psi!r} rad ({found}) "
             f"collides with obstacle {obstacle} after {when:.2f} s, so no certificate of the true loop can contain "
             "the initial set")
+
+
+def _crash_dict(start: FloatArray | None, obstacle: int, when: float) -> dict[str, object] | None:
+    """The counterexample as a JSON-ready dict (start [m, m, rad], obstacle, time [s]), or None."""
+    if start is None:
+        return None
+    return {"start": [float(v) for v in start], "obstacle": int(obstacle), "time": float(when)}
 
 
 def _passes(
@@ -298,6 +317,20 @@ class SplitSearch:
     crash_time: float
     crash_segment: int
     runs: int
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready record (plain floats): per obstacle searched its last pair, width and stop; the crash."""
+        return {
+            "runs": int(self.runs),
+            "obstacles": [
+                {"obstacle": int(k), "stop": st, "width": float(w), "clearance": float(c),
+                 "last_pair": [[float(v) for v in s] for s in pair]}
+                for k, st, w, c, pair in zip(self.obstacles, self.stop, self.width, self.clearance, self.brackets,
+                                             strict=True)
+            ],
+            "collision": _crash_dict(self.crash, self.crash_obstacle, self.crash_time),
+            "segment": int(self.crash_segment) if self.crash is not None else None,
+        }
 
     def reason(self) -> str | None:
         """One sentence when the search found a colliding start (a counterexample), else None."""

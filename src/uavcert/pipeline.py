@@ -129,6 +129,9 @@ class VerifyOptions:
         barrier of the degree exists even on the samples, the SOS solve is skipped.
     precheck_samples
         Points per set for that test.
+    precheck_seconds
+        Time limit [s] of each such LP (None: none). An LP stopped by it rules nothing
+        out: the SOS program runs as if there were no precheck.
     volume_objective
         Minimise the mean of each B_i over the domain box (a convex surrogate for a large
         certified set) instead of pure feasibility.
@@ -183,6 +186,7 @@ class VerifyOptions:
     volume_objective: bool = False
     precheck: bool = True
     precheck_samples: int = 3000
+    precheck_seconds: float | None = 60.0
     refine_rounds: int = 0
     refine_samples: int = 1000
     refine_weight: float = 20.0
@@ -208,6 +212,8 @@ class VerifyOptions:
             raise ValueError(f"guard_region must be 'box' or 'outside', got {self.guard_region!r}")
         if self.alternation_rounds < 0 or self.alternation_multiplier_degree < 0:
             raise ValueError("alternation_rounds and alternation_multiplier_degree must be >= 0")
+        if self.precheck_seconds is not None and not self.precheck_seconds > 0:
+            raise ValueError(f"precheck_seconds must be positive seconds or None, got {self.precheck_seconds}")
         if not self.collar >= 0:
             raise ValueError(f"collar must be >= 0 metres, got {self.collar}")
         if self.fit.collar != self.collar:
@@ -881,7 +887,8 @@ def _certify(
         for i, problem in enumerate(problems):
             if i >= n_obs and any(solutions[j] is not None for j in range(n_obs)):
                 break  # an obstacle is already lost; the guards are skipped below
-            test = sampled_feasibility(problem, {k: v[: opts.precheck_samples] for k, v in points[i].items()})
+            test = sampled_feasibility(problem, {k: v[: opts.precheck_samples] for k, v in points[i].items()},
+                                       time_limit=opts.precheck_seconds)
             if not test.feasible_on_samples:
                 solutions[i] = BarrierSolution(
                     SearchStatus.INFEASIBLE, problem, None, (), "lp-precheck",
