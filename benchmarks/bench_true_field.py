@@ -7,7 +7,14 @@ per set (seed 0; the derivative samples also get 2,000 of the initial ones, and 
 inside any obstacle), and runs
 `barrier.sampled_feasibility` twice on the same states: with the fitted model p/q, and
 with the true ray-casting field (`simulate.closed_loop_field`) given as `field_values`.
-With --rates it repeats the true-field test for `dB/dt <= lambda B`.
+With --rates it repeats the true-field test for `dB/dt <= lambda B`. With --alternate R it
+also tries Prajna's form `dB/dt <= L(z) B` (L sign-free, of degree 2, as the pipeline's
+alternation) on the true field: an LP alternation on the same samples between B (L fixed)
+and L (B fixed), each step maximising the smallest slack `s` of `-dB/dt + L B >= s`, with
+`B <= 0` on the initial samples and `B >= 1` on the unsafe ones, for up to R rounds from
+L = 0. Each step keeps the previous point feasible, so `s` never falls; "yes" where it
+becomes positive, else "no" and the slack where it stalled. This search is local: a "no"
+there is evidence, not a proof.
 Prints per obstacle whether an LP solution exists ("yes": a barrier exists on the samples,
 "no": none exists, of that degree and form, even on them, "?": the LP ran out of its
 --time-limit) and the time of the true-field test as a ratio to the model's test in the
@@ -31,6 +38,7 @@ from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.barrier import SampledTest, sampled_feasibility  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
 from uavcert.pipeline import model_problems, sample_barrier_sets, verify_options  # noqa: E402
+from uavcert.polynomial import monomial_exponents, vandermonde  # noqa: E402
 from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]
@@ -41,6 +49,52 @@ def scenario(name: str):  # noqa: ANN201 - a Scenario
         k, s = name.removeprefix("random-k").split("-s")
         return random_forest(int(k), seed=int(s))
     return load_scenario(name)
+
+
+def alternate_on_samples(
+    problem, pts: dict[str, np.ndarray], field: np.ndarray, rounds: int, degree: int = 2, time_limit: float = 120.0
+) -> float:
+    """Largest slack s reached by the LP alternation of the module docstring (B, then L; each round both)."""
+    from scipy.optimize import linprog
+
+    mons, lm = monomial_exponents(3, problem.degree), monomial_exponents(3, degree)
+    dom = pts["domain"]
+    vd, wd = vandermonde(dom, mons), vandermonde(dom, lm)
+    lie = np.zeros_like(vd)  # rows: grad B . f at each domain sample, linear in B's coefficients
+    for j in range(3):
+        d = mons.copy()
+        factor = d[:, j].astype(float)
+        d[:, j] = np.maximum(d[:, j] - 1, 0)
+        lie += vandermonde(dom, d) * factor * field[:, j : j + 1]
+    v0, vu = vandermonde(pts["initial"], mons), vandermonde(pts["unsafe"], mons)
+    m, n = len(mons), len(dom)
+    mult = np.zeros(len(lm))
+    best = -np.inf
+    opts = {"time_limit": time_limit}
+    for _ in range(rounds):
+        lk = wd @ mult  # B-step, variables (B, s): grad B . f - L B + s <= 0, B <= 0 on X0, B >= 1 on Xu
+        a = np.vstack([np.hstack([lie - lk[:, None] * vd, np.ones((n, 1))]),
+                       np.hstack([v0, np.zeros((len(v0), 1))]), np.hstack([-vu, np.zeros((len(vu), 1))])])
+        b = np.concatenate([np.zeros(n + len(v0)), -np.ones(len(vu))])
+        cost = np.zeros(m + 1)
+        cost[-1] = -1.0
+        res = linprog(cost, A_ub=a, b_ub=b, bounds=[(-1e3, 1e3)] * m + [(None, 1.0)], method="highs", options=opts)
+        if res.status != 0:
+            break
+        coef, best = res.x[:m], max(best, -res.fun)
+        if best > 0:
+            break
+        bk = vd @ coef  # L-step, variables (L, s): -B L + s <= -grad B . f
+        cost = np.zeros(len(lm) + 1)
+        cost[-1] = -1.0
+        res = linprog(cost, A_ub=np.hstack([-bk[:, None] * wd, np.ones((n, 1))]), b_ub=-(lie @ coef),
+                      bounds=[(-1e4, 1e4)] * len(lm) + [(None, 1.0)], method="highs", options=opts)
+        if res.status != 0:
+            break
+        mult, best = res.x[: len(lm)], max(best, -res.fun)
+        if best > 0:
+            break
+    return best
 
 
 def word(test: SampledTest) -> str:
@@ -54,11 +108,13 @@ def main() -> None:
     ap.add_argument("--degrees", default="4,6", help="barrier degrees")
     ap.add_argument("--rates", default="", help="lambda values for dB/dt <= lambda B (true field only)")
     ap.add_argument("--samples", type=int, default=12000, help="states per set")
+    ap.add_argument("--alternate", type=int, default=0, help="rounds of the L(z) B alternation (0: not run)")
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per LP ('?' when it runs out)")
     args = ap.parse_args()
     rates = [float(r) for r in args.rates.split(",") if r]
     print(f"{'scenario':14s} {'deg':>3s} {'obstacle':>8s} {'model':>6s} {'true':>6s} "
-          + "".join(f"{f'true, {r:g} B':>11s}" for r in rates) + f" {'model [s]':>9s} {'x model':>8s}")
+          + "".join(f"{f'true, {r:g} B':>11s}" for r in rates)
+          + (f" {'true, L(z) B':>14s}" if args.alternate else "") + f" {'model [s]':>9s} {'x model':>8s}")
     for name in args.only.split(","):
         sc = scenario(name)
         for degree in (int(d) for d in args.degrees.split(",")):
@@ -89,8 +145,12 @@ def main() -> None:
                 for r in rates:
                     rated = dataclasses.replace(problem, derivative_rate=-r)
                     cells.append(word(sampled_feasibility(rated, pts, field_values=true, time_limit=args.time_limit)))
+                if args.alternate:
+                    slack = alternate_on_samples(problem, pts, true, args.alternate, time_limit=args.time_limit)
+                    cells.append("yes" if slack > 0 else f"no ({slack:.2g})")
                 print(f"{name:14s} {degree:3d} {i:8d} {word(by_model):>6s} {word(by_true):>6s} "
-                      + "".join(f"{c:>11s}" for c in cells)
+                      + "".join(f"{c:>11s}" for c in cells[: len(rates)])
+                      + (f" {cells[-1]:>14s}" if args.alternate else "")
                       + f" {t_model:9.1f} {t_true / t_model:8.2f}", flush=True)
 
 
