@@ -40,6 +40,9 @@ def test_bad_usage_and_bad_file_exit_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "corridor", "--n", "-5"])
     assert exc.value.code == 2
+    # A usage error is one line that names the command and the option, not the usage block.
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["uavcert simulate: error: argument --n: must be >= 1, got -5 (see 'uavcert simulate --help')"]
     bad = tmp_path / "cw.toml"
     text = (load_scenario("forest3").to_dict())
     from uavcert.scenario import dump_scenario_toml
