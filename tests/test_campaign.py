@@ -169,6 +169,23 @@ def test_torn_last_line_is_dropped_and_rerun(tmp_path):
     assert again.ran == 1 and len(read_results(path)) == 2 and len(rows_of(path)) == 2
 
 
+def test_a_results_file_of_an_earlier_version_is_kept_and_given_the_new_columns(tmp_path):
+    c = config(environments={"count": 1, "obstacles": [1, 1]})
+    first = run_campaign(c, tmp_path, workers=1, progress=False)
+    path = tmp_path / "results.csv"
+    old_columns = [k for k in campaign.COLUMNS if k != "obstruction"]
+    rows = rows_of(path)
+    with path.open("w", newline="") as fh:  # as written before the obstruction column
+        w = csv.DictWriter(fh, fieldnames=old_columns, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    again = run_campaign(c, tmp_path, workers=1, progress=False)
+    assert (again.ran, again.skipped) == (0, first.ran)
+    with path.open(newline="") as fh:
+        assert next(csv.reader(fh)) == list(campaign.COLUMNS)
+    assert [r["crash_rate"] for r in again.rows] == [r["crash_rate"] for r in first.rows]
+
+
 def test_changed_settings_are_new_tasks(tmp_path):
     d = json.loads(json.dumps(SIM))
     d["environments"]["count"] = 1
@@ -289,12 +306,16 @@ def hand_rows():
                 "crash_rate": crash, "safe_fraction": 1 - crash, "tightness": tight, "counterexamples": 0.0,
                 "seconds_total": 1.0, "error": ""}
 
-    return [
+    rows = [
         row("e0", "A", "verified", 0.3, 0.01, 0.5), row("e0", "B", "failed", 0.0, 0.02),
         row("e1", "A", "failed", 0.0, 0.03), row("e1", "B", "failed", 0.0, 0.01),
         row("e2", "A", "verified", 0.6, 0.00, 0.8), row("e2", "B", "verified", 0.2, 0.04, 0.4),
         row("e3", "A", "error", math.nan, math.nan), row("e3", "B", "verified", 0.4, 0.00, 0.6),
     ]
+    # B's failures: one initial set straddles an obstacle, one only has a model that hits.
+    for r, why in zip(rows, ["none", "straddled", "crash", "model", "none", "none", "", "none"], strict=True):
+        r["obstruction"] = why
+    return rows
 
 
 def test_campaign_statistics_by_hand():
@@ -313,6 +334,8 @@ def test_campaign_statistics_by_hand():
     half = T_975_3 * np.std([0.02, 0.01, 0.04, 0.0], ddof=1) / 2
     assert b["crash_rate"]["hi"] == pytest.approx(0.0175 + half) and b["crash_rate"]["lo"] == max(0.0, 0.0175 - half)
     assert b["crash_rate"]["mean"] == pytest.approx(0.0175) and a["tightness"]["mean"] == pytest.approx(0.65)
+    # Ruled out for any continuous model: A's e1 (crash); B's e0 (straddled), not e1 (model).
+    assert (a["n_ruled_out"], b["n_ruled_out"]) == (1, 1)
     (pair,) = s["pairs"]
     assert (pair["a"], pair["b"], pair["environments"]) == ("A", "B", 3)  # e3 is left out: A errored there
     assert pair["certified_fraction"]["mean"] == pytest.approx((0.3 + 0.0 + 0.4) / 3)

@@ -119,6 +119,7 @@ def test_verify_fails_the_trusted_method_on_a_colliding_start_of_the_initial_set
     assert not v.verified
     crash = [r for r in v.reasons if r.startswith("the initial set is not safe")]
     assert len(crash) == 1 and "np.float64" not in crash[0]
+    assert v.obstruction == "crash"
     start = v.split.crash if v.split.crash is not None else v.split_search.crash
     # Independently: the start is in the initial set, its true run collides, and the printed
     # coordinates reproduce it exactly.
@@ -172,6 +173,7 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
     assert all(o.solution.status is SearchStatus.OBSTRUCTED for o in v.obstacles)
     assert v.split is not None and v.split.straddled() == [0]
     assert any("straddles the split in front of obstacle 0" in r for r in v.reasons)
+    assert v.obstruction == "straddled"  # before "model": it rules out every continuous model
     # The search across the split ran; its last pair, re-simulated, passes on opposite sides.
     found = v.split_search
     assert found is not None and found.obstacles == (0,) and found.runs > 0
@@ -210,7 +212,9 @@ def test_the_precheck_lp_runs_under_its_time_limit(monkeypatch):
     scene = make([SQUARE], initial_set={"x": [-9.0, -8.0], "y": [-9.0, -8.0], "psi": [-0.1, 0.1]})
     opts = verify_options("paper", true_loop_samples=0, safe_set_samples=0, volume_samples=200, check_samples=200,
                           precheck_seconds=7.5)
-    verify(scene, opts)
+    v = verify(scene, opts)
     assert seen == [7.5]
+    # Far left of the square, flying straight up: nothing rules a certificate out.
+    assert v.verified and v.obstruction == "none"
     with pytest.raises(ValueError, match="precheck_seconds must be positive"):
         verify_options("paper", precheck_seconds=0.0)

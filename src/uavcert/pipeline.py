@@ -362,6 +362,29 @@ class Verification:
         return self.status is VerifyStatus.VERIFIED
 
     @property
+    def obstruction(self) -> str:
+        """The first obstruction found before the SOS programs, as one word.
+
+        ``"crash"``: a start of the initial set collides in the true loop (the initial set
+        is not safe); ``"straddled"``: the true loop passes some obstacle on both sides (no
+        certificate built on a continuous model exists); ``"model"``: the fitted model's
+        own trajectories from the initial set reach an obstacle (no certificate of this
+        model); ``"collar"``: true-loop runs from the initial set come closer than the
+        collar (no certificate promising it); ``"none"``: nothing rules a certificate out
+        (the tests did not run, or found nothing).
+        """
+        sides, search = self.split, self.split_search
+        if sides is not None and (sides.crash is not None or (search is not None and search.crash is not None)):
+            return "crash"
+        if sides is not None and sides.straddled():
+            return "straddled"
+        if any(o.solution.status is SearchStatus.OBSTRUCTED for o in self.obstacles):
+            return "model"
+        if sides is not None and self.options.collar > 0 and sides.collar_reason(self.options.collar) is not None:
+            return "collar"
+        return "none"
+
+    @property
     def collar_safe_fraction(self) -> float | None:
         """Fraction of the domain whose true trajectory keeps the collar (None without a collar).
 

@@ -84,6 +84,11 @@ def _group_label(row: Mapping[str, Any], several_sensors: bool) -> str:
     return f"{row['controller']} @ {row['sensor']}" if several_sensors else str(row["controller"])
 
 
+_RULED_OUT = ("crash", "straddled")
+"""Obstructions (``Verification.obstruction``) under which no certificate built on a continuous
+model exists, whatever the fit, degree or solver."""
+
+
 def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Per-controller statistics and paired comparisons of a campaign's rows.
 
@@ -95,6 +100,9 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     dict
         ``{"groups": {label: {...}}, "pairs": [{...}], "n_rows", "n_errors"}``. Each group
         has ``n``, ``n_error``, ``n_verified``, ``verified_rate`` with its Wilson interval,
+        ``n_ruled_out`` (verifications whose initial set collides or straddles an obstacle in
+        the true loop, so that no certificate of a continuous model exists; at most
+        ``1 - n_ruled_out / (n - n_error)`` can be verified),
         ``certified_fraction`` / ``crash_rate`` / ``safe_fraction`` / ``tightness`` /
         ``seconds_total`` as ``{"mean", "lo", "hi", "n"}`` (95 % t-intervals over
         environments, clipped to [0, 1] for the fractions and at 0 for the others)
@@ -119,6 +127,7 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "verified_rate": n_ver / len(verified_runs) if verified_runs else math.nan,
             "verified_interval": list(wilson_interval(n_ver, len(verified_runs))) if verified_runs else [math.nan] * 2,
             "counterexamples": int(np.nansum([float(r["counterexamples"]) for r in good])) if good else 0,
+            "n_ruled_out": sum(r.get("obstruction") in _RULED_OUT for r in verified_runs),
         }
         for metric in ("certified_fraction", "crash_rate", "safe_fraction", "tightness", "seconds_total"):
             vals = [float(r[metric]) for r in good]
@@ -152,11 +161,12 @@ def _ci(m: Mapping[str, Any], digits: int = 3) -> str:
 
 def format_statistics(stats: Mapping[str, Any]) -> list[str]:
     """The statistics as lines of plain text (what ``uavcert campaign`` prints)."""
-    lines = [f"{'controller':28s} {'tasks':>5s} {'err':>4s} {'verified':>9s} "
+    lines = [f"{'controller':28s} {'tasks':>5s} {'err':>4s} {'verified':>9s} {'ruled out':>9s} "
              f"{'certified fraction [95% CI]':>28s} {'crash rate [95% CI]':>26s}"]
     for label, g in stats["groups"].items():
         ver = "-" if math.isnan(g["verified_rate"]) else f"{g['n_verified']}/{g['n'] - g['n_error']}"
-        lines.append(f"{label:28s} {g['n']:5d} {g['n_error']:4d} {ver:>9s} "
+        out = "-" if math.isnan(g["verified_rate"]) else f"{g['n_ruled_out']}/{g['n'] - g['n_error']}"
+        lines.append(f"{label:28s} {g['n']:5d} {g['n_error']:4d} {ver:>9s} {out:>9s} "
                      f"{_ci(g['certified_fraction']):>28s} {_ci(g['crash_rate']):>26s}")
     for p in stats["pairs"]:
         for metric in ("certified_fraction", "crash_rate"):
@@ -199,13 +209,14 @@ def write_summary(
                     values[metric].setdefault(_group_label(r, several), []).append(float(r[metric]))
         paths["figure"] = plot_campaign_distributions(values, out / "campaign.png", title=config.name)
     e = html.escape
-    head = ("controller", "tasks", "errors", "verified (95% CI)", "certified fraction (95% CI)",
+    head = ("controller", "tasks", "errors", "verified (95% CI)", "ruled out", "certified fraction (95% CI)",
             "empirical crash rate (95% CI)", "tightness", "true-loop collisions", "seconds / task")
     body = []
     for label, g in stats["groups"].items():
         vi = g["verified_interval"]
         ver = "-" if math.isnan(g["verified_rate"]) else f"{g['verified_rate']:.2f} [{vi[0]:.2f}, {vi[1]:.2f}]"
-        cells = (label, g["n"], g["n_error"], ver, _ci(g["certified_fraction"]), _ci(g["crash_rate"]),
+        ruled = "-" if math.isnan(g["verified_rate"]) else f"{g['n_ruled_out']} / {g['n'] - g['n_error']}"
+        cells = (label, g["n"], g["n_error"], ver, ruled, _ci(g["certified_fraction"]), _ci(g["crash_rate"]),
                  _ci(g["tightness"]), g["counterexamples"], _ci(g["seconds_total"], 1))
         body.append("<tr>" + "".join(f"<td>{e(str(c))}</td>" for c in cells) + "</tr>")
     pairs = []
@@ -230,7 +241,10 @@ td,th{{padding:2px 8px;border-bottom:1px solid #ddd}} table{{border-collapse:col
 {len(config.sensors)} sensor settings.
 Rows: <a href="results.csv">results.csv</a>. Certified fraction: Monte Carlo fraction of the domain with
 max_i B_i &lt;= 0 (0 when not verified); crash rate: fraction of true-loop trajectories started in the free space
-that collide; intervals are 95 % Student-t intervals over environments (Wilson for the verified rate).</p>
+that collide; intervals are 95 % Student-t intervals over environments (Wilson for the verified rate).
+Ruled out: verifications whose initial set has a colliding true-loop start or straddles an obstacle (passes it on
+both sides), so that no certificate built on a continuous closed-loop model can exist (column
+<code>obstruction</code> of the rows).</p>
 <h2>Per controller</h2><table><tr>{''.join(f'<th>{e(h)}</th>' for h in head)}</tr>{''.join(body)}</table>
 <h2>Paired comparisons (same environments)</h2>
 <table><tr><th>a - b</th><th>sensor</th><th>metric</th><th>pairs</th><th>mean difference (95% CI)</th>

@@ -112,9 +112,12 @@ COLUMNS = (
     "sensor", "rays", "fov_deg", "max_range", "status", "certified_fraction", "certified_lo", "certified_hi",
     "safe_fraction", "safe_lo", "safe_hi", "safe_fraction_of_free", "crash_rate", "tightness",
     "true_loop_n", "counterexamples", "counterexample_states", "fit_rms_psi", "seconds_fit",
-    "seconds_barriers", "seconds_safe_set", "seconds_total", "reasons", "error", "worker",
+    "seconds_barriers", "seconds_safe_set", "seconds_total", "obstruction", "reasons", "error", "worker",
 )
 """Columns of ``results.csv``, one row per task."""
+
+_OPTIONAL = {"obstruction"}
+"""Columns that files written by earlier versions lack (read as empty)."""
 
 _NUMERIC = {
     "env_index", "env_seed", "n_obstacles", "rays", "fov_deg", "max_range", "certified_fraction", "certified_lo",
@@ -163,6 +166,7 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
         row["seconds_fit"] = v.seconds.get("fit", "")
         row["seconds_barriers"] = v.seconds.get("barriers_wall", "")
         row["seconds_safe_set"] = v.seconds.get("safe_set", "")
+        row["obstruction"] = v.obstruction
         row["reasons"] = "; ".join(v.reasons)[:500]
     else:
         safe = estimate_safe_fraction(scenario, opts.safe_set_samples or 500, opts.seed, opts.simulate)
@@ -200,11 +204,11 @@ def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _parse_row(raw: Mapping[str, str | None]) -> dict[str, Any] | None:
-    if any(raw.get(c) is None for c in COLUMNS) or not raw.get("key") or not raw.get("status"):
+    if any(raw.get(c) is None for c in COLUMNS if c not in _OPTIONAL) or not raw.get("key") or not raw.get("status"):
         return None  # a torn line (the campaign was killed while writing it)
     row: dict[str, Any] = {}
     for c in COLUMNS:
-        v = raw[c] or ""
+        v = raw.get(c) or ""
         if c in _NUMERIC:
             try:
                 row[c] = float(v) if v != "" else math.nan
@@ -299,6 +303,9 @@ def run_campaign(
     all_tasks = list(tasks) if tasks is not None else make_tasks(config)
     old = read_results(path)
     torn = path.exists() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
+    if path.exists() and path.stat().st_size > 0:
+        with path.open(newline="", encoding="utf-8") as fh:
+            torn = torn or next(csv.reader(fh), []) != list(COLUMNS)  # an earlier version's header: rewrite
     if retry_errors and any(r["status"] == "error" for r in old):
         old = [r for r in old if r["status"] != "error"]
         torn = True
