@@ -13,7 +13,8 @@ alternation) on the true field: an LP alternation on the same samples between B 
 and L (B fixed), each step maximising the smallest slack `s` of `-dB/dt + L B >= s`, with
 `B <= 0` on the initial samples and `B >= 1` on the unsafe ones, for up to R rounds from
 L = 0. Each step keeps the previous point feasible, so `s` never falls; "yes" where it
-becomes positive, else "no" and the slack where it stalled. This search is local: a "no"
+exceeds 1e-7, "?" where an LP ran out of its --time-limit, else "no" and the slack (in
+the units of B, scaled by B >= 1 on the unsafe samples) where it stalled. This search is local: a "no"
 there is evidence, not a proof.
 Prints per obstacle whether an LP solution exists ("yes": a barrier exists on the samples,
 "no": none exists, of that degree and form, even on them, "?": the LP ran out of its
@@ -42,6 +43,8 @@ from uavcert.polynomial import monomial_exponents, vandermonde  # noqa: E402
 from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]
+TOL = 1e-7
+"""Slack above which the alternation counts as a success (as ``sampled_feasibility``'s tolerance)."""
 
 
 def scenario(name: str):  # noqa: ANN201 - a Scenario
@@ -53,8 +56,12 @@ def scenario(name: str):  # noqa: ANN201 - a Scenario
 
 def alternate_on_samples(
     problem, pts: dict[str, np.ndarray], field: np.ndarray, rounds: int, degree: int = 2, time_limit: float = 120.0
-) -> float:
-    """Largest slack s reached by the LP alternation of the module docstring (B, then L; each round both)."""
+) -> tuple[float, bool]:
+    """Largest slack s reached by the LP alternation of the module docstring (B, then L; each round both).
+
+    Returns ``(s, settled)``; ``settled`` is False where an LP stopped without an answer (its
+    time limit): then a negative ``s`` rules nothing out.
+    """
     from scipy.optimize import linprog
 
     mons, lm = monomial_exponents(3, problem.degree), monomial_exponents(3, degree)
@@ -80,9 +87,9 @@ def alternate_on_samples(
         cost[-1] = -1.0
         res = linprog(cost, A_ub=a, b_ub=b, bounds=[(-1e3, 1e3)] * m + [(None, 1.0)], method="highs", options=opts)
         if res.status != 0:
-            break
+            return best, False
         coef, best = res.x[:m], max(best, -res.fun)
-        if best > 0:
+        if best > TOL:
             break
         bk = vd @ coef  # L-step, variables (L, s): -B L + s <= -grad B . f
         cost = np.zeros(len(lm) + 1)
@@ -90,11 +97,11 @@ def alternate_on_samples(
         res = linprog(cost, A_ub=np.hstack([-bk[:, None] * wd, np.ones((n, 1))]), b_ub=-(lie @ coef),
                       bounds=[(-1e4, 1e4)] * len(lm) + [(None, 1.0)], method="highs", options=opts)
         if res.status != 0:
-            break
+            return best, False
         mult, best = res.x[: len(lm)], max(best, -res.fun)
-        if best > 0:
+        if best > TOL:
             break
-    return best
+    return best, True
 
 
 def word(test: SampledTest) -> str:
@@ -146,8 +153,9 @@ def main() -> None:
                     rated = dataclasses.replace(problem, derivative_rate=-r)
                     cells.append(word(sampled_feasibility(rated, pts, field_values=true, time_limit=args.time_limit)))
                 if args.alternate:
-                    slack = alternate_on_samples(problem, pts, true, args.alternate, time_limit=args.time_limit)
-                    cells.append("yes" if slack > 0 else f"no ({slack:.2g})")
+                    slack, settled = alternate_on_samples(problem, pts, true, args.alternate,
+                                                          time_limit=args.time_limit)
+                    cells.append("yes" if slack > TOL else f"no ({slack:.2g})" if settled else "?")
                 print(f"{name:14s} {degree:3d} {i:8d} {word(by_model):>6s} {word(by_true):>6s} "
                       + "".join(f"{c:>11s}" for c in cells[: len(rates)])
                       + (f" {cells[-1]:>14s}" if args.alternate else "")

@@ -43,6 +43,13 @@ def test_bad_usage_and_bad_file_exit_2(tmp_path, capsys):
     # A usage error is one line that names the command and the option, not the usage block.
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["uavcert simulate: error: argument --n: must be >= 1, got -5 (see 'uavcert simulate --help')"]
+    for argv, prog in ((["simulate", "corridor", "--zzz"], "uavcert simulate"),
+                       (["scenario", "random", "--obstacles", "2", "--seed", "1", "--zzz"], "uavcert scenario random")):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert capsys.readouterr().err.strip().splitlines() == [
+            f"{prog}: error: unrecognized arguments: --zzz (see '{prog} --help')"]
     bad = tmp_path / "cw.toml"
     text = (load_scenario("forest3").to_dict())
     from uavcert.scenario import dump_scenario_toml

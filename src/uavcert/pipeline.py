@@ -212,7 +212,10 @@ class VerifyOptions:
             raise ValueError(f"guard_region must be 'box' or 'outside', got {self.guard_region!r}")
         if self.alternation_rounds < 0 or self.alternation_multiplier_degree < 0:
             raise ValueError("alternation_rounds and alternation_multiplier_degree must be >= 0")
-        if self.precheck_seconds is not None and not self.precheck_seconds > 0:
+        if self.precheck_seconds is not None and (
+            isinstance(self.precheck_seconds, bool) or not isinstance(self.precheck_seconds, (int, float))
+            or not self.precheck_seconds > 0
+        ):
             raise ValueError(f"precheck_seconds must be positive seconds or None, got {self.precheck_seconds}")
         if not self.collar >= 0:
             raise ValueError(f"collar must be >= 0 metres, got {self.collar}")
