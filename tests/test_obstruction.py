@@ -216,5 +216,25 @@ def test_the_precheck_lp_runs_under_its_time_limit(monkeypatch):
     assert seen == [7.5]
     # Far left of the square, flying straight up: nothing rules a certificate out.
     assert v.verified and v.obstruction == "none"
+    # The classes in their order, on hand-made test results: a crash before a straddle
+    # before the model's own hits before the collar.
+
+    def sides(left, right, clearance, crash=None):
+        return obstruction.SplitSides(left=np.array([left]), right=np.array([right]), missed=np.array([0]),
+                                      clearance=np.array([clearance]), crash=crash)
+
+    hit = tuple(dataclasses.replace(o, solution=dataclasses.replace(o.solution, status=SearchStatus.OBSTRUCTED))
+                for o in v.obstacles)
+    collar = dataclasses.replace(v.options, collar=1.5)
+    cases = [
+        (dict(split=sides(3, 2, 0.3, crash=np.array([0.0, -9.0, 0.0])), obstacles=hit), "crash"),
+        (dict(split=sides(3, 2, 0.3), obstacles=hit), "straddled"),
+        (dict(split=sides(5, 0, 0.3), obstacles=hit, options=collar), "model"),
+        (dict(split=sides(5, 0, 0.3), options=collar), "collar"),
+        (dict(split=sides(5, 0, 0.3)), "none"),  # no collar promised
+        (dict(split=sides(5, 0, 2.0), options=collar), "none"),
+    ]
+    for change, word in cases:
+        assert dataclasses.replace(v, **change).obstruction == word, word
     with pytest.raises(ValueError, match="precheck_seconds must be positive"):
         verify_options("paper", precheck_seconds=0.0)
