@@ -105,8 +105,16 @@ def alternate_on_samples(
 
 
 def word(test: SampledTest) -> str:
-    """"yes" (a barrier exists on the samples), "no" (none exists), "?" (the LP ran out of time)."""
-    return "?" if not test.settled else "yes" if test.feasible_on_samples else "no"
+    """"yes" (a barrier exists on the samples), "no" (none exists), "?" (the LP ran out of time).
+
+    A "yes" whose margin is below 0.01 carries it, e.g. "yes (3e-05)": such a barrier exists
+    only with coefficients far larger than its values on the unsafe set.
+    """
+    if not test.settled:
+        return "?"
+    if not test.feasible_on_samples:
+        return "no"
+    return "yes" if test.margin >= 0.01 else f"yes ({test.margin:.0e})"
 
 
 def main() -> None:
@@ -119,8 +127,8 @@ def main() -> None:
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per LP ('?' when it runs out)")
     args = ap.parse_args()
     rates = [float(r) for r in args.rates.split(",") if r]
-    print(f"{'scenario':14s} {'deg':>3s} {'obstacle':>8s} {'model':>6s} {'true':>6s} "
-          + "".join(f"{f'true, {r:g} B':>11s}" for r in rates)
+    print(f"{'scenario':14s} {'deg':>3s} {'obstacle':>8s} {'model':>12s} {'true':>12s} "
+          + "".join(f"{f'true, {r:g} B':>13s}" for r in rates)
           + (f" {'true, L(z) B':>14s}" if args.alternate else "") + f" {'model [s]':>9s} {'x model':>8s}")
     for name in args.only.split(","):
         sc = scenario(name)
@@ -156,8 +164,8 @@ def main() -> None:
                     slack, settled = alternate_on_samples(problem, pts, true, args.alternate,
                                                           time_limit=args.time_limit)
                     cells.append("yes" if slack > TOL else f"no ({slack:.2g})" if settled else "?")
-                print(f"{name:14s} {degree:3d} {i:8d} {word(by_model):>6s} {word(by_true):>6s} "
-                      + "".join(f"{c:>11s}" for c in cells[: len(rates)])
+                print(f"{name:14s} {degree:3d} {i:8d} {word(by_model):>12s} {word(by_true):>12s} "
+                      + "".join(f"{c:>13s}" for c in cells[: len(rates)])
                       + (f" {cells[-1]:>14s}" if args.alternate else "")
                       + f" {t_model:9.1f} {t_true / t_model:8.2f}", flush=True)
 
