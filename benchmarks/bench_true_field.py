@@ -12,7 +12,8 @@ also tries Prajna's form `dB/dt <= L(z) B` (L sign-free, of degree 2, as the pip
 alternation) on the true field: an LP alternation on the same samples between B (L fixed)
 and L (B fixed), each step maximising the smallest slack `s` of `-dB/dt + L B >= s`, with
 `B <= 0` on the initial samples and `B >= 1` on the unsafe ones, for up to R rounds from
-L = 0. Each step keeps the previous point feasible, so `s` never falls; "yes" where it
+L = 0 (skipped where the plain true-field test already passes: L = 0 is a special case),
+with coefficients within 1e6. Each step keeps the previous point feasible, so `s` never falls; "yes" where it
 exceeds 1e-7, "?" where an LP ran out of its --time-limit, else "no" and the slack (in
 the units of B, scaled by B >= 1 on the unsafe samples) where it stalled. This search is local: a "no"
 there is evidence, not a proof.
@@ -45,6 +46,10 @@ from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]
 TOL = 1e-7
 """Slack above which the alternation counts as a success (as ``sampled_feasibility``'s tolerance)."""
+COEF = 1e6
+"""Bound on the alternation's coefficients of B and L. With ``B >= 1`` on the unsafe samples
+it must be far looser than the margin test's 1e3 (whose ``B >= t`` lets t be small): with
+1e3 the alternation said "no" where the plain test, a special case (L = 0), said "yes"."""
 
 
 def scenario(name: str):  # noqa: ANN201 - a Scenario
@@ -85,7 +90,7 @@ def alternate_on_samples(
         b = np.concatenate([np.zeros(n + len(v0)), -np.ones(len(vu))])
         cost = np.zeros(m + 1)
         cost[-1] = -1.0
-        res = linprog(cost, A_ub=a, b_ub=b, bounds=[(-1e3, 1e3)] * m + [(None, 1.0)], method="highs", options=opts)
+        res = linprog(cost, A_ub=a, b_ub=b, bounds=[(-COEF, COEF)] * m + [(None, 1.0)], method="highs", options=opts)
         if res.status != 0:
             return best, False
         coef, best = res.x[:m], max(best, -res.fun)
@@ -95,7 +100,7 @@ def alternate_on_samples(
         cost = np.zeros(len(lm) + 1)
         cost[-1] = -1.0
         res = linprog(cost, A_ub=np.hstack([-bk[:, None] * wd, np.ones((n, 1))]), b_ub=-(lie @ coef),
-                      bounds=[(-1e4, 1e4)] * len(lm) + [(None, 1.0)], method="highs", options=opts)
+                      bounds=[(-COEF, COEF)] * len(lm) + [(None, 1.0)], method="highs", options=opts)
         if res.status != 0:
             return best, False
         mult, best = res.x[: len(lm)], max(best, -res.fun)
@@ -160,7 +165,9 @@ def main() -> None:
                 for r in rates:
                     rated = dataclasses.replace(problem, derivative_rate=-r)
                     cells.append(word(sampled_feasibility(rated, pts, field_values=true, time_limit=args.time_limit)))
-                if args.alternate:
+                if args.alternate and by_true.settled and by_true.feasible_on_samples:
+                    cells.append("yes (L = 0)")  # the plain form is the special case L = 0
+                elif args.alternate:
                     slack, settled = alternate_on_samples(problem, pts, true, args.alternate,
                                                           time_limit=args.time_limit)
                     cells.append("yes" if slack > TOL else f"no ({slack:.2g})" if settled else "?")
