@@ -554,6 +554,8 @@ def plot_campaign_distributions(
         ax.set_xticklabels(labels, rotation=20, ha="right")
         ax.set_title(_CAMPAIGN_TITLES.get(metric, metric), fontsize=10)
         ax.set_xlim(0.4, len(labels) + 0.6)
+        top = max((float(d.max()) for d in data if d.size), default=0.0)
+        ax.set_ylim(0.0, top * 1.1 if top > 0 else 1.0)  # fractions and ratios: never below 0
         ax.grid(axis="y", alpha=0.3)
     if title:
         fig.suptitle(title)
