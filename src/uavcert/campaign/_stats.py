@@ -85,8 +85,8 @@ def _group_label(row: Mapping[str, Any], several_sensors: bool) -> str:
 
 
 _RULED_OUT = ("crash", "straddled")
-"""Obstructions (``Verification.obstruction``) under which no certificate built on a continuous
-model exists, whatever the fit, degree or solver."""
+"""Obstructions (``Verification.obstruction``) under which no certificate of the true loop
+built on a continuous model exists, whatever the fit, degree or solver."""
 
 
 def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -101,8 +101,9 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         ``{"groups": {label: {...}}, "pairs": [{...}], "n_rows", "n_errors"}``. Each group
         has ``n``, ``n_error``, ``n_verified``, ``verified_rate`` with its Wilson interval,
         ``n_ruled_out`` (verifications whose initial set collides or straddles an obstacle in
-        the true loop, so that no certificate of a continuous model exists; at most
-        ``1 - n_ruled_out / (n - n_error)`` can be verified),
+        the true loop, so that no certificate of the true loop built on a continuous model
+        exists: under the trusted method at most ``1 - n_ruled_out / (n - n_error)`` can be
+        verified; the paper method's certificates are about the model and may still verify),
         ``certified_fraction`` / ``crash_rate`` / ``safe_fraction`` / ``tightness`` /
         ``seconds_total`` as ``{"mean", "lo", "hi", "n"}`` (95 % t-intervals over
         environments, clipped to [0, 1] for the fractions and at 0 for the others)
@@ -243,8 +244,8 @@ Rows: <a href="results.csv">results.csv</a>. Certified fraction: Monte Carlo fra
 max_i B_i &lt;= 0 (0 when not verified); crash rate: fraction of true-loop trajectories started in the free space
 that collide; intervals are 95 % Student-t intervals over environments (Wilson for the verified rate).
 Ruled out: verifications whose initial set has a colliding true-loop start or straddles an obstacle (passes it on
-both sides), so that no certificate built on a continuous closed-loop model can exist (column
-<code>obstruction</code> of the rows).</p>
+both sides), so that no certificate of the true loop built on a continuous closed-loop model can exist (column
+<code>obstruction</code> of the rows; a paper-method certificate is about its model and may still verify).</p>
 <h2>Per controller</h2><table><tr>{''.join(f'<th>{e(h)}</th>' for h in head)}</tr>{''.join(body)}</table>
 <h2>Paired comparisons (same environments)</h2>
 <table><tr><th>a - b</th><th>sensor</th><th>metric</th><th>pairs</th><th>mean difference (95% CI)</th>
