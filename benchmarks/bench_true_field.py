@@ -40,7 +40,7 @@ from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.barrier import SampledTest, sampled_feasibility  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
 from uavcert.pipeline import model_problems, sample_barrier_sets, verify_options  # noqa: E402
-from uavcert.polynomial import monomial_exponents, vandermonde  # noqa: E402
+from uavcert.polynomial import gradient_vandermonde, monomial_exponents, vandermonde  # noqa: E402
 from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]
@@ -72,12 +72,8 @@ def alternate_on_samples(
     mons, lm = monomial_exponents(3, problem.degree), monomial_exponents(3, degree)
     dom = pts["domain"]
     vd, wd = vandermonde(dom, mons), vandermonde(dom, lm)
-    lie = np.zeros_like(vd)  # rows: grad B . f at each domain sample, linear in B's coefficients
-    for j in range(3):
-        d = mons.copy()
-        factor = d[:, j].astype(float)
-        d[:, j] = np.maximum(d[:, j] - 1, 0)
-        lie += vandermonde(dom, d) * factor * field[:, j : j + 1]
+    # rows: grad B . f at each domain sample, linear in B's coefficients
+    lie = sum(g * field[:, j : j + 1] for j, g in enumerate(gradient_vandermonde(dom, mons)))
     v0, vu = vandermonde(pts["initial"], mons), vandermonde(pts["unsafe"], mons)
     m, n = len(mons), len(dom)
     mult = np.zeros(len(lm))

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavcert.polynomial import Normalization, Polynomial, monomial_exponents, vandermonde
+from uavcert.polynomial import Normalization, Polynomial, gradient_vandermonde, monomial_exponents, vandermonde
 
 
 def _random_poly(rng: np.random.Generator, n_vars: int, degree: int, n_terms: int) -> Polynomial:
@@ -83,6 +83,18 @@ def test_vandermonde_against_direct_powers(rng):
     np.testing.assert_allclose(v, ref, rtol=1e-13, atol=1e-15)
     assert v.shape == (20, len(mons))
     assert np.all(v[0, 1:] == 0.0) and v[0, 0] == 1.0
+
+
+def test_gradient_vandermonde_against_central_differences(rng):
+    z = rng.uniform(-1.2, 1.2, size=(15, 3))
+    mons = monomial_exponents(3, 4)
+    c = rng.normal(size=len(mons))
+    h = 1e-6
+    for j, g in enumerate(gradient_vandermonde(z, mons)):
+        step = np.zeros(3)
+        step[j] = h
+        ref = (vandermonde(z + step, mons) @ c - vandermonde(z - step, mons) @ c) / (2 * h)
+        np.testing.assert_allclose(g @ c, ref, rtol=1e-6, atol=1e-7)
 
 
 def test_vandermonde_hand_values():

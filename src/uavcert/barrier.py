@@ -31,7 +31,7 @@ from pydrake.symbolic import Polynomial as DrakePolynomial
 from pydrake.symbolic import Variable, Variables
 
 from . import _sos
-from .polynomial import Polynomial, monomial_exponents, vandermonde
+from .polynomial import Polynomial, gradient_vandermonde, monomial_exponents, vandermonde
 
 __all__ = [
     "BarrierProblem",
@@ -1079,12 +1079,7 @@ def sampled_feasibility(
         else:
             p = np.stack([pj.evaluate(xd) for pj in problem.field], axis=1)
             q = problem.denominator.evaluate(xd) if problem.denominator is not None else np.ones(len(xd))
-        grads = []
-        for j in range(k):
-            d = mons.copy()
-            factor = d[:, j].astype(float)
-            d[:, j] = np.maximum(d[:, j] - 1, 0)
-            grads.append(vandermonde(xd, d) * factor)
+        grads = gradient_vandermonde(xd, mons)
         base = sum(grads[j] * p[:, j : j + 1] for j in range(k))
         base = base + problem.derivative_rate * vandermonde(xd, mons) * q[:, None]
         # Only the corners over the largest disturbance (the others held at 0): fewer

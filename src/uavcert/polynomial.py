@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["monomial_exponents", "vandermonde", "Polynomial", "Normalization"]
+__all__ = ["monomial_exponents", "vandermonde", "gradient_vandermonde", "Polynomial", "Normalization"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -63,6 +63,28 @@ def vandermonde(points: ArrayLike, monomials: ArrayLike) -> FloatArray:
     out = np.ones((n, mons.shape[0]))
     for var in range(k):
         out *= powers[mons[:, var], :, var].T
+    return out
+
+
+def gradient_vandermonde(points: ArrayLike, monomials: ArrayLike) -> list[FloatArray]:
+    """Per variable ``j``, the ``(n, m)`` matrix of d(monomial)/d(z_j) at the points.
+
+    ``gradient_vandermonde(z, mons)[j] @ c`` is ``dp/dz_j`` at ``z`` for ``p = sum_i c_i
+    m_i``, so ``sum_j G[j] * f[:, j:j+1]`` gives the rows of ``grad p . f`` that are linear
+    in the coefficients (the sampled derivative condition of a barrier).
+
+    Examples
+    --------
+    >>> [g.tolist() for g in gradient_vandermonde([[2.0, 3.0]], [[0, 0], [1, 0], [1, 2]])]
+    [[[0.0, 1.0, 9.0]], [[0.0, 0.0, 12.0]]]
+    """
+    mons = np.asarray(monomials, dtype=np.int64)
+    out = []
+    for j in range(mons.shape[1]):
+        d = mons.copy()
+        factor = d[:, j].astype(float)
+        d[:, j] = np.maximum(d[:, j] - 1, 0)
+        out.append(vandermonde(points, d) * factor)
     return out
 
 
