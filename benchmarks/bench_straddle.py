@@ -32,7 +32,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from uavcert import random_forest  # noqa: E402
-from uavcert.obstruction import initial_samples, split_search, split_sides  # noqa: E402
+from uavcert.obstruction import initial_samples, obstruction_class, split_search, split_sides  # noqa: E402
 from uavcert.pipeline import true_loop_options, verify_options  # noqa: E402
 
 
@@ -48,7 +48,7 @@ def main() -> None:
           f"{'bound on verified rate':>23s} {'s/forest':>9s} {'x first':>8s}")
     first = None
     for k in (3, 4, 5, 6):
-        crash = straddled = close = open_ = 0
+        counts = dict.fromkeys(("crash", "straddled", "collar", "none"), 0)
         t0 = time.perf_counter()
         for seed in range(args.first_seed, args.first_seed + args.n):
             sc = random_forest(k, seed=seed)
@@ -57,15 +57,11 @@ def main() -> None:
             sides = split_sides(sc, starts, sim)
             search = split_search(sc, sides, starts, sim)
             first = first if first is not None else time.perf_counter() - t1
-            crashed = sides.crash is not None or (search is not None and search.crash is not None)
-            crash += crashed
-            straddled += bool(sides.straddled()) and not crashed
-            near = bool(sides.collar_reason(opts.collar))
-            close += near and not crashed and not sides.straddled()
-            open_ += not (crashed or sides.straddled() or near)
+            counts[obstruction_class(sides, search, collar=opts.collar)] += 1
         per = (time.perf_counter() - t0) / args.n
-        bound = 1 - (crash + straddled) / args.n
-        print(f"{k:2d} {args.n:7d} {crash:6d} {straddled:9d} {close:8d} {open_:5d} {bound:23.2f} {per:9.2f} "
+        bound = 1 - (counts["crash"] + counts["straddled"]) / args.n
+        print(f"{k:2d} {args.n:7d} {counts['crash']:6d} {counts['straddled']:9d} {counts['collar']:8d} "
+              f"{counts['none']:5d} {bound:23.2f} {per:9.2f} "
               f"{per / first:8.2f}", flush=True)
 
 

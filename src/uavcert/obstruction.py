@@ -37,7 +37,7 @@ from uavcert.simulate import Outcome, SimulateOptions, SimulationResult, default
 
 __all__ = [
     "ModelCollisions", "model_collisions", "SplitSides", "split_sides", "SplitSearch", "split_search",
-    "initial_samples",
+    "initial_samples", "obstruction_class",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -242,6 +242,28 @@ def _crash_dict(start: FloatArray | None, obstacle: int, when: float) -> dict[st
     if start is None:
         return None
     return {"start": [float(v) for v in start], "obstacle": int(obstacle), "time": float(when)}
+
+
+def obstruction_class(
+    sides: SplitSides | None, search: SplitSearch | None = None, *, model_hits: bool = False, collar: float = 0.0
+) -> str:
+    """The first obstruction that applies, as one word (see ``Verification.obstruction``).
+
+    In order: ``"crash"`` (a start of the initial set collides in the true loop, in
+    ``sides`` or found by ``search``), ``"straddled"``, ``"model"`` (``model_hits``: the
+    fitted model's own runs reach an obstacle), ``"collar"`` (a true run from the initial
+    set comes closer than ``collar`` [m] > 0), else ``"none"``. ``sides`` None: the true-loop
+    tests did not run.
+    """
+    if sides is not None and (sides.crash is not None or (search is not None and search.crash is not None)):
+        return "crash"
+    if sides is not None and sides.straddled():
+        return "straddled"
+    if model_hits:
+        return "model"
+    if sides is not None and collar > 0 and sides.collar_reason(collar) is not None:
+        return "collar"
+    return "none"
 
 
 def _passes(

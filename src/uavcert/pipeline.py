@@ -36,7 +36,15 @@ from uavcert.barrier import (
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
-from uavcert.obstruction import SplitSearch, SplitSides, initial_samples, model_collisions, split_search, split_sides
+from uavcert.obstruction import (
+    SplitSearch,
+    SplitSides,
+    initial_samples,
+    model_collisions,
+    obstruction_class,
+    split_search,
+    split_sides,
+)
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import Scenario
 from uavcert.simulate import (
@@ -376,16 +384,8 @@ class Verification:
         collar (no certificate promising it); ``"none"``: nothing rules a certificate out
         (the tests did not run, or found nothing).
         """
-        sides, search = self.split, self.split_search
-        if sides is not None and (sides.crash is not None or (search is not None and search.crash is not None)):
-            return "crash"
-        if sides is not None and sides.straddled():
-            return "straddled"
-        if any(o.solution.status is SearchStatus.OBSTRUCTED for o in self.obstacles):
-            return "model"
-        if sides is not None and self.options.collar > 0 and sides.collar_reason(self.options.collar) is not None:
-            return "collar"
-        return "none"
+        hits = any(o.solution.status is SearchStatus.OBSTRUCTED for o in self.obstacles)
+        return obstruction_class(self.split, self.split_search, model_hits=hits, collar=self.options.collar)
 
     @property
     def collar_safe_fraction(self) -> float | None:
