@@ -220,6 +220,7 @@ def test_exact_sets_round_to_the_pipeline_sets(corridor_scene, forest_scene, opt
             q = Polynomial.constant(1.0, 3)
             normalization = Normalization(sc.domain.center, sc.domain.half_width)
             disturbance = ()
+            invariant_variables = ()
 
         c, h = sc.domain.center, sc.domain.half_width
         jobs = [(i, obstacle_problem(sc, _Model, i, vo)) for i in range(len(sc.obstacles))]

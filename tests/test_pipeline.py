@@ -135,6 +135,7 @@ def test_cli_verify_exit_codes(tmp_path, capsys):
         ["verify", "corridor", "--samples", "0"],
         ["verify", "corridor", "--q-degree", "5"],
         ["verify", "corridor", "--alternate", "-1"],
+        ["verify", "corridor", "--invariance", "maybe"],
         ["verify", "corridor", "--psi-slices", "0,abc"],
         ["verify", "corridor", "--psi-slices", "0,2.0"],  # the corridor's psi range is [-1.3, 1.3]
         ["verify", "corridor", "--psi-slices", "0.001,0.004"],  # both would be level_sets.png

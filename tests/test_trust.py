@@ -17,9 +17,11 @@ from uavcert.simulate import Outcome, simulate, wilson_interval
 
 @pytest.fixture(scope="module")
 def trusted(tmp_path_factory):
+    # All three variables (the dense programs, 1.5 m collar); the sparse corridor default
+    # has its own tests (test_invariance.py).
     opts = verify_options(
         "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
-        true_loop_samples=300, safe_set_samples=1000, refine_rounds=0, alternation_rounds=0,
+        true_loop_samples=300, safe_set_samples=1000, refine_rounds=0, alternation_rounds=0, invariance="none",
     )
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
     path = write_certificate(v, tmp_path_factory.mktemp("trusted") / "certificate.json")

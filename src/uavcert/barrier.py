@@ -71,6 +71,19 @@ def _check_polys(name: str, polys: Any, k: int) -> tuple[Polynomial, ...]:
     return out
 
 
+def _involves(poly: Polynomial, variables: tuple[int, ...]) -> bool:
+    """Whether a nonzero term of ``poly`` has a positive exponent of one of ``variables``."""
+    live = poly.coefficients != 0
+    return bool(np.any(poly.monomials[live][:, list(variables)] > 0)) if variables else False
+
+
+def _embed(exponents: IntArray, columns: tuple[int, ...], n: int) -> IntArray:
+    """Exponent rows over the variables ``columns`` written with ``n`` columns (zeros elsewhere)."""
+    out = np.zeros((exponents.shape[0], n), dtype=np.int64)
+    out[:, list(columns)] = exponents
+    return out
+
+
 def _check_number(name: str, value: Any, *, positive: bool = False, signed: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name}: must be a real number, got {value!r}")
@@ -144,6 +157,19 @@ class BarrierProblem:
     disturbance_degree
         Half-degree ``r`` of the Gram block ``w_j * m_r(z)`` that carries the terms linear
         in ``w_j``; None: the smallest that covers them.
+    invariant_variables
+        Indices ``j`` of variables that the field does not depend on (a sparse monomial
+        basis). Every ``p_i`` and the denominator must not involve them (checked). ``B``
+        is then a polynomial in the other variables plus one linear term ``c_j z_j`` per
+        such variable: along a trajectory ``c_j z_j`` changes at the rate ``c_j p_j / q``,
+        which does not involve ``z_j`` either, so it acts like a clock (in a corridor
+        along y the aircraft keeps flying up it, and ``c_y < 0`` lets B fall as it does).
+        Each condition whose target does not involve these variables (the derivative
+        condition without a multiplier ``L``) gets multipliers and a Gram basis in the
+        other variables only, and its set polynomials that involve them are dropped (a
+        multiplier of 0 with an empty basis): the condition then holds on a larger set,
+        which is sound, and the SOS identity holds as it is in all ``k`` variables.
+        Conditions whose target involves them keep the dense form.
 
     Examples
     --------
@@ -170,6 +196,7 @@ class BarrierProblem:
     disturbance_degree: int | None = None
     volume_objective: bool = False
     derivative_multiplier: Polynomial | None = None
+    invariant_variables: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if isinstance(self.variables, str):
@@ -225,6 +252,20 @@ class BarrierProblem:
             isinstance(self.disturbance_degree, bool) or int(self.disturbance_degree) < 0
         ):
             raise ValueError(f"disturbance_degree: must be an integer >= 0, got {self.disturbance_degree!r}")
+        inv = tuple(self.invariant_variables)
+        if any(isinstance(i, bool) or not isinstance(i, numbers.Integral) or not 0 <= i < k for i in inv) or (
+            len(set(inv)) != len(inv) or len(inv) >= k
+        ):
+            raise ValueError(f"invariant_variables: distinct indices in [0, {k}), fewer than {k}, got {inv!r}")
+        inv = tuple(sorted(int(i) for i in inv))
+        set_(self, "invariant_variables", inv)
+        if inv:
+            named = [(f"field[{j}]", pj) for j, pj in enumerate(fld)] + [("denominator", self.denominator)]
+            for label, poly in named:
+                if poly is not None and _involves(poly, inv):
+                    raise ValueError(
+                        f"{label}: depends on {', '.join(names[i] for i in inv)}, which invariant_variables leaves out"
+                    )
 
     @classmethod
     def from_expressions(cls, **kwargs: Any) -> BarrierProblem:
@@ -261,6 +302,23 @@ class BarrierProblem:
                 ok &= g.evaluate(points) >= 0
             keep |= ok
         return keep
+
+    @property
+    def present_variables(self) -> tuple[int, ...]:
+        """Indices of the variables that B and the multipliers may use (all but :attr:`invariant_variables`)."""
+        return tuple(j for j in range(self.n_vars) if j not in self.invariant_variables)
+
+    def barrier_monomials(self) -> IntArray:
+        """``(m, k)`` exponents of every monomial of B.
+
+        All monomials of degree ``<= degree``; with :attr:`invariant_variables`, those in
+        :attr:`present_variables` and one ``z_j`` per invariant variable.
+        """
+        if not self.invariant_variables:
+            return monomial_exponents(self.n_vars, self.degree)
+        dense = _embed(monomial_exponents(len(self.present_variables), self.degree), self.present_variables,
+                       self.n_vars)
+        return np.concatenate([dense, np.eye(self.n_vars, dtype=np.int64)[list(self.invariant_variables)]])
 
     @property
     def disturbed(self) -> tuple[int, ...]:
@@ -450,7 +508,28 @@ def _build(
     prog = MathematicalProgram()
     x = _sos.make_variables(problem.variables)
     prog.AddIndeterminates(np.array(x, dtype=object))
-    xs = Variables(np.array(x, dtype=object))
+    invariant = problem.invariant_variables
+    present = problem.present_variables
+    # B: a polynomial in the present variables plus c_j z_j per invariant variable; L, too,
+    # leaves the invariant variables out.
+    xs = Variables(np.array([x[i] for i in present], dtype=object))
+
+    def mono(half: int, sparse: bool) -> IntArray:
+        if not sparse:
+            return monomial_exponents(k, half)
+        return _embed(monomial_exponents(len(present), half), present, k)
+
+    def affine_basis(half: int, linear: tuple[int, ...]) -> IntArray:
+        # A target of degree <= 2 in each z_j of ``linear``: the monomials of the present
+        # variables, and z_j times those of one degree less.
+        blocks = [mono(half, True)]
+        for j in linear:
+            if half >= 1:
+                blk = mono(half - 1, True)
+                blk[:, j] += 1
+                blocks.append(blk)
+        return np.concatenate(blocks)
+
     free_l: Any = None
     if fixed_barrier is not None:
         bar = _sos.to_drake(fixed_barrier, x)
@@ -461,6 +540,9 @@ def _build(
         free_l = (l_free, slack)
     else:
         bar = prog.NewFreePolynomial(xs, problem.degree, "Bcoef")
+        for j in invariant:
+            c_j = prog.NewContinuousVariables(1, f"Bdrift{j}")[0]
+            bar += DrakePolynomial(c_j * x[j], Variables(np.array([x[j]], dtype=object)))
     if problem.volume_objective and fixed_barrier is None:
         # The mean of B over the box (or over objective_points): linear in B's coefficients.
         coef_map = bar.monomial_to_coefficient_map()
@@ -513,6 +595,13 @@ def _build(
     for cond in conds:
         lifted = cond.name == "derivative" and bool(w)
         vars_ = xw if lifted else x
+        # Sparse where the target leaves every invariant variable out; where it is of degree
+        # <= 2 in them (B's drift terms times L), multipliers in the present variables and
+        # a Gram basis of degree <= 1 in the invariant ones; else dense.
+        in_target = {j: int(cond.target.Degree(x[j])) for j in invariant}
+        sparse = bool(invariant) and all(d == 0 for d in in_target.values())
+        affine = bool(invariant) and not sparse and all(d <= 2 for d in in_target.values())
+        lean = sparse or affine
         top = _even_up(max(cond.degree, 0))
         remainder = cond.target
         reach = top
@@ -520,17 +609,22 @@ def _build(
         for j, g in enumerate(cond.sets):
             gdeg = max(g.degree, 0)
             is_w_box = lifted and j >= len(problem.domain[cond.piece])
+            if sparse and _involves(g, invariant):
+                # Dropped: multiplier 0 (empty basis); the condition then holds on a larger set.
+                cond.mult_grams.append(None)
+                cond.mult_bases.append(np.zeros((0, len(vars_)), dtype=np.int64))
+                continue
             if is_w_box:
                 # delta^2 - w^2: its multiplier mu(z) carries the w^2 block of the Gram.
                 half_w = r_w if r_w is not None else max(0, q_deg + problem.degree - 1 - top // 2)
-                mb = _pad(monomial_exponents(k, half_w), n_all)
+                mb = _pad(mono(half_w, lean), n_all)
                 mdeg = 2 * half_w
             else:
                 if problem.multiplier_degree is not None:
                     mdeg = problem.multiplier_degree
                 else:
                     mdeg = max(0, 2 * ((top - gdeg) // 2))
-                mb = monomial_exponents(k, mdeg // 2)
+                mb = mono(mdeg // 2, lean)
                 if lifted:
                     mb = _pad(mb, n_all)
             mpoly, mgram = prog.NewSosPolynomial(
@@ -543,12 +637,15 @@ def _build(
             if not is_w_box:
                 reach = max(reach, mdeg + gdeg)
         z_basis_half = _even_up(reach) // 2
-        basis = monomial_exponents(k, z_basis_half)
+        if affine:
+            basis = affine_basis(z_basis_half, tuple(j for j, d in in_target.items() if d > 0))
+        else:
+            basis = mono(z_basis_half, sparse)
         if lifted:
             half_w = r_w if r_w is not None else max(0, q_deg + problem.degree - 1 - z_basis_half)
             blocks = [_pad(basis, n_all)]
             for i in range(len(w)):
-                blk = _pad(monomial_exponents(k, half_w), n_all)
+                blk = _pad(mono(half_w, lean), n_all)
                 blk[:, k + i] = 1
                 blocks.append(blk)
             basis = np.concatenate(blocks)
@@ -563,6 +660,8 @@ def _build(
 
 
 def _gram_value(result: Any, gram_vars: Any, eps: float) -> FloatArray:
+    if gram_vars is None:  # a dropped set polynomial: multiplier 0, empty basis
+        return np.zeros((0, 0))
     g = np.asarray(result.GetSolution(np.asarray(gram_vars)), dtype=float)
     g = g.reshape(len(gram_vars), len(gram_vars))
     return 0.5 * (g + g.T) + eps * np.eye(g.shape[0])
@@ -1054,7 +1153,7 @@ def sampled_feasibility(
 
     t0 = time.perf_counter()
     k = problem.n_vars
-    mons = monomial_exponents(k, problem.degree)
+    mons = problem.barrier_monomials()
     x0 = np.asarray(samples.get("initial", np.zeros((0, k))), dtype=float).reshape(-1, k)
     xu = np.asarray(samples.get("unsafe", np.zeros((0, k))), dtype=float).reshape(-1, k)
     xd = np.asarray(samples.get("domain", np.zeros((0, k))), dtype=float).reshape(-1, k)

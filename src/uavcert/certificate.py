@@ -435,6 +435,12 @@ def _poly(d: Any, where: str, name: str, n_vars: int = 3) -> Polynomial:
     return p
 
 
+def _square(rows: Any) -> np.ndarray:
+    """A stored Gram matrix; ``[]`` is the 0 x 0 one of a multiplier left out (an empty basis)."""
+    g = np.array(rows, dtype=float)
+    return g.reshape(0, 0) if g.size == 0 else g
+
+
 def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCertificate, ...]:
     """The SOS certificates of one proof entry; derivative conditions live in ``n_deriv`` variables."""
     if not isinstance(sos, list):
@@ -448,9 +454,9 @@ def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCe
                 condition=c["condition"],
                 piece=int(c["piece"]),
                 multipliers=tuple(_poly(m, f"{at}.multipliers[{k}]", name, n) for k, m in enumerate(c["multipliers"])),
-                multiplier_grams=tuple(np.array(g, dtype=float) for g in c["multiplier_grams"]),
+                multiplier_grams=tuple(_square(g) for g in c["multiplier_grams"]),
                 multiplier_bases=tuple(np.array(b, dtype=np.int64).reshape(-1, n) for b in c["multiplier_bases"]),
-                gram=np.array(c["gram"], dtype=float),
+                gram=_square(c["gram"]),
                 basis=np.array(c["basis"], dtype=np.int64).reshape(-1, n),
             ))
     except (KeyError, TypeError, ValueError) as exc:

@@ -104,7 +104,7 @@ def gram_polynomial(gram: FloatArray, basis: NDArray[np.int64]) -> Polynomial:
     g = np.asarray(gram, dtype=float)
     b = np.asarray(basis, dtype=np.int64)
     n = b.shape[0]
-    mons = (b[:, None, :] + b[None, :, :]).reshape(n * n, -1)
+    mons = (b[:, None, :] + b[None, :, :]).reshape(n * n, b.shape[1])
     return Polynomial(mons, g.reshape(-1)).simplified()
 
 
@@ -132,7 +132,7 @@ def check_gram_identity(
     g = 0.5 * (g + g.T)
     residual = (lhs - gram_polynomial(g, b)).terms()
     pair_count: dict[tuple[int, ...], int] = {}
-    for row in (b[:, None, :] + b[None, :, :]).reshape(size * size, -1).tolist():
+    for row in (b[:, None, :] + b[None, :, :]).reshape(size * size, b.shape[1]).tolist():
         key = tuple(row)
         pair_count[key] = pair_count.get(key, 0) + 1
     bound_sq = 0.0

@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="rounds of counterexample-guided refitting (trusted: 2, paper: 0)")
     ver.add_argument("--alternate", type=_nonneg_int, default=None,
                      help="rounds of B / multiplier alternation that grow each certified set (0: the convex program)")
+    ver.add_argument("--invariance", choices=("auto", "none"), default=None,
+                     help="auto: leave x or y out of the model and the barriers' sparse bases where the true field "
+                          "does not depend on it (an infinite corridor; trusted default); none: always all three")
     ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
     ver.add_argument("--true-loop", type=_nonneg_int, default=None,
                      help=f"true-loop simulations from the certified set (default "
@@ -214,7 +217,13 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         changes = {k: v for k, v in (("barrier_degree", args.degree), ("solver", args.solver), ("seed", args.seed),
                                      ("true_loop_samples", args.true_loop), ("safe_set_samples", args.safe_samples),
                                      ("collar", args.collar), ("refine_rounds", args.refine),
-                                     ("alternation_rounds", args.alternate)) if v is not None}
+                                     ("alternation_rounds", args.alternate),
+                                     ("invariance", args.invariance)) if v is not None}
+        # An explicit degree or collar holds with and without invariance.
+        for name, value in (("invariant_p_degree", args.p_degree), ("invariant_q_degree", args.q_degree),
+                            ("invariant_collar", args.collar)):
+            if value is not None:
+                changes[name] = value
         opts = verify_options(args.method, fit_changes=fit_changes, **changes)
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
@@ -238,9 +247,17 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     )
     path = write_certificate(v, out / "certificate.json")
     fr = v.fit_report
+    opts = v.options  # as run: with the invariant settings where they apply
+    fo = opts.fit
+    kept = [n for i, n in enumerate(("x", "y", "psi")) if i not in fo.invariant_variables]
+    sparse = f" in {', '.join(kept)}" if fo.invariant_variables else ""
     print(f"scenario {scenario.name} ({args.method} method): {len(scenario.obstacles)} obstacles; "
-          f"fit p{opts.fit.p_degree}/q{opts.fit.q_degree} on {opts.fit.samples} samples, psi' RMS error "
+          f"fit p{fo.p_degree}/q{fo.q_degree}{sparse} on {fo.samples} samples, psi' RMS error "
           f"{fr.rms[2]:.3f} rad/s (signal {fr.signal_rms[2]:.3f})")
+    if fo.invariant_variables:
+        names = ", ".join("xy"[i] for i in fo.invariant_variables)
+        print(f"  the true field does not depend on {names} here: sparse bases (model in {', '.join(kept)}; each "
+              f"barrier a polynomial in {', '.join(kept)} plus a linear term in {names})")
     how = v.model.info
     if how.get("kinematics") == "exact":
         print(f"  x', y' exact (sin, cos errors <= {how['sin_error_bound']:.2g}, {how['cos_error_bound']:.2g}); "

@@ -107,6 +107,11 @@ class FitOptions:
         component's mean square on the sample (so (1, 1, 1) weighs relative errors
         equally). One ``q`` is shared: weighting ``x', y'`` more keeps them close to the
         true ``v (-sin psi, cos psi)`` at some cost in ``psi'``.
+    invariant_variables
+        State variables (0: x, 1: y) that the model leaves out: ``p`` and ``q`` are
+        polynomials in the others (a sparse basis). Sound for any scenario (the fit and
+        its error band simply see a model that ignores them), and exact where the true
+        field does not depend on them (:func:`uavcert.sensing.invariant_axes`).
 
     Examples
     --------
@@ -132,6 +137,7 @@ class FitOptions:
     trig_degrees: tuple[int, int] = (3, 2)
     band_confidence: float = 0.95
     collar: float = 0.0
+    invariant_variables: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         _check_degrees(self.p_degree, self.q_degree, self.passes, self.q_margin, self.solver)
@@ -171,6 +177,11 @@ class FitOptions:
             raise ValueError(f"band_confidence must be in (0, 1), got {self.band_confidence!r}")
         if len(self.trig_degrees) != 2 or any(int(d) < 0 for d in self.trig_degrees):
             raise ValueError(f"trig_degrees must be two integers >= 0, got {self.trig_degrees!r}")
+        inv = tuple(self.invariant_variables)
+        bad = any(isinstance(i, bool) or not isinstance(i, int) or i not in (0, 1) for i in inv)
+        if bad or len(set(inv)) != len(inv):
+            raise ValueError(f"invariant_variables must be distinct indices among 0 (x) and 1 (y), got {inv!r}")
+        object.__setattr__(self, "invariant_variables", tuple(sorted(inv)))
 
 
 def _check_degrees(
@@ -220,6 +231,10 @@ class RationalModel:
     info
         How the model was made (kinematics, bands and how they were obtained), for the
         certificate file.
+    invariant_variables
+        Variables that ``q`` and the ``p_j`` of the other variables do not involve (the
+        fit's sparse basis, :attr:`FitOptions.invariant_variables`); the barrier programs
+        then leave them out too.
     """
 
     p: tuple[Polynomial, ...]
@@ -229,6 +244,7 @@ class RationalModel:
     normalization: Normalization
     disturbance: tuple[float, ...] = ()
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    invariant_variables: tuple[int, ...] = ()
 
     def rate(self, z: ArrayLike) -> FloatArray:
         """``dz/dt = p(z) / q(z)`` at ``(n, k)`` normalised states, shape ``(n, k)`` [1/s]."""
@@ -473,6 +489,7 @@ def fit_rational(
     weights: ArrayLike | None = None,
     component_weights: ArrayLike | None = None,
     solver: str | None = None,
+    invariant_variables: tuple[int, ...] = (),
 ) -> tuple[tuple[Polynomial, ...], Polynomial, FloatArray, IntArray, dict[str, Any]]:
     """Fit ``zdot ~ p(z) / q(z)`` with one SOS denominator ``q``, in any dimension ``k``.
 
@@ -503,6 +520,9 @@ def fit_rational(
         ``(k,)`` non-negative weights ``c_j`` of the components; None for all ones.
     solver
         ``"clarabel"`` (None), ``"scs"``, ``"csdp"`` or ``"mosek"``.
+    invariant_variables
+        Indices of variables that ``p`` and ``q`` leave out (a sparse basis: monomials in
+        the other variables only), for a field known not to depend on them.
 
     Returns
     -------
@@ -552,9 +572,20 @@ def fit_rational(
         raise ValueError(f"component_weights must be ({k},), finite, >= 0 and not all zero")
     sqrt_cw = np.sqrt(cw)
 
-    p_mons = monomial_exponents(k, p_degree)
-    q_mons = monomial_exponents(k, q_degree)
-    basis = monomial_exponents(k, q_degree // 2)
+    inv = tuple(sorted({int(i) for i in invariant_variables}))
+    if any(not 0 <= i < k for i in inv) or len(inv) >= k:
+        raise ValueError(f"invariant_variables must be fewer than {k} indices in [0, {k}), got {invariant_variables!r}")
+    present = [j for j in range(k) if j not in inv]
+
+    def mons(degree: int) -> IntArray:
+        sub = monomial_exponents(len(present), degree)
+        out = np.zeros((sub.shape[0], k), dtype=np.int64)
+        out[:, present] = sub
+        return out
+
+    p_mons = mons(p_degree)
+    q_mons = mons(q_degree)
+    basis = mons(q_degree // 2)
     nb = basis.shape[0]
     if n < p_mons.shape[0] + q_mons.shape[0]:
         raise ValueError(
@@ -746,9 +777,12 @@ def fit_closed_loop(
         weights=weights,
         component_weights=relative,
         solver=opts.solver,
+        invariant_variables=opts.invariant_variables,
     )
     how: dict[str, Any] = {"kinematics": opts.kinematics, "samples": int(len(states)),
                            "extra_states": int(len(states) - opts.samples)}
+    if opts.invariant_variables:
+        how["invariant_variables"] = list(opts.invariant_variables)
     if opts.kinematics == "exact":
         v = scenario.aircraft.speed
         c_psi, h_psi = float(norm.center[2]), float(norm.half_width[2])
@@ -764,7 +798,8 @@ def fit_closed_loop(
             sin_error_bound=sin_err,
             cos_error_bound=cos_err,
         )
-    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm, info=how)
+    model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm, info=how,
+                          invariant_variables=opts.invariant_variables)
 
     n_test = opts.holdout if opts.holdout is not None else opts.samples
     test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1], opts.collar)

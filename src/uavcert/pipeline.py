@@ -47,6 +47,7 @@ from uavcert.obstruction import (
 )
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.scenario import Scenario
+from uavcert.sensing import invariant_axes
 from uavcert.simulate import (
     Outcome,
     SafeSetEstimate,
@@ -60,6 +61,7 @@ __all__ = [
     "VerifyOptions",
     "VerifyStatus",
     "verify_options",
+    "effective_options",
     "PRESETS",
     "ObstacleResult",
     "Verification",
@@ -164,6 +166,17 @@ class VerifyOptions:
         grows by less than 1 %. 0: the convex program only.
     alternation_multiplier_degree
         Degree of L (any sign).
+    invariance
+        ``"auto"``: where the true field does not depend on x or y
+        (:func:`uavcert.sensing.invariant_axes`, e.g. an infinite corridor), the model
+        leaves that variable out and each barrier depends on it only through one linear
+        term (sparse monomial bases, :attr:`uavcert.barrier.BarrierProblem.invariant_variables`).
+        The programs are then much smaller, which pays for a closer fit and so a smaller
+        error band and collar: the ``invariant_*`` settings replace ``fit.p_degree``,
+        ``fit.q_degree`` and ``collar`` there (:func:`effective_options`). ``"none"``:
+        always all three variables.
+    invariant_p_degree, invariant_q_degree, invariant_collar
+        Those replacements (None: keep the general setting).
     obstruction_samples
         States of the initial set from which, before any SOS program, the fitted model and
         the true loop are run (:mod:`uavcert.obstruction`). If a model trajectory reaches
@@ -203,6 +216,10 @@ class VerifyOptions:
     alternation_rounds: int = 0
     alternation_multiplier_degree: int = 2
     obstruction_samples: int = 500
+    invariance: str = "none"
+    invariant_p_degree: int | None = None
+    invariant_q_degree: int | None = None
+    invariant_collar: float | None = None
 
     def __post_init__(self) -> None:
         if self.barrier_degree < 2 or self.barrier_degree % 2:
@@ -218,6 +235,15 @@ class VerifyOptions:
             raise ValueError(f"derivative_region must be 'box' or 'outside', got {self.derivative_region!r}")
         if self.guard_region not in ("box", "outside"):
             raise ValueError(f"guard_region must be 'box' or 'outside', got {self.guard_region!r}")
+        if self.invariance not in ("none", "auto"):
+            raise ValueError(f"invariance must be 'none' or 'auto', got {self.invariance!r}")
+        for name in ("invariant_p_degree", "invariant_q_degree"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0
+                                      or (name == "invariant_q_degree" and value % 2)):
+                raise ValueError(f"{name} must be an integer >= 0 (q: even) or None, got {value!r}")
+        if self.invariant_collar is not None and not self.invariant_collar >= 0:
+            raise ValueError(f"invariant_collar must be >= 0 metres or None, got {self.invariant_collar}")
         if self.alternation_rounds < 0 or self.alternation_multiplier_degree < 0:
             raise ValueError("alternation_rounds and alternation_multiplier_degree must be >= 0")
         if self.precheck_seconds is not None and (
@@ -252,7 +278,10 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
     psi faces (so "leaves the domain" means leaving the x-y box; their condition, too,
     only outside the grown obstacles), up to two rounds of
     counterexample-guided refitting, and two rounds of the B / multiplier alternation
-    (``dB/dt <= L B`` with L of degree 2) that grow the certified set.
+    (``dB/dt <= L B`` with L of degree 2) that grow the certified set. Where the true field
+    does not depend on x or y (an infinite corridor), sparse bases (``invariance="auto"``)
+    make the programs small enough for a p5/q4 fit, whose smaller error band allows a
+    0.5 m collar there.
 
     Examples
     --------
@@ -274,6 +303,9 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
             guard_region="outside",
             refine_rounds=2,
             alternation_rounds=2,
+            invariance="auto",
+            invariant_q_degree=4,
+            invariant_collar=0.5,
         )
     else:
         raise ValueError(f"unknown method {method!r} (known: {', '.join(PRESETS)})")
@@ -533,6 +565,7 @@ def _problem(scenario: Scenario, model: RationalModel, index: int, options: Veri
         gram_margin=_gram_margin(options),
         disturbance=tuple(model.disturbance) if options.robust else (),
         volume_objective=options.volume_objective,
+        invariant_variables=tuple(model.invariant_variables),
     )
 
 
@@ -743,7 +776,10 @@ def verify(
     say = progress or (lambda msg: None)
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
-    say("fitting the closed loop")
+    opts = effective_options(scenario, opts)
+    axes = opts.fit.invariant_variables
+    say("fitting the closed loop" + (f" (the field does not depend on {', '.join('xy'[i] for i in axes)}: "
+                                     "sparse bases)" if axes else ""))
     model, fit_report = fit_closed_loop(scenario, opts.fit)
     seconds["fit"] = time.perf_counter() - t0
     # The initial states of the obstruction tests: the true loop runs from them once, the
@@ -854,6 +890,36 @@ def verify(
         split=sides,
         split_search=search,
     )
+
+
+def effective_options(scenario: Scenario, opts: VerifyOptions) -> VerifyOptions:
+    """The settings :func:`verify` runs ``scenario`` with (and records in its result).
+
+    ``opts`` as given, except under ``invariance="auto"`` where the true field does not
+    depend on x or y (:func:`uavcert.sensing.invariant_axes`): then the fit leaves those
+    variables out (``fit.invariant_variables``) and the ``invariant_*`` settings replace
+    the fit's degrees and the collar.
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> o = verify_options("trusted", invariance="auto", invariant_p_degree=9, invariant_collar=0.5)
+    >>> e = effective_options(load_scenario("corridor"), o)
+    >>> e.fit.invariant_variables, e.fit.p_degree, e.collar, e.fit.collar
+    ((1,), 9, 0.5, 0.5)
+    >>> effective_options(load_scenario("forest3"), o) is o
+    True
+    """
+    axes = invariant_axes(scenario) if opts.invariance == "auto" else ()
+    if not axes or opts.fit.invariant_variables == axes:
+        return opts
+    fit = dataclasses.replace(
+        opts.fit, invariant_variables=axes,
+        p_degree=opts.fit.p_degree if opts.invariant_p_degree is None else opts.invariant_p_degree,
+        q_degree=opts.fit.q_degree if opts.invariant_q_degree is None else opts.invariant_q_degree,
+    )
+    collar = opts.collar if opts.invariant_collar is None else opts.invariant_collar
+    return dataclasses.replace(opts, fit=dataclasses.replace(fit, collar=collar), collar=collar)
 
 
 def true_loop_options(opts: VerifyOptions) -> SimulateOptions:

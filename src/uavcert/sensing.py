@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from uavcert.scenario import Scenario
 
-__all__ = ["cast_rays", "pack_obstacles", "ray_directions"]
+__all__ = ["cast_rays", "pack_obstacles", "ray_directions", "invariant_axes"]
 
 FloatArray = NDArray[np.float64]
 
@@ -195,3 +195,65 @@ def cast_rays(scenario: Scenario, states: FloatArray) -> FloatArray:
         normals, offsets, vertices, starts, float(scenario.sensor.max_range), out,
     )
     return out
+
+
+def _segment_meets_box(p0: tuple[float, float], p1: tuple[float, float], lo: FloatArray, hi: FloatArray) -> bool:
+    """Whether the closed segment ``p0 p1`` meets the closed box ``[lo, hi]`` (Liang-Barsky clipping)."""
+    t0, t1 = 0.0, 1.0
+    for j in range(2):
+        d = p1[j] - p0[j]
+        for num, den in ((p0[j] - lo[j], -d), (hi[j] - p0[j], d)):
+            # The part of the segment on the box's side of this face: den * t <= num.
+            if den == 0.0:
+                if num < 0.0:
+                    return False
+                continue
+            t = num / den
+            if den > 0.0:
+                t1 = min(t1, t)
+            else:
+                t0 = max(t0, t)
+            if t0 > t1:
+                return False
+    return True
+
+
+def invariant_axes(scenario: Scenario) -> tuple[int, ...]:
+    """The planar axes (0: x, 1: y) along which the true closed-loop field is invariant on the domain.
+
+    Every reading of a ray from a state of the domain is decided by the obstacles' edges
+    within ``max_range`` of the domain's x-y box: in the box grown by ``max_range``
+    (and by each obstacle's ``position_uncertainty``). If every edge that meets that
+    grown box is parallel to the y axis (its two vertices have the same x), moving a
+    state along y changes no reading, so the field, which depends on the position only
+    through the readings, does not depend on y: axis 1 is invariant. Likewise axis 0
+    with edges parallel to x. An "infinite corridor" along y is invariant in y. The test
+    is exact (float equality of the vertices) and conservative (a box, not the disc of
+    each ray's reach).
+
+    Examples
+    --------
+    >>> from uavcert.scenario import load_scenario
+    >>> invariant_axes(load_scenario("corridor")), invariant_axes(load_scenario("forest3"))
+    ((1,), ())
+    """
+    reach = float(scenario.sensor.max_range)
+    lo0 = np.array([scenario.domain.x[0], scenario.domain.y[0]], dtype=float)
+    hi0 = np.array([scenario.domain.x[1], scenario.domain.y[1]], dtype=float)
+    axes = []
+    for axis in (0, 1):
+        ok = True
+        for o in scenario.obstacles:
+            grow = reach + float(o.position_uncertainty)
+            lo, hi = lo0 - grow, hi0 + grow
+            v = o.vertices
+            for a, b in zip(v, v[1:] + v[:1]):
+                # An edge parallel to ``axis`` has equal coordinates across it.
+                if a[1 - axis] != b[1 - axis] and _segment_meets_box(a, b, lo, hi):
+                    ok = False
+                    break
+            if not ok:
+                break
+        if ok:
+            axes.append(axis)
+    return tuple(axes)
