@@ -34,6 +34,8 @@ OPTIONS = {
     "alternation (L const)": ("paper", {"alternation_rounds": 3, "alternation_multiplier_degree": 0}),
     "outside+alternation": ("paper", {"derivative_region": "outside", "alternation_rounds": 3,
                                       "alternation_multiplier_degree": 0}),
+    "paper, sparse bases": ("paper", {"invariance": "auto"}),
+    "trusted, dense (old default)": ("trusted", {"invariance": "none"}),
     "trusted, convex only": ("trusted", {"alternation_rounds": 0}),
     "default (trusted)": ("trusted", {}),
 }
@@ -55,7 +57,7 @@ def main() -> None:
         if d != 4:
             options[f"paper, degree {d}"] = ("paper", {"barrier_degree": d})
     out = Path("out/tightness")
-    print(f"{'scenario':14s} {'option':22s} {'status':9s} {'certified':>9s} {'tightness':>9s} {'collisions':>11s} "
+    print(f"{'scenario':14s} {'option':28s} {'status':9s} {'certified':>9s} {'tightness':>9s} {'collisions':>11s} "
           f"{'time [s]':>8s} {'x paper':>7s} {'collar-safe':>11s} {'of it':>6s}")
     for name, sc in named:
         if args.only and name not in args.only.split(","):
@@ -75,7 +77,7 @@ def main() -> None:
             # With a collar: the fraction whose true runs keep it, and the certified share of that.
             cs = "-" if v.collar_safe_fraction is None else f"{v.collar_safe_fraction:.3f}"
             ct = "-" if v.collar_tightness is None else f"{v.collar_tightness:.3f}"
-            print(f"{name:14s} {label:22s} {v.status.name.lower():9s} {v.certified_fraction:9.3f} {tight:>9s} "
+            print(f"{name:14s} {label:28s} {v.status.name.lower():9s} {v.certified_fraction:9.3f} {tight:>9s} "
                   f"{coll:>11s} {dt:8.1f} {dt / base:7.2f} {cs:>11s} {ct:>6s}", flush=True)
         plot_level_sets(runs["paper"], out / f"{name}-paper-vs-default.png", others=runs["default (trusted)"],
                         labels=("paper method", "default: trusted"))

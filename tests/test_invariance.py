@@ -8,7 +8,7 @@ import pytest
 from uavcert import load_scenario
 from uavcert.barrier import BarrierProblem, SearchStatus, sampled_feasibility, search_barrier
 from uavcert.check import check_barrier
-from uavcert.exact import RationalPolynomial, exact_check_barrier
+from uavcert.exact import exact_check_barrier
 from uavcert.fit import FitOptions, fit_rational
 from uavcert.pipeline import VerifyOptions, effective_options, verify_options
 from uavcert.sensing import invariant_axes
@@ -75,7 +75,7 @@ def test_fit_with_an_invariant_variable_equals_the_fit_without_it():
         FitOptions(invariant_variables=(2,))
 
 
-def _clock_problem(invariant):
+def _clock_problem(invariant, domain=("1 - x^2", "1 - y^2")):
     """x' = 1, y' = 1 on [-1, 1]^2: from x - y <= -1.7 the flight leaves the box before x = 0.5.
 
     No barrier B(x) exists (it would have to fall along x from <= 0 to >= 1), but
@@ -84,7 +84,7 @@ def _clock_problem(invariant):
     return BarrierProblem.from_expressions(
         variables=("x", "y"), field=("1", "1"),
         initial=("(x + 1) * (-0.9 - x) / 0.0025", "(y - 0.8) * (1 - y) / 0.01"),
-        unsafe=("x - 0.5", "1 - x^2", "1 - y^2"), domain=(("1 - x^2", "1 - y^2"),), degree=2,
+        unsafe=("x - 0.5", "1 - x^2", "1 - y^2"), domain=(domain,), degree=2,
         invariant_variables=invariant)
 
 
@@ -134,15 +134,43 @@ def test_problems_whose_field_depends_on_the_invariant_variable_are_refused():
                                         unsafe=("x - 2",), domain=((),), invariant_variables=(0,))
 
 
-def test_exact_sets_drop_nothing_the_identity_needs():
-    """A dropped set polynomial has multiplier 0: the exact identity holds without it."""
-    sol = search_barrier(_clock_problem((1,)))
+def test_a_set_that_mixes_x_and_y_is_kept_not_dropped():
+    """Dropping ``3 - x - y`` would widen the derivative piece in x: it keeps a multiplier."""
+    prob = _clock_problem((1,), domain=("1 - x^2", "1 - y^2", "3 - x - y"))
+    sol = search_barrier(prob)
+    assert sol.status is SearchStatus.FOUND
     deriv = next(c for c in sol.sos if c.condition == "derivative")
-    assert deriv.multipliers[1].terms() == {}
-    target = -(sol.barrier.derivative(0) + sol.barrier.derivative(1))
-    lhs = RationalPolynomial.from_polynomial(target) - RationalPolynomial.from_polynomial(
-        deriv.multipliers[0]) * RationalPolynomial.from_polynomial(_clock_problem((1,)).domain[0][0])
-    assert all(m[1] == 0 for m in lhs.terms)  # y-free, as the Gram basis
+    assert len(deriv.multiplier_bases) == 3 and all(len(b) > 0 for b in deriv.multiplier_bases)
+    assert np.any(deriv.basis[:, 1] == 1) and deriv.basis[:, 1].max() == 1  # y to degree 1: the affine form
+    assert exact_check_barrier(sol, {"initial": prob.initial, "unsafe": prob.unsafe, "domain": prob.domain}).ok
+
+
+def test_every_control_law_depends_on_the_position_only_through_the_readings():
+    """What invariant_axes assumes: the same readings and heading give the same yaw rate anywhere."""
+    from uavcert.controller import CONTROL_LAWS, yaw_rate
+    from uavcert.scenario import CONTROLLER_GAINS
+
+    s = load_scenario("corridor")
+    rng = np.random.default_rng(4)
+    states = s.domain.sample(rng, 50)
+    ranges = np.where(rng.uniform(size=(50, s.sensor.rays)) < 0.3, np.inf, rng.uniform(1, 25, (50, s.sensor.rays)))
+    moved = states + np.column_stack([rng.uniform(-40, 40, 50), rng.uniform(-40, 40, 50), np.zeros(50)])
+    for kind in CONTROL_LAWS:
+        gains = {g.name: 1.0 for g in CONTROLLER_GAINS[kind]}
+        params = s.replace(controller={"kind": kind, **gains}).controller
+        np.testing.assert_array_equal(yaw_rate(states, ranges, params, s.sensor, 10.0),
+                                      yaw_rate(moved, ranges, params, s.sensor, 10.0))
+
+
+def test_explicit_collar_and_degrees_hold_under_invariance():
+    o = verify_options("trusted", collar=1.5, fit_changes={"q_degree": 2})
+    e = effective_options(load_scenario("corridor"), o)
+    assert (e.collar, e.fit.q_degree, e.fit.invariant_variables) == (1.5, 2, (1,))
+    # Setting the invariant ones as well: those win there.
+    e = effective_options(load_scenario("corridor"), verify_options("trusted", collar=1.5, invariant_collar=0.75))
+    assert e.collar == 0.75 and verify_options("trusted", collar=1.5, invariant_collar=0.75).collar == 1.5
+    # Applying them twice changes nothing.
+    assert effective_options(load_scenario("corridor"), e) == e
 
 
 def test_effective_options_follow_the_scenario_and_the_option():
@@ -222,6 +250,33 @@ def test_cli_says_when_it_uses_the_sparse_bases(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "fit p5/q4 in x, psi on 3000 samples" in text and "does not depend on y here" in text
     assert "keep the 0.5 m collar" in text and "status: verified" in text
+    # The file holds dropped multipliers ([] bases) and re-checks; tampering with them fails.
+    import json
+
+    path = tmp_path / "certificate.json"
+    data = json.loads(path.read_text())
+    entries = [c for e in data["proof"]["barriers"] + data["proof"]["guards"] for c in e["sos"]]
+    dropped = [(c, k) for c in entries for k, b in enumerate(c["multiplier_bases"]) if b == []]
+    kept = [(c, k) for c in entries if c["condition"] == "derivative"
+            for k, b in enumerate(c["multiplier_bases"]) if b != []]
+    assert dropped and kept
+    assert main(["check", str(path)]) == 0
+    capsys.readouterr()
+    for label, (c, k) in (("planted", dropped[0]), ("removed", kept[0])):
+        bad = json.loads(path.read_text())
+        entry = next(x for e in bad["proof"]["barriers"] + bad["proof"]["guards"] for x in e["sos"]
+                     if x["condition"] == c["condition"] and x["piece"] == c["piece"] and x["basis"] == c["basis"])
+        if label == "planted":  # a nonzero multiplier where the proof had none
+            entry["multipliers"][k] = {"monomials": [[0] * len(entry["basis"][0])], "coefficients": [1e-3]}
+        else:  # a needed multiplier taken out
+            entry["multipliers"][k] = {"monomials": [], "coefficients": []}
+            entry["multiplier_bases"][k], entry["multiplier_grams"][k] = [], []
+            if "multiplier_grams_exact" in entry:
+                entry["multiplier_grams_exact"][k] = []
+        tampered = tmp_path / f"{label}.json"
+        tampered.write_text(json.dumps(bad))
+        assert main(["check", str(tampered)]) != 0, label
+        capsys.readouterr()
     # --invariance none: all three variables, the general trusted settings (p5/q2, 1.5 m).
     assert main(argv + ["--invariance", "none"]) == 0
     text = capsys.readouterr().out

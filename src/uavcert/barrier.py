@@ -77,6 +77,12 @@ def _involves(poly: Polynomial, variables: tuple[int, ...]) -> bool:
     return bool(np.any(poly.monomials[live][:, list(variables)] > 0)) if variables else False
 
 
+def _degree_in(poly: Polynomial, variable: int) -> int:
+    """The highest exponent of ``variable`` in a nonzero term of ``poly`` (0 if none)."""
+    live = poly.coefficients != 0
+    return int(poly.monomials[live][:, variable].max(initial=0))
+
+
 def _embed(exponents: IntArray, columns: tuple[int, ...], n: int) -> IntArray:
     """Exponent rows over the variables ``columns`` written with ``n`` columns (zeros elsewhere)."""
     out = np.zeros((exponents.shape[0], n), dtype=np.int64)
@@ -165,11 +171,14 @@ class BarrierProblem:
         which does not involve ``z_j`` either, so it acts like a clock (in a corridor
         along y the aircraft keeps flying up it, and ``c_y < 0`` lets B fall as it does).
         Each condition whose target does not involve these variables (the derivative
-        condition without a multiplier ``L``) gets multipliers and a Gram basis in the
-        other variables only, and its set polynomials that involve them are dropped (a
-        multiplier of 0 with an empty basis): the condition then holds on a larger set,
-        which is sound, and the SOS identity holds as it is in all ``k`` variables.
-        Conditions whose target involves them keep the dense form.
+        condition without a multiplier ``L``), and whose sets involve them only in set
+        polynomials of these variables alone (the domain's y interval), gets multipliers
+        and a Gram basis in the other variables only; those set polynomials are dropped
+        (a multiplier of 0 with an empty basis): the condition then holds on a larger set,
+        which is sound, and the SOS identity holds as it is in all ``k`` variables. A
+        condition of degree at most 2 in them (target and sets) gets multipliers in the
+        other variables and a Gram basis of degree at most 1 in them; any other keeps the
+        dense form.
 
     Examples
     --------
@@ -598,9 +607,13 @@ def _build(
         # Sparse where the target leaves every invariant variable out; where it is of degree
         # <= 2 in them (B's drift terms times L), multipliers in the present variables and
         # a Gram basis of degree <= 1 in the invariant ones; else dense.
+        # Sets that involve an invariant variable are dropped only if they involve nothing
+        # else (the domain's y interval): dropping a slanted edge would widen the set in x.
         in_target = {j: int(cond.target.Degree(x[j])) for j in invariant}
-        sparse = bool(invariant) and all(d == 0 for d in in_target.values())
-        affine = bool(invariant) and not sparse and all(d <= 2 for d in in_target.values())
+        mixed = [g for g in cond.sets if _involves(g, invariant) and _involves(g, present)]
+        sparse = bool(invariant) and all(d == 0 for d in in_target.values()) and not mixed
+        in_sets = {j: max((_degree_in(g, j) for g in cond.sets), default=0) for j in invariant}
+        affine = bool(invariant) and not sparse and all(max(in_target[j], in_sets[j]) <= 2 for j in invariant)
         lean = sparse or affine
         top = _even_up(max(cond.degree, 0))
         remainder = cond.target
@@ -638,7 +651,7 @@ def _build(
                 reach = max(reach, mdeg + gdeg)
         z_basis_half = _even_up(reach) // 2
         if affine:
-            basis = affine_basis(z_basis_half, tuple(j for j, d in in_target.items() if d > 0))
+            basis = affine_basis(z_basis_half, tuple(j for j in invariant if in_target[j] or in_sets[j]))
         else:
             basis = mono(z_basis_half, sparse)
         if lifted:
@@ -1144,8 +1157,9 @@ def sampled_feasibility(
     Returns
     -------
     SampledTest
-        If ``feasible_on_samples`` is False, no barrier of this degree exists: the SOS
-        search can be skipped.
+        If ``feasible_on_samples`` is False, no barrier of this degree (over
+        :meth:`BarrierProblem.barrier_monomials`: with ``invariant_variables``, of the
+        sparse form only) exists: the SOS search can be skipped.
     """
     from itertools import product
 

@@ -110,11 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--p-degree", type=_nonneg_int, default=None,
                      help=f"numerator degree of the fit (default {_default(FitOptions, 'p_degree')})")
     ver.add_argument("--q-degree", type=_nonneg_int, default=None,
-                     help="denominator degree of the fit (even; default 2 for trusted, 4 for paper)")
+                     help="denominator degree of the fit (even; default 2 for trusted, 4 for paper and for "
+                          "trusted with the sparse bases)")
     ver.add_argument("--samples", type=_positive_int, default=None,
                      help=f"samples of the true field for the fit (default {_default(FitOptions, 'samples')})")
     ver.add_argument("--seed", type=_nonneg_int, default=None, help="random seed (default 0)")
-    ver.add_argument("--collar", type=float, default=None, help="clearance around obstacles [m] (trusted: 1.5)")
+    ver.add_argument("--collar", type=float, default=None,
+                     help="clearance around obstacles [m] (trusted: 1.5, or 0.5 with the sparse bases of "
+                          "--invariance auto)")
     ver.add_argument("--refine", type=_nonneg_int, default=None,
                      help="rounds of counterexample-guided refitting (trusted: 2, paper: 0)")
     ver.add_argument("--alternate", type=_nonneg_int, default=None,
@@ -219,11 +222,6 @@ def _cmd_verify(args: argparse.Namespace) -> int:
                                      ("collar", args.collar), ("refine_rounds", args.refine),
                                      ("alternation_rounds", args.alternate),
                                      ("invariance", args.invariance)) if v is not None}
-        # An explicit degree or collar holds with and without invariance.
-        for name, value in (("invariant_p_degree", args.p_degree), ("invariant_q_degree", args.q_degree),
-                            ("invariant_collar", args.collar)):
-            if value is not None:
-                changes[name] = value
         opts = verify_options(args.method, fit_changes=fit_changes, **changes)
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)

@@ -291,6 +291,13 @@ def verify_options(method: str = "trusted", **changes: Any) -> VerifyOptions:
     2.0
     """
     fit_changes = changes.pop("fit_changes", {})
+    # An explicit collar or fit degree holds with and without invariance (unless its
+    # invariant_* setting is given too).
+    for name, value in (("invariant_collar", changes.get("collar")),
+                        ("invariant_p_degree", fit_changes.get("p_degree")),
+                        ("invariant_q_degree", fit_changes.get("q_degree"))):
+        if value is not None:
+            changes.setdefault(name, value)
     if method == "paper":
         base = VerifyOptions()
     elif method == "trusted":
@@ -911,7 +918,7 @@ def effective_options(scenario: Scenario, opts: VerifyOptions) -> VerifyOptions:
     True
     """
     axes = invariant_axes(scenario) if opts.invariance == "auto" else ()
-    if not axes or opts.fit.invariant_variables == axes:
+    if not axes:
         return opts
     fit = dataclasses.replace(
         opts.fit, invariant_variables=axes,
@@ -984,8 +991,8 @@ def _certify(
             if not test.feasible_on_samples:
                 solutions[i] = BarrierSolution(
                     SearchStatus.INFEASIBLE, problem, None, (), "lp-precheck",
-                    f"no degree-{problem.degree} barrier exists even on {sum(test.n.values())} sampled states "
-                    f"(LP margin {test.margin:.2g})", 0.0,
+                    f"no degree-{problem.degree} barrier{_form(problem)} exists even on {sum(test.n.values())} "
+                    f"sampled states (LP margin {test.margin:.2g})", 0.0,
                 )
         seconds["precheck"] = time.perf_counter() - t_p
         if opts.guard_heading and any(solutions[i] is not None for i in range(n_obs)):
@@ -1053,6 +1060,16 @@ def _certify(
     barriers = [r.solution.barrier if r.obstacle in proved else None for r in results + guards]
     return {"results": results, "guards": guards, "reasons": reasons, "barriers": barriers,
             "q_check": q_check, "seconds": seconds, "exact": exact, "alternation": history}
+
+
+def _form(problem: BarrierProblem) -> str:
+    """`` of the sparse form (...)`` for a problem with invariant variables, else empty."""
+    inv = problem.invariant_variables
+    if not inv:
+        return ""
+    names = problem.variables
+    kept = ", ".join(n for j, n in enumerate(names) if j not in inv)
+    return f" of the sparse form (a polynomial in {kept} plus {' + '.join(f'c {names[j]}' for j in inv)})"
 
 
 def _upstream_states(scenario: Scenario, starts: FloatArray, opts: VerifyOptions) -> FloatArray:

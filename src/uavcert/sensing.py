@@ -229,7 +229,8 @@ def invariant_axes(scenario: Scenario) -> tuple[int, ...]:
     through the readings, does not depend on y: axis 1 is invariant. Likewise axis 0
     with edges parallel to x. An "infinite corridor" along y is invariant in y. The test
     is exact (float equality of the vertices) and conservative (a box, not the disc of
-    each ray's reach).
+    each ray's reach). It assumes what every law of :mod:`uavcert.controller` does: the
+    yaw rate depends on the position only through the readings (tested for each law).
 
     Examples
     --------
@@ -237,7 +238,8 @@ def invariant_axes(scenario: Scenario) -> tuple[int, ...]:
     >>> invariant_axes(load_scenario("corridor")), invariant_axes(load_scenario("forest3"))
     ((1,), ())
     """
-    reach = float(scenario.sensor.max_range)
+    # A hair more than the range, so that rounding cannot put a reachable vertex outside.
+    reach = float(scenario.sensor.max_range) * (1 + 1e-9) + 1e-9
     lo0 = np.array([scenario.domain.x[0], scenario.domain.y[0]], dtype=float)
     hi0 = np.array([scenario.domain.x[1], scenario.domain.y[1]], dtype=float)
     axes = []
