@@ -13,7 +13,8 @@ states of the initial set (the states `verify` uses, seed 0):
   collar of 1.5 m;
 * model hits: how many of the fitted model's own trajectories reach an obstacle (grown by
   the method's collar), for the paper's fit (p5/q4) and the trusted one (p5/q2, exact
-  kinematics, collar 1.5 m), and the trusted psi' error band [rad/s];
+  kinematics, collar 1.5 m; on the corridor the sparse default's p5/q4 in x and psi and
+  0.5 m, as `verify` runs it), and the trusted psi' error band [rad/s];
 * the time of the tests, as a ratio to the fit of the same scenario in the same process.
 
 Run:  python benchmarks/bench_obstructions.py [--n 500]
@@ -32,7 +33,7 @@ import numpy as np  # noqa: E402
 from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides  # noqa: E402
-from uavcert.pipeline import true_loop_options, verify_options  # noqa: E402
+from uavcert.pipeline import effective_options, true_loop_options, verify_options  # noqa: E402
 
 RANDOM = [(3, 1), (4, 2), (5, 3), (6, 4), (4, 5)]
 
@@ -48,7 +49,7 @@ def main() -> None:
           f"{'band':>6s} {'fit [s]':>7s} {'tests [s]':>9s} {'x fit':>6s}")
     for name, sc in named:
         starts = initial_samples(sc, args.n, 0)
-        trusted, paper = verify_options("trusted"), verify_options("paper")
+        trusted, paper = effective_options(sc, verify_options("trusted")), verify_options("paper")
         t0 = time.perf_counter()
         m_trusted, _ = fit_closed_loop(sc, trusted.fit)
         t_fit = time.perf_counter() - t0
