@@ -281,3 +281,12 @@ def test_cli_says_when_it_uses_the_sparse_bases(tmp_path, capsys):
     assert main(argv + ["--invariance", "none"]) == 0
     text = capsys.readouterr().out
     assert "fit p5/q2 on 3000 samples" in text and "does not depend" not in text and "1.5 m collar" in text
+
+
+def test_report_says_which_fit_and_bases_it_used(corridor_sparse, tmp_path):
+    from uavcert.report import write_report
+
+    v, _ = corridor_sparse
+    page = write_report(v, tmp_path)["html"].read_text()
+    assert "fit: p5/q4 in x, psi (the true field does not depend on y here" in page
+    assert "stays 0.5 m clear of every obstacle" in page

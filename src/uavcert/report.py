@@ -478,6 +478,13 @@ def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[floa
     why = f"<p>Why:</p><ul>{why}</ul>" if why else ""
     if v.split_search is not None:
         safe += f"<li>initial set: {html.escape(v.split_search.summary())}</li>"
+    inv = v.options.fit.invariant_variables
+    sparse = ""
+    if inv:
+        names = ", ".join("xy"[i] for i in inv)
+        kept = ", ".join(n for i, n in enumerate(("x", "y", "psi")) if i not in inv)
+        sparse = (f" in {kept} (the true field does not depend on {names} here: sparse bases, each barrier a "
+                  f"polynomial in {kept} plus a linear term in {names})")
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>uavcert: {html.escape(v.scenario.name)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} img{{max-width:100%}}
 td,th{{border:1px solid #ccc;padding:3px 8px}} table{{border-collapse:collapse}}</style></head><body>
@@ -487,7 +494,8 @@ td,th{{border:1px solid #ccc;padding:3px 8px}} table{{border-collapse:collapse}}
 true-loop simulations started in the certified set collided.</p>
 <ul><li>certified fraction of the domain: {v.certified_fraction:.3f}
 (95% {v.certified_interval[0]:.3f}-{v.certified_interval[1]:.3f})</li>{safe}
-<li>fit: psi' RMS error {fr.rms[2]:.3f} rad/s against a signal RMS of {fr.signal_rms[2]:.3f}; q &ge;
+<li>fit: p{v.options.fit.p_degree}/q{v.options.fit.q_degree}{html.escape(sparse)}, psi' RMS error
+{fr.rms[2]:.3f} rad/s against a signal RMS of {fr.signal_rms[2]:.3f}; q &ge;
 {fr.q_min_sampled:.3g} on samples</li>
 <li>time per stage [s]: {html.escape(', '.join(f'{k} {t:.2f}' for k, t in v.seconds.items()))}</li></ul>
 <table><tr><th>obstacle</th><th>result</th><th>solver / status</th><th>seconds</th><th>reasons</th></tr>{rows}</table>
