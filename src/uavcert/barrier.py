@@ -604,11 +604,11 @@ def _build(
     for cond in conds:
         lifted = cond.name == "derivative" and bool(w)
         vars_ = xw if lifted else x
-        # Sparse where the target leaves every invariant variable out; where it is of degree
-        # <= 2 in them (B's drift terms times L), multipliers in the present variables and
-        # a Gram basis of degree <= 1 in the invariant ones; else dense.
-        # Sets that involve an invariant variable are dropped only if they involve nothing
-        # else (the domain's y interval): dropping a slanted edge would widen the set in x.
+        # Sparse where the target leaves every invariant variable out and the sets involve
+        # them only alone (the domain's y interval, then dropped; dropping a slanted edge
+        # would widen the set in x). Affine where target and sets are of degree <= 2 in
+        # them (B's clock terms times L): multipliers in the present variables, a Gram
+        # basis of degree <= 1 in the invariant ones. Else dense.
         in_target = {j: int(cond.target.Degree(x[j])) for j in invariant}
         mixed = [g for g in cond.sets if _involves(g, invariant) and _involves(g, present)]
         sparse = bool(invariant) and all(d == 0 for d in in_target.values()) and not mixed

@@ -232,9 +232,9 @@ class RationalModel:
         How the model was made (kinematics, bands and how they were obtained), for the
         certificate file.
     invariant_variables
-        Variables that ``q`` and the ``p_j`` of the other variables do not involve (the
-        fit's sparse basis, :attr:`FitOptions.invariant_variables`); the barrier programs
-        then leave them out too.
+        Variables that ``q`` and every ``p_j`` leave out (the fit's sparse basis,
+        :attr:`FitOptions.invariant_variables`); the barrier programs then use sparse
+        bases in them too (:attr:`uavcert.barrier.BarrierProblem.invariant_variables`).
     """
 
     p: tuple[Polynomial, ...]
