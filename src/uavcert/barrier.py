@@ -83,13 +83,6 @@ def _degree_in(poly: Polynomial, variable: int) -> int:
     return int(poly.monomials[live][:, variable].max(initial=0))
 
 
-def _embed(exponents: IntArray, columns: tuple[int, ...], n: int) -> IntArray:
-    """Exponent rows over the variables ``columns`` written with ``n`` columns (zeros elsewhere)."""
-    out = np.zeros((exponents.shape[0], n), dtype=np.int64)
-    out[:, list(columns)] = exponents
-    return out
-
-
 def _check_number(name: str, value: Any, *, positive: bool = False, signed: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name}: must be a real number, got {value!r}")
@@ -325,8 +318,7 @@ class BarrierProblem:
         """
         if not self.invariant_variables:
             return monomial_exponents(self.n_vars, self.degree)
-        dense = _embed(monomial_exponents(len(self.present_variables), self.degree), self.present_variables,
-                       self.n_vars)
+        dense = monomial_exponents(self.n_vars, self.degree, variables=self.present_variables)
         return np.concatenate([dense, np.eye(self.n_vars, dtype=np.int64)[list(self.invariant_variables)]])
 
     @property
@@ -524,9 +516,7 @@ def _build(
     xs = Variables(np.array([x[i] for i in present], dtype=object))
 
     def mono(half: int, sparse: bool) -> IntArray:
-        if not sparse:
-            return monomial_exponents(k, half)
-        return _embed(monomial_exponents(len(present), half), present, k)
+        return monomial_exponents(k, half, variables=present if sparse else None)
 
     def affine_basis(half: int, linear: tuple[int, ...]) -> IntArray:
         # A target of degree <= 2 in each z_j of ``linear``: the monomials of the present

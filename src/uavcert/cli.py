@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError
-from uavcert.fit import SOLVERS, FitOptions
+from uavcert.fit import SOLVERS, FitOptions, sparse_names
 from uavcert.pipeline import PRESETS, VerifyOptions, verify_options
 from uavcert.scenario import builtin_names, load_scenario, random_forest, write_scenario
 from uavcert.simulate import (
@@ -247,15 +247,14 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     fr = v.fit_report
     opts = v.options  # as run: with the invariant settings where they apply
     fo = opts.fit
-    kept = [n for i, n in enumerate(("x", "y", "psi")) if i not in fo.invariant_variables]
-    sparse = f" in {', '.join(kept)}" if fo.invariant_variables else ""
+    kept, names = sparse_names(fo.invariant_variables)
+    sparse = f" in {kept}" if fo.invariant_variables else ""
     print(f"scenario {scenario.name} ({args.method} method): {len(scenario.obstacles)} obstacles; "
           f"fit p{fo.p_degree}/q{fo.q_degree}{sparse} on {fo.samples} samples, psi' RMS error "
           f"{fr.rms[2]:.3f} rad/s (signal {fr.signal_rms[2]:.3f})")
     if fo.invariant_variables:
-        names = ", ".join("xy"[i] for i in fo.invariant_variables)
-        print(f"  the true field does not depend on {names} here: sparse bases (model in {', '.join(kept)}; each "
-              f"barrier a polynomial in {', '.join(kept)} plus a linear term in {names})")
+        print(f"  the true field does not depend on {names} here: sparse bases (model in {kept}; each "
+              f"barrier a polynomial in {kept} plus a linear term in {names})")
     how = v.model.info
     if how.get("kinematics") == "exact":
         print(f"  x', y' exact (sin, cos errors <= {how['sin_error_bound']:.2g}, {how['cos_error_bound']:.2g}); "

@@ -51,6 +51,7 @@ __all__ = [
     "sample_field",
     "fit_rational",
     "fit_closed_loop",
+    "sparse_names",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -182,6 +183,20 @@ class FitOptions:
         if bad or len(set(inv)) != len(inv):
             raise ValueError(f"invariant_variables must be distinct indices among 0 (x) and 1 (y), got {inv!r}")
         object.__setattr__(self, "invariant_variables", tuple(sorted(inv)))
+
+
+STATE_NAMES = ("x", "y", "psi")
+"""Names of the state variables, in column order."""
+
+
+def sparse_names(invariant_variables: tuple[int, ...]) -> tuple[str, str]:
+    """The state variables a sparse model keeps and leaves out, each comma-separated.
+
+    >>> sparse_names((1,))
+    ('x, psi', 'y')
+    """
+    kept = ", ".join(n for i, n in enumerate(STATE_NAMES) if i not in invariant_variables)
+    return kept, ", ".join(STATE_NAMES[i] for i in invariant_variables)
 
 
 def _check_degrees(
@@ -576,16 +591,9 @@ def fit_rational(
     if any(not 0 <= i < k for i in inv) or len(inv) >= k:
         raise ValueError(f"invariant_variables must be fewer than {k} indices in [0, {k}), got {invariant_variables!r}")
     present = [j for j in range(k) if j not in inv]
-
-    def mons(degree: int) -> IntArray:
-        sub = monomial_exponents(len(present), degree)
-        out = np.zeros((sub.shape[0], k), dtype=np.int64)
-        out[:, present] = sub
-        return out
-
-    p_mons = mons(p_degree)
-    q_mons = mons(q_degree)
-    basis = mons(q_degree // 2)
+    p_mons = monomial_exponents(k, p_degree, variables=present)
+    q_mons = monomial_exponents(k, q_degree, variables=present)
+    basis = monomial_exponents(k, q_degree // 2, variables=present)
     nb = basis.shape[0]
     if n < p_mons.shape[0] + q_mons.shape[0]:
         raise ValueError(

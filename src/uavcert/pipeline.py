@@ -35,7 +35,7 @@ from uavcert.barrier import (
 )
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
-from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, translated_variants
+from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, sparse_names, translated_variants
 from uavcert.obstruction import (
     SplitSearch,
     SplitSides,
@@ -785,8 +785,8 @@ def verify(
     t0 = time.perf_counter()
     opts = effective_options(scenario, opts)
     axes = opts.fit.invariant_variables
-    say("fitting the closed loop" + (f" (the field does not depend on {', '.join('xy'[i] for i in axes)}: "
-                                     "sparse bases)" if axes else ""))
+    say("fitting the closed loop" + (f" (the field does not depend on {sparse_names(axes)[1]}: sparse bases)"
+                                     if axes else ""))
     model, fit_report = fit_closed_loop(scenario, opts.fit)
     seconds["fit"] = time.perf_counter() - t0
     # The initial states of the obstruction tests: the true loop runs from them once, the

@@ -12,6 +12,7 @@ which keeps every coordinate in [-1, 1] on the domain and the SOS programs well 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,8 +25,13 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-def monomial_exponents(n_vars: int, degree: int, min_degree: int = 0) -> IntArray:
+def monomial_exponents(
+    n_vars: int, degree: int, min_degree: int = 0, variables: Sequence[int] | None = None
+) -> IntArray:
     """All exponent rows of total degree ``min_degree .. degree``, graded, then lexicographic.
+
+    ``variables``: only monomials in these variables (a sparse basis), still written with
+    ``n_vars`` columns; None: all of them.
 
     Examples
     --------
@@ -33,9 +39,17 @@ def monomial_exponents(n_vars: int, degree: int, min_degree: int = 0) -> IntArra
     [[0, 0], [1, 0], [0, 1], [2, 0], [1, 1], [0, 2]]
     >>> len(monomial_exponents(3, 4))   # C(3 + 4, 4)
     35
+    >>> monomial_exponents(3, 1, variables=(0, 2)).tolist()
+    [[0, 0, 0], [1, 0, 0], [0, 0, 1]]
     """
     if degree < 0 or n_vars < 0:
         raise ValueError(f"degree and n_vars must be >= 0, got {degree}, {n_vars}")
+    if variables is not None:
+        cols = list(variables)
+        sub = monomial_exponents(len(cols), degree, min_degree)
+        out = np.zeros((sub.shape[0], n_vars), dtype=np.int64)
+        out[:, cols] = sub
+        return out
     rows: list[tuple[int, ...]] = []
     for d in range(min_degree, degree + 1):
         block = [e for e in itertools.product(range(d, -1, -1), repeat=n_vars) if sum(e) == d]

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uavcert.fit import sparse_names
 from uavcert.pipeline import Verification, certified_value, true_loop_options
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays, ray_directions
@@ -481,8 +482,7 @@ def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[floa
     inv = v.options.fit.invariant_variables
     sparse = ""
     if inv:
-        names = ", ".join("xy"[i] for i in inv)
-        kept = ", ".join(n for i, n in enumerate(("x", "y", "psi")) if i not in inv)
+        kept, names = sparse_names(inv)
         sparse = (f" in {kept} (the true field does not depend on {names} here: sparse bases, each barrier a "
                   f"polynomial in {kept} plus a linear term in {names})")
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>uavcert: {html.escape(v.scenario.name)}</title>

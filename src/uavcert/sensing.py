@@ -242,20 +242,14 @@ def invariant_axes(scenario: Scenario) -> tuple[int, ...]:
     reach = float(scenario.sensor.max_range) * (1 + 1e-9) + 1e-9
     lo0 = np.array([scenario.domain.x[0], scenario.domain.y[0]], dtype=float)
     hi0 = np.array([scenario.domain.x[1], scenario.domain.y[1]], dtype=float)
-    axes = []
-    for axis in (0, 1):
-        ok = True
+
+    def seen_across(axis: int) -> bool:
+        """Whether an edge not parallel to ``axis`` (unequal other coordinates) is in reach."""
         for o in scenario.obstacles:
             grow = reach + float(o.position_uncertainty)
-            lo, hi = lo0 - grow, hi0 + grow
-            v = o.vertices
-            for a, b in zip(v, v[1:] + v[:1]):
-                # An edge parallel to ``axis`` has equal coordinates across it.
-                if a[1 - axis] != b[1 - axis] and _segment_meets_box(a, b, lo, hi):
-                    ok = False
-                    break
-            if not ok:
-                break
-        if ok:
-            axes.append(axis)
-    return tuple(axes)
+            for a, b in zip(o.vertices, o.vertices[1:] + o.vertices[:1]):
+                if a[1 - axis] != b[1 - axis] and _segment_meets_box(a, b, lo0 - grow, hi0 + grow):
+                    return True
+        return False
+
+    return tuple(axis for axis in (0, 1) if not seen_across(axis))
