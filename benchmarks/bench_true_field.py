@@ -37,10 +37,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from uavcert import load_scenario, random_forest  # noqa: E402
-from uavcert.barrier import SampledTest, sampled_feasibility  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
 from uavcert.pipeline import model_problems, sample_barrier_sets, verify_options  # noqa: E402
 from uavcert.polynomial import gradient_vandermonde, monomial_exponents, vandermonde  # noqa: E402
+from uavcert.precheck import SampledTest, sampled_feasibility  # noqa: E402
 from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]

@@ -14,16 +14,11 @@ import pytest
 import sympy
 
 from uavcert import _sos
-from uavcert.barrier import (
-    BarrierProblem,
-    BarrierSolution,
-    SearchStatus,
-    SosCertificate,
-    parse_polynomial,
-    search_barrier,
-)
+from uavcert.barrier import search_barrier
 from uavcert.errors import SolverError
+from uavcert.parse import parse_polynomial
 from uavcert.polynomial import Polynomial, vandermonde
+from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus, SosCertificate
 
 V2 = ("x1", "x2")
 BOX3 = ("9 - x1^2", "9 - x2^2")
@@ -455,8 +450,9 @@ def test_volume_objective_bounds_b_below_and_still_checks():
 def test_sampled_lp_test_is_necessary_and_settles_a_hopeless_case():
     """x' = 1 carries X0 straight into Xu: no barrier exists, and the LP proves it on samples;
     the Prajna example, which has one, passes the test."""
-    from uavcert.barrier import BarrierProblem, sampled_feasibility
-    from uavcert.barrier import parse_polynomial as P
+    from uavcert.parse import parse_polynomial as P
+    from uavcert.precheck import sampled_feasibility
+    from uavcert.problem import BarrierProblem
 
     v = ("x", "y")
     rng = np.random.default_rng(0)

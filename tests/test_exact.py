@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from uavcert import exact
-from uavcert.barrier import BarrierSolution, SearchStatus
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.check import gram_polynomial
 from uavcert.exact import (
@@ -27,6 +26,7 @@ from uavcert.exact import (
 from uavcert.fit import FitOptions
 from uavcert.pipeline import VerifyOptions, obstacle_problem, verify
 from uavcert.polynomial import Polynomial, monomial_exponents
+from uavcert.problem import BarrierSolution, SearchStatus
 from uavcert.scenario import load_scenario
 
 F = Fraction
@@ -290,7 +290,8 @@ def test_heading_sets(corridor_scene):
 
 
 def test_disturbed_derivative_condition_is_proved_exactly():
-    from uavcert.barrier import BarrierProblem, search_barrier
+    from uavcert.barrier import search_barrier
+    from uavcert.problem import BarrierProblem
 
     prob = BarrierProblem.from_expressions(
         variables=("x", "y"), field=("-x", "-y"), initial=("0.04 - x^2 - y^2",), unsafe=("x - 2",),

@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 from uavcert import load_scenario
-from uavcert.barrier import BarrierProblem, SearchStatus, sampled_feasibility, search_barrier
+from uavcert.barrier import search_barrier
 from uavcert.check import check_barrier
 from uavcert.exact import exact_check_barrier
 from uavcert.fit import FitOptions, fit_rational
 from uavcert.pipeline import VerifyOptions, effective_options, verify_options
+from uavcert.precheck import sampled_feasibility
+from uavcert.problem import BarrierProblem, SearchStatus
 from uavcert.sensing import invariant_axes
 from uavcert.simulate import closed_loop_field
 

@@ -8,10 +8,10 @@ import pytest
 from conftest import SQUARE, make
 
 from uavcert import load_scenario, obstruction, pipeline
-from uavcert.barrier import SearchStatus
 from uavcert.certificate import certificate_dict
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides
 from uavcert.pipeline import VerifyOptions, true_loop_options, verify, verify_options
+from uavcert.problem import SearchStatus
 from uavcert.report import plot_split
 from uavcert.simulate import Outcome, simulate
 

@@ -3,10 +3,10 @@
 import pytest
 
 from uavcert import load_scenario
-from uavcert.barrier import SearchStatus
 from uavcert.campaign import process_map
 from uavcert.certificate import check_certificate, write_certificate
 from uavcert.pipeline import verify, verify_options
+from uavcert.problem import SearchStatus
 
 
 @pytest.mark.slow

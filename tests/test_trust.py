@@ -119,7 +119,8 @@ def test_disturbance_band_makes_the_program_harder():
     opts = verify_options("trusted", fit_changes={"samples": 3000, "holdout": 3000})
     model, _ = fit_closed_loop(s, opts.fit)
     huge = dataclasses.replace(model, disturbance=(model.disturbance[0], model.disturbance[1], 50.0))
-    from uavcert.barrier import SearchStatus, search_barrier
+    from uavcert.barrier import search_barrier
+    from uavcert.problem import SearchStatus
 
     sol = search_barrier(pipeline.obstacle_problem(s, huge, 1, opts))
     assert sol.status is not SearchStatus.FOUND

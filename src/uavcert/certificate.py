@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 
-from uavcert.barrier import BarrierSolution, SearchStatus, SosCertificate
 from uavcert.check import ROUNDING_ALLOWANCE, BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
 from uavcert.exact import (
@@ -58,6 +57,7 @@ from uavcert.pipeline import (
     sample_barrier_sets,
 )
 from uavcert.polynomial import Normalization, Polynomial
+from uavcert.problem import BarrierSolution, SearchStatus, SosCertificate
 from uavcert.scenario import scenario_from_dict
 
 __all__ = ["FORMAT", "certificate_dict", "write_certificate", "read_certificate", "check_certificate", "FileCheck"]

@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.barrier import BarrierProblem, BarrierSolution, SearchStatus, SosCertificate
 from uavcert.polynomial import Polynomial
+from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus, SosCertificate
 
 __all__ = [
     "GramCheck",

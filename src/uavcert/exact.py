@@ -70,8 +70,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from uavcert.barrier import BarrierProblem, BarrierSolution, SearchStatus
 from uavcert.polynomial import Polynomial
+from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus
 from uavcert.scenario import Scenario
 
 _INT: Any = int

@@ -24,15 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.barrier import (
-    BarrierProblem,
-    BarrierSolution,
-    SearchStatus,
-    alternate_barrier,
-    parse_polynomial,
-    sampled_feasibility,
-    search_barrier,
-)
+from uavcert.barrier import alternate_barrier, search_barrier
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, sparse_names, translated_variants
@@ -45,7 +37,10 @@ from uavcert.obstruction import (
     split_search,
     split_sides,
 )
+from uavcert.parse import parse_polynomial
 from uavcert.polynomial import Normalization, Polynomial
+from uavcert.precheck import sampled_feasibility
+from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus
 from uavcert.scenario import Scenario
 from uavcert.sensing import invariant_axes
 from uavcert.simulate import (
