@@ -523,7 +523,8 @@ def test_multiplier_form_finds_what_the_convex_form_cannot():
     sign-changing multiplier L = 2x - 1 it is solvable, and the certified set lies in [-2, 1].
     """
     from uavcert.check import check_barrier
-    from uavcert.exact import exact_check_barrier, exact_problem_sets
+    from uavcert.exact import exact_check_barrier
+    from uavcert.sets import exact_problem_sets
 
     kw = dict(variables=("x",), field=("x^2 - x",), initial=("0.25 - x^2",), unsafe=("(x - 1.5) * (2 - x)",),
               domain=(("4 - x^2",),), degree=4)
@@ -548,7 +549,8 @@ def test_alternation_grows_the_certified_set_and_stays_sound():
     """Prajna's example: the alternation enlarges {B <= 0}; simulated trajectories from the new set stay safe."""
     from uavcert.barrier import alternate_barrier, search_multiplier
     from uavcert.check import check_barrier
-    from uavcert.exact import exact_check_barrier, exact_problem_sets
+    from uavcert.exact import exact_check_barrier
+    from uavcert.sets import exact_problem_sets
 
     prob = prajna_problem()
     pts = np.random.default_rng(3).uniform(-3, 3, size=(20000, 2))

@@ -8,26 +8,27 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from uavcert import exact
+from uavcert import exact, rational
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.check import gram_polynomial
-from uavcert.exact import (
-    RationalPolynomial,
-    exact_check_barrier,
-    exact_check_identity,
-    exact_check_positive,
-    exact_obstacle_sets,
-    gram_from_json,
-    gram_to_json,
-    positive_definite,
-    project_gram,
-    round_gram,
-)
+from uavcert.exact import exact_check_barrier, exact_check_identity, exact_check_positive
 from uavcert.fit import FitOptions
 from uavcert.pipeline import VerifyOptions, obstacle_problem, verify
 from uavcert.polynomial import Polynomial, monomial_exponents
 from uavcert.problem import BarrierSolution, SearchStatus
+from uavcert.rational import (
+    DENOMINATOR_BITS,
+    RationalPolynomial,
+    gram_from_json,
+    gram_rational_polynomial,
+    gram_to_json,
+    positive_definite,
+    project_gram,
+    round_gram,
+    to_polynomial,
+)
 from uavcert.scenario import load_scenario
+from uavcert.sets import GUARD_PIECES_MAX, exact_heading_sets, exact_obstacle_sets, exact_problem_sets, exact_sets
 
 F = Fraction
 B1 = np.array([[0], [1]])  # basis [1, z]
@@ -52,7 +53,7 @@ def test_rational_polynomial_arithmetic_is_exact():
     # repeated monomials of a float polynomial are summed exactly
     rep = Polynomial(np.array([[0], [0]]), np.array([0.1, 0.2]))
     assert RationalPolynomial.from_polynomial(rep).terms[(0,)] == F(0.1) + F(0.2)
-    assert exact.to_polynomial(q).terms() == {(1,): 0.1}
+    assert to_polynomial(q).terms() == {(1,): 0.1}
 
 
 def test_rational_json_round_trip():
@@ -80,7 +81,7 @@ def test_known_sos_polynomial_passes():
     assert chk.ok, chk.reason
     assert chk.min_pivot > 0 and chk.size == 10 and chk.mode == "projected"
     # the tested rational matrix reproduces the polynomial exactly
-    assert exact.gram_rational_polynomial(chk.gram, basis) == RationalPolynomial.from_polynomial(poly)
+    assert gram_rational_polynomial(chk.gram, basis) == RationalPolynomial.from_polynomial(poly)
 
 
 def test_psd_but_singular_gram_fails():
@@ -149,7 +150,7 @@ def test_positive_definite_python_ints_agree_with_flint(monkeypatch):
     g_bad = [row[:] for row in g]
     g_bad[7][7] -= 10**3
     fast = positive_definite(g), positive_definite(g_bad)
-    monkeypatch.setattr(exact, "_INT", int)
+    monkeypatch.setattr(rational, "_INT", int)
     slow = positive_definite(g), positive_definite(g_bad)
     assert fast == slow
     assert fast[0][0] and not fast[1][0] and fast[1][2] == 7
@@ -170,7 +171,7 @@ def test_projection_is_exact_and_symmetric():
     g, why = project_gram(round_gram(np.eye(6), 10), basis, target)
     assert why == "" and g is not None
     assert all(g[i][j] == g[j][i] for i in range(6) for j in range(6))
-    assert exact.gram_rational_polynomial(g, basis) == target
+    assert gram_rational_polynomial(g, basis) == target
 
 
 # ----------------------------------------------------------------------------- the sets
@@ -226,7 +227,7 @@ def test_exact_sets_round_to_the_pipeline_sets(corridor_scene, forest_scene, opt
         jobs = [(i, obstacle_problem(sc, _Model, i, vo)) for i in range(len(sc.obstacles))]
         jobs += [(-1, heading_problem(sc, _Model, 1, vo)), (-2, heading_problem(sc, _Model, -1, vo))]
         for i, prob in jobs:
-            ex = exact.exact_sets(sc, c, h, i, collar=vo.collar, derivative_region=vo.derivative_region,
+            ex = exact_sets(sc, c, h, i, collar=vo.collar, derivative_region=vo.derivative_region,
                                   heading_slab=vo.heading_slab)
             assert len(ex["domain"]) == len(prob.domain)
             pairs = [(ex["initial"], prob.initial), (ex["unsafe"], prob.unsafe)]
@@ -234,7 +235,7 @@ def test_exact_sets_round_to_the_pipeline_sets(corridor_scene, forest_scene, opt
             for mine, fl in pairs:
                 assert len(mine) == len(fl), (i, opts)
                 for a, b in zip(mine, fl):
-                    ta, tb = exact.to_polynomial(a).terms(), b.simplified().terms()
+                    ta, tb = to_polynomial(a).terms(), b.simplified().terms()
                     assert set(ta) == set(tb)
                     for e in ta:
                         assert ta[e] == pytest.approx(tb[e], rel=1e-13, abs=1e-14)
@@ -265,8 +266,8 @@ def test_outside_pieces_and_grown_obstacle_cover_the_domain(corridor_scene, fore
         c, h = sc.domain.center, sc.domain.half_width
         for i in range(len(sc.obstacles)):
             sets = exact_obstacle_sets(sc, c, h, i, collar=1.0, derivative_region="outside")
-            fl_unsafe = [exact.to_polynomial(g) for g in sets["unsafe"]]
-            fl_pieces = [[exact.to_polynomial(g) for g in piece] for piece in sets["domain"]]
+            fl_unsafe = [to_polynomial(g) for g in sets["unsafe"]]
+            fl_pieces = [[to_polynomial(g) for g in piece] for piece in sets["domain"]]
             assert len(sets["domain"]) >= 1 and all(len(piece) == 4 for piece in sets["domain"])
             z = rng.uniform(-1, 1, size=(4000, 3))
             in_unsafe = np.all([g.evaluate(z) >= -1e-12 for g in fl_unsafe], axis=0)
@@ -279,14 +280,14 @@ def test_heading_sets(corridor_scene):
     sc = corridor_scene
     c, h = sc.domain.center, sc.domain.half_width
     for side in (1, -1):
-        sets = exact.exact_sets(sc, c, h, -1 if side == 1 else -2, heading_slab=0.05)
+        sets = exact_sets(sc, c, h, -1 if side == 1 else -2, heading_slab=0.05)
         slab = sets["unsafe"][0]
         assert slab.evaluate([0, 0, side * 1]) == 1
         assert slab.evaluate([0, 0, side * (1 - F(0.05))]) == 0  # the binary64 0.05, exactly
         assert slab.evaluate([0, 0, side * F(9, 10)]) < 0
         assert len(sets["unsafe"]) == 4 and len(sets["domain"]) == 1
     with pytest.raises(ValueError):
-        exact.exact_sets(sc, c, h, -3)
+        exact_sets(sc, c, h, -3)
 
 
 def test_disturbed_derivative_condition_is_proved_exactly():
@@ -298,25 +299,25 @@ def test_disturbed_derivative_condition_is_proved_exactly():
         domain=(("4 - x^2 - y^2", "x^2 + y^2 - 0.01"),), degree=2, disturbance=(0.05, 0.05))
     sol = search_barrier(prob)
     assert sol.status is SearchStatus.FOUND
-    res = exact_check_barrier(sol, exact.exact_problem_sets(prob))
+    res = exact_check_barrier(sol, exact_problem_sets(prob))
     assert res.ok, res.reasons
     deriv = next(c for c in sol.sos if c.condition == "derivative")
     assert deriv.basis.shape[1] == 4 and len(res.by_name()["derivative[0]"].gram) == len(deriv.basis)
     # the exact sets and target round to the solver's
-    ex = exact.exact_derivative_sets(prob, exact.exact_problem_sets(prob)["domain"][0])
+    ex = exact.exact_derivative_sets(prob, exact_problem_sets(prob)["domain"][0])
     fl = prob.derivative_sets(0)
-    assert [exact.to_polynomial(g).terms() for g in ex] == [g.simplified().terms() for g in fl]
+    assert [to_polynomial(g).terms() for g in ex] == [g.simplified().terms() for g in fl]
     target = exact.exact_barrier_targets(prob, sol.barrier)["derivative"]
-    assert exact.to_polynomial(target).n_vars == 4
+    assert to_polynomial(target).n_vars == 4
     pts = np.random.default_rng(4).uniform(-1, 1, size=(50, 4))
-    np.testing.assert_allclose(exact.to_polynomial(target).evaluate(pts),
+    np.testing.assert_allclose(to_polynomial(target).evaluate(pts),
                                prob.derivative_target(sol.barrier).evaluate(pts), rtol=1e-12, atol=1e-12)
     # the problem without the disturbance proves a different identity: the stored Grams fail it
     plain = BarrierProblem.from_expressions(
         variables=("x", "y"), field=("-x", "-y"), initial=("0.04 - x^2 - y^2",), unsafe=("x - 2",),
         domain=(("4 - x^2 - y^2", "x^2 + y^2 - 0.01"),), degree=2)
     wrong = BarrierSolution(SearchStatus.FOUND, plain, sol.barrier, sol.sos, "x", "x", 0.0)
-    assert not exact_check_barrier(wrong, exact.exact_problem_sets(plain)).ok
+    assert not exact_check_barrier(wrong, exact_problem_sets(plain)).ok
 
 
 # ----------------------------------------------------------------------------- a real certificate
@@ -356,7 +357,7 @@ def test_corridor_file_carries_and_rechecks_the_exact_proof(corridor_cert):
     _, path = corridor_cert
     data = read_certificate(path)
     ex = data["checks"]["exact"]
-    assert ex["ok"] and ex["mode"] == "projected" and ex["denominator_bits"] == exact.DENOMINATOR_BITS
+    assert ex["ok"] and ex["mode"] == "projected" and ex["denominator_bits"] == DENOMINATOR_BITS
     assert ex["seconds"] > 0 and len(ex["obstacles"]) == 2
     sos = data["proof"]["barriers"][0]["sos"]
     assert all(c["gram_exact"] is not None for c in sos)
@@ -447,7 +448,7 @@ def _in_pieces(pieces, z):
     for piece in pieces:
         ok = np.ones(len(z), dtype=bool)
         for g in piece:
-            ok &= exact.to_polynomial(g).evaluate(z) >= 0
+            ok &= to_polynomial(g).evaluate(z) >= 0
         inside |= ok
     return inside
 
@@ -461,8 +462,8 @@ def test_guard_region_outside_is_the_box_minus_every_obstacle(make_scenario):
     s = make_scenario([[[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]], tri])
     d = s.domain
     c, h = (d.lower + d.upper) / 2, (d.upper - d.lower) / 2
-    out = exact.exact_heading_sets(s, c, h, 1, guard_region="outside")
-    box = exact.exact_heading_sets(s, c, h, 1)
+    out = exact_heading_sets(s, c, h, 1, guard_region="outside")
+    box = exact_heading_sets(s, c, h, 1)
     assert len(box["domain"]) == 1 and len(out["domain"]) == 12
     assert out["unsafe"] == box["unsafe"] and out["initial"] == box["initial"]
     states = d.sample(np.random.default_rng(4), 4000)
@@ -477,7 +478,7 @@ def test_guard_region_outside_falls_back_to_the_box_beyond_the_cap():
     s = load_scenario("forest3")  # 4 x 3 x 5 = 60 pieces > GUARD_PIECES_MAX
     d = s.domain
     c, h = (d.lower + d.upper) / 2, (d.upper - d.lower) / 2
-    assert exact.GUARD_PIECES_MAX < 60
-    assert exact.exact_heading_sets(s, c, h, -1, guard_region="outside") == exact.exact_heading_sets(s, c, h, -1)
+    assert GUARD_PIECES_MAX < 60
+    assert exact_heading_sets(s, c, h, -1, guard_region="outside") == exact_heading_sets(s, c, h, -1)
     with pytest.raises(ValueError, match="guard_region"):
-        exact.exact_heading_sets(s, c, h, -1, guard_region="inside")
+        exact_heading_sets(s, c, h, -1, guard_region="inside")

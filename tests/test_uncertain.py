@@ -7,12 +7,12 @@ import pytest
 
 from uavcert import load_scenario
 from uavcert.errors import ScenarioError
-from uavcert.exact import exact_obstacle_sets
 from uavcert.fit import FitOptions
 from uavcert.geometry import ConvexPolygon, points_in_polygon
 from uavcert.pipeline import verify, verify_options
 from uavcert.scenario import dump_scenario_toml, scenario_from_dict
 from uavcert.scenario import load_scenario as load
+from uavcert.sets import exact_obstacle_sets
 
 SQUARE = [[1.5, 3.5], [4.5, 3.5], [4.5, 6.5], [1.5, 6.5]]
 

@@ -35,17 +35,7 @@ import numpy as np
 
 from uavcert.check import ROUNDING_ALLOWANCE, BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
-from uavcert.exact import (
-    ARITHMETIC,
-    DENOMINATOR_BITS,
-    METHOD,
-    ExactBarrierCheck,
-    ExactCheck,
-    exact_check_barrier,
-    exact_check_positive,
-    gram_from_json,
-    gram_to_json,
-)
+from uavcert.exact import METHOD, ExactBarrierCheck, ExactCheck, exact_check_barrier, exact_check_positive
 from uavcert.fit import FitOptions, RationalModel
 from uavcert.pipeline import (
     Verification,
@@ -58,6 +48,7 @@ from uavcert.pipeline import (
 )
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.problem import BarrierSolution, SearchStatus, SosCertificate
+from uavcert.rational import ARITHMETIC, DENOMINATOR_BITS, gram_from_json, gram_to_json
 from uavcert.scenario import scenario_from_dict
 
 __all__ = ["FORMAT", "certificate_dict", "write_certificate", "read_certificate", "check_certificate", "FileCheck"]

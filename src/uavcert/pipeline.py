@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from uavcert.barrier import alternate_barrier, search_barrier
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
-from uavcert.exact import exact_check_barrier, exact_check_positive, exact_problem_sets, exact_sets, to_polynomial
+from uavcert.exact import exact_check_barrier, exact_check_positive
 from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, sparse_names, translated_variants
 from uavcert.obstruction import (
     SplitSearch,
@@ -41,8 +41,10 @@ from uavcert.parse import parse_polynomial
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.precheck import sampled_feasibility
 from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus
+from uavcert.rational import to_polynomial
 from uavcert.scenario import Scenario
 from uavcert.sensing import invariant_axes
+from uavcert.sets import exact_problem_sets, exact_sets
 from uavcert.simulate import (
     Outcome,
     SafeSetEstimate,
