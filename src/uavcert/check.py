@@ -1,7 +1,7 @@
 """Checks after the solve, in numpy only: the solver's answer is re-verified, not trusted.
 
 For an SOS identity ``target - sum_k lambda_k g_k = b^T G b`` (see
-:class:`~uavcert.barrier.SosCertificate`) the check recomputes ``target`` itself from the
+:class:`~uavcert.problem.SosCertificate`) the check recomputes ``target`` itself from the
 barrier and the problem, forms the coefficient residual
 
     r = target - sum_k lambda_k g_k - b^T G b,

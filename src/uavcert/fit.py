@@ -249,7 +249,7 @@ class RationalModel:
     invariant_variables
         Variables that ``q`` and every ``p_j`` leave out (the fit's sparse basis,
         :attr:`FitOptions.invariant_variables`); the barrier programs then use sparse
-        bases in them too (:attr:`uavcert.barrier.BarrierProblem.invariant_variables`).
+        bases in them too (:attr:`uavcert.problem.BarrierProblem.invariant_variables`).
     """
 
     p: tuple[Polynomial, ...]
