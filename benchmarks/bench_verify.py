@@ -15,7 +15,8 @@ import time
 
 from uavcert import load_scenario
 from uavcert.campaign import process_map
-from uavcert.fit import FitOptions, fit_closed_loop
+from uavcert.fit import fit_closed_loop
+from uavcert.model import FitOptions
 from uavcert.pipeline import VerifyOptions, verify
 
 

@@ -12,7 +12,7 @@ from uavcert import exact, rational
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.check import gram_polynomial
 from uavcert.exact import exact_check_barrier, exact_check_identity, exact_check_positive
-from uavcert.fit import FitOptions
+from uavcert.model import FitOptions
 from uavcert.pipeline import VerifyOptions, obstacle_problem, verify
 from uavcert.polynomial import Polynomial, monomial_exponents
 from uavcert.problem import BarrierSolution, SearchStatus

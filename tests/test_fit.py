@@ -7,13 +7,8 @@ import numpy as np
 import pytest
 
 from uavcert.errors import SolverError
-from uavcert.fit import (
-    FitOptions,
-    RationalModel,
-    fit_closed_loop,
-    fit_rational,
-    sample_field,
-)
+from uavcert.fit import fit_closed_loop, fit_rational, sample_field
+from uavcert.model import FitOptions, RationalModel
 from uavcert.polynomial import vandermonde
 from uavcert.scenario import load_scenario
 from uavcert.simulate import closed_loop_field, in_any_obstacle

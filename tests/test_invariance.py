@@ -9,7 +9,8 @@ from uavcert import load_scenario
 from uavcert.barrier import search_barrier
 from uavcert.check import check_barrier
 from uavcert.exact import exact_check_barrier
-from uavcert.fit import FitOptions, fit_rational
+from uavcert.fit import fit_rational
+from uavcert.model import FitOptions
 from uavcert.pipeline import VerifyOptions, effective_options, verify_options
 from uavcert.precheck import sampled_feasibility
 from uavcert.problem import BarrierProblem, SearchStatus

@@ -10,7 +10,7 @@ import pytest
 from uavcert import load_scenario
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.cli import main
-from uavcert.fit import FitOptions
+from uavcert.model import FitOptions
 from uavcert.pipeline import BarrierStatus, VerifyOptions, find_barrier, verify
 from uavcert.polynomial import Polynomial
 from uavcert.report import write_report

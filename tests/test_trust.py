@@ -10,7 +10,8 @@ import uavcert.pipeline as pipeline
 from uavcert import load_scenario
 from uavcert.campaign import process_map
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
-from uavcert.fit import FitOptions, fit_closed_loop, trig_interpolant
+from uavcert.fit import fit_closed_loop, trig_interpolant
+from uavcert.model import FitOptions
 from uavcert.pipeline import true_loop_options, verify, verify_options
 from uavcert.simulate import Outcome, simulate, wilson_interval
 

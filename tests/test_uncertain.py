@@ -7,8 +7,8 @@ import pytest
 
 from uavcert import load_scenario
 from uavcert.errors import ScenarioError
-from uavcert.fit import FitOptions
 from uavcert.geometry import ConvexPolygon, points_in_polygon
+from uavcert.model import FitOptions
 from uavcert.pipeline import verify, verify_options
 from uavcert.scenario import dump_scenario_toml, scenario_from_dict
 from uavcert.scenario import load_scenario as load

@@ -37,9 +37,9 @@ from pydrake.symbolic import Polynomial as DrakePolynomial
 from . import _clarabel
 from .errors import SolverError
 from .polynomial import Polynomial
+from .solvers import SOLVERS
 
 __all__ = [
-    "SOLVERS",
     "STATUSES",
     "available_solvers",
     "make_solver",
@@ -56,15 +56,6 @@ __all__ = [
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
-
-SOLVERS = ("clarabel", "drake-clarabel", "scs", "csdp", "mosek")
-"""Solver names accepted by :func:`make_solver` (``None`` means ``"clarabel"``).
-
-``"clarabel"`` solves through the ``clarabel`` package with its faer factorisation
-(:mod:`uavcert._clarabel`, several times faster on SOS programs) where that package is
-installed and the program translates, else through Drake's bundled Clarabel;
-``"drake-clarabel"`` always uses Drake's.
-"""
 
 STATUSES = ("solved", "infeasible", "numerical", "error")
 """The status vocabulary of :func:`solve`."""
@@ -103,7 +94,7 @@ def _usable(name: str) -> bool:
 
 
 def available_solvers() -> tuple[str, ...]:
-    """Names from :data:`SOLVERS` that are compiled in and usable here (licence included).
+    """Names from :data:`uavcert.solvers.SOLVERS` that are compiled in and usable here (licence included).
 
     Examples
     --------

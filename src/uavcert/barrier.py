@@ -247,7 +247,7 @@ def search_barrier(
     problem
         The search.
     solver
-        One of :data:`uavcert._sos.SOLVERS`; ``None`` is Clarabel.
+        One of :data:`uavcert.solvers.SOLVERS`; ``None`` is Clarabel.
     objective_points
         With ``problem.volume_objective``: minimise the mean of B over these ``(n, k)``
         points instead of over the box (e.g. where the other barriers are already <= 0).

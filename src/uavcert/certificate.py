@@ -36,7 +36,7 @@ import numpy as np
 from uavcert.check import ROUNDING_ALLOWANCE, BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
 from uavcert.exact import METHOD, ExactBarrierCheck, ExactCheck, exact_check_barrier, exact_check_positive
-from uavcert.fit import FitOptions, RationalModel
+from uavcert.model import FitOptions, RationalModel
 from uavcert.pipeline import (
     Verification,
     VerifyOptions,

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError
-from uavcert.fit import SOLVERS, FitOptions, sparse_names
+from uavcert.model import FitOptions, sparse_names
 from uavcert.pipeline import PRESETS, VerifyOptions, verify_options
 from uavcert.scenario import builtin_names, load_scenario, random_forest, write_scenario
 from uavcert.simulate import (
@@ -28,6 +28,7 @@ from uavcert.simulate import (
     in_any_obstacle,
     simulate,
 )
+from uavcert.solvers import SOLVERS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 

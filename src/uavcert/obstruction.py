@@ -30,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from uavcert.fit import RationalModel
 from uavcert.geometry import distance_to_polygon, points_in_polygon
+from uavcert.model import RationalModel
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, SimulationResult, default_horizon, simulate
 

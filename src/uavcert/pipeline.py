@@ -27,7 +27,8 @@ from numpy.typing import NDArray
 from uavcert.barrier import alternate_barrier, search_barrier
 from uavcert.check import BarrierCheck, GramCheck, check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive
-from uavcert.fit import FitOptions, FitReport, RationalModel, fit_closed_loop, sparse_names, translated_variants
+from uavcert.fit import fit_closed_loop, translated_variants
+from uavcert.model import FitOptions, FitReport, RationalModel, sparse_names
 from uavcert.obstruction import (
     SplitSearch,
     SplitSides,

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.fit import sparse_names
+from uavcert.model import sparse_names
 from uavcert.pipeline import Verification, certified_value, true_loop_options
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays, ray_directions

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from uavcert.errors import ScenarioError
-from uavcert.fit import FitOptions
+from uavcert.model import FitOptions
 from uavcert.pipeline import VerifyOptions, verify_options
 from uavcert.scenario import (
     CONTROLLER_GAINS,
