@@ -4,7 +4,7 @@ Conventions used throughout the package:
 
 - A state is ``s = (x, y, psi)``: position x, y in metres and heading psi in radians,
   measured from the +Y axis, positive to the left (towards -X). The heading vector is
-  ``(-sin psi, cos psi)``; see FORMATS.md section 1.
+  ``(-sin psi, cos psi)``.
 - Batches of states are ``(n, 3)`` float64 arrays with the batch axis first.
 - A ray that hits nothing reads ``inf``; the controller masks such rays explicitly.
 - Polynomial barriers and models use normalised states ``z = (s - center) / half_width``

@@ -9,8 +9,10 @@ so a comparison between kinds is a comparison of their obstacle terms. Every law
 away from an obstacle seen on the left (u < 0, turn right) and is odd under the x mirror
 (x -> -x, psi -> -psi, theta -> -theta): the mirrored scene gets -u.
 
-``reactive`` (the seed paper's Listing 1, cross-product reading of FORMATS.md section 1).
-With ``g(r) = (1 - r/c3)^2 / (1 + (r/c3)^3)``, ``cross(h, r_i) = sin(theta_i)`` and
+``reactive`` (the seed paper's Listing 1, its cross products read as the scalar 2-D cross
+product ``cross(a, b) = a_x b_y - a_y b_x`` of unit vectors: ``h = (-sin psi, cos psi)``
+the heading, ``r_i`` ray i's direction, ``G`` the goal heading's). With
+``g(r) = (1 - r/c3)^2 / (1 + (r/c3)^3)``, ``cross(h, r_i) = sin(theta_i)`` and
 ``cross(G, h) = sin(psi - psi_G)``::
 
     u = -c2 sin(psi - psi_G) - c1 * sum_{i: ray i hits} sin(theta_i) g(r_i)

@@ -4,7 +4,7 @@ The seed paper (section IV-A) replaces the discontinuous closed loop by its best
 approximation: ``p`` a vector of polynomials, ``q`` one sums-of-squares polynomial, the
 coefficients minimising ``sum_i (q(z_i) zdot_i - p(z_i))^2`` over sampled states.
 
-How the fit is posed here (see NOTES.md, "Fitting the closed loop"):
+How the fit is posed here:
 
 - ``q = b(z)^T Q b(z)`` with ``b`` all monomials of degree ``<= q_degree / 2`` and
   ``Q >= q_margin * I``. Since ``b`` contains the monomial 1, ``q(z) >= q_margin`` for

@@ -241,7 +241,12 @@ class RationalModel:
         return self.rate(self.normalization.to_z(s)) * self.normalization.half_width
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``model`` entry of the certificate file (FORMATS.md section 3)."""
+        """The ``model`` entry of the certificate file: ``p``, ``q``, ``note``, ``disturbance``, ``how``.
+
+        ``p`` (a list) and ``q`` are polynomials as :meth:`uavcert.polynomial.Polynomial.to_dict`
+        writes them; ``disturbance`` and ``how`` (each only where set) are described in
+        docs/format-additions.md.
+        """
         out: dict[str, Any] = {
             "p": [pj.to_dict() for pj in self.p],
             "q": self.q.to_dict(),

@@ -2,8 +2,9 @@
 
 A polynomial in ``k`` variables is a pair ``(monomials, coefficients)``: ``monomials`` is
 an ``(m, k)`` integer array whose row ``[a, b, c]`` stands for ``z_0^a z_1^b z_2^c``, and
-``coefficients`` an ``(m,)`` float array. This is also the certificate file's form
-(FORMATS.md section 3), so an outside checker needs nothing else.
+``coefficients`` an ``(m,)`` float array. The certificate file (``uavcert.certificate/1``)
+stores every polynomial in this form, as ``{"monomials": [[...]], "coefficients": [...]}``,
+so an outside checker needs nothing else.
 
 Barriers and models live in normalised coordinates ``z = (s - center) / half_width``,
 which keeps every coordinate in [-1, 1] on the domain and the SOS programs well scaled.

@@ -1,8 +1,9 @@
 """Scenarios: frozen dataclasses, TOML loading and validation, built-ins, random forests.
 
-The file format is ``uavcert.scenario/1`` (see ``FORMATS.md`` section 2). Every problem in
-a file raises :class:`~uavcert.errors.ScenarioError` naming the file, the field and the
-fault. Unknown keys are rejected so that a misspelt gain cannot be silently ignored.
+The file format is ``uavcert.scenario/1``, a TOML file (uavcert's additions to the shared
+format are listed in docs/format-additions.md). Every problem in a file raises
+:class:`~uavcert.errors.ScenarioError` naming the file, the field and the fault. Unknown
+keys are rejected so that a misspelt gain cannot be silently ignored.
 """
 
 from __future__ import annotations
@@ -143,7 +144,7 @@ _FIELD_GAINS = ("c1", "c2", "c3")
 class ControllerParams:
     """A controller: its kind, its named gains, the goal heading and an optional saturation.
 
-    The laws are in :mod:`uavcert.controller` (FORMATS.md section 1 for ``reactive``);
+    The laws are in :mod:`uavcert.controller` (``reactive``: the seed paper's Listing 1);
     the gains of each kind are listed in :data:`CONTROLLER_GAINS`. The reactive
     controller's gains are the fields ``c1, c2, c3``; the goal gain ``c2`` is shared by
     every kind; the other kinds' gains are in ``gains`` (use :meth:`from_gains` or
@@ -305,7 +306,7 @@ class Obstacle:
 
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
-    """Everything that defines one verification problem (FORMATS.md section 2)."""
+    """Everything that defines one verification problem: one ``uavcert.scenario/1`` file."""
 
     name: str
     aircraft: Aircraft
@@ -441,7 +442,8 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
     Parameters
     ----------
     d
-        The parsed file, keys as in FORMATS.md section 2.
+        The parsed file: ``format``, ``name`` and the tables ``aircraft``, ``sensor``,
+        ``controller``, ``domain``, ``initial_set`` and ``obstacles``.
     source
         Name used in error messages (usually the file name).
 

@@ -75,7 +75,8 @@ class SimulateOptions:
         divided by the speed.
     exit_through_heading
         If True a trajectory also ends when psi leaves the domain's psi interval
-        (the domain box reading of FORMATS.md); if False only the x-y box counts.
+        (the domain read as the whole box in x, y and psi); if False only the x-y box
+        counts.
     record
         Keep every step's state in :attr:`SimulationResult.trajectories`.
     track_clearance
