@@ -218,6 +218,52 @@ def _solve_gram(
     return 0.5 * (q + q.T), status
 
 
+def _fit_inputs(
+    z: ArrayLike,
+    zdot: ArrayLike,
+    weights: ArrayLike | None,
+    component_weights: ArrayLike | None,
+    invariant_variables: tuple[int, ...],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, list[int]]:
+    """The checked inputs of :func:`fit_rational`: ``z``, ``zdot``, weights, component weights, present variables."""
+    zz = np.asarray(z, dtype=float)
+    zd = np.asarray(zdot, dtype=float)
+    if zz.ndim != 2 or zd.shape != zz.shape:
+        raise ValueError(f"z and zdot must both be (n, k); got {zz.shape} and {zd.shape}")
+    n, k = zz.shape
+    if not (np.all(np.isfinite(zz)) and np.all(np.isfinite(zd))):
+        raise ValueError("z and zdot must be finite")
+    w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if w0.shape != (n,) or np.any(~np.isfinite(w0)) or np.any(w0 < 0) or not np.any(w0 > 0):
+        raise ValueError(f"weights must be ({n},), finite, >= 0 and not all zero")
+    cw = np.ones(k) if component_weights is None else np.asarray(component_weights, dtype=float)
+    if cw.shape != (k,) or np.any(~np.isfinite(cw)) or np.any(cw < 0) or not np.any(cw > 0):
+        raise ValueError(f"component_weights must be ({k},), finite, >= 0 and not all zero")
+    inv = tuple(sorted({int(i) for i in invariant_variables}))
+    if any(not 0 <= i < k for i in inv) or len(inv) >= k:
+        raise ValueError(f"invariant_variables must be fewer than {k} indices in [0, {k}), got {invariant_variables!r}")
+    return zz, zd, w0, cw, [j for j in range(k) if j not in inv]
+
+
+def _q_cost_factor(
+    vp_s: FloatArray, vq_s: FloatArray, q_scale: FloatArray, zd: FloatArray, w: FloatArray, sqrt_cw: FloatArray
+) -> FloatArray:
+    """``F`` with ``|F c_q|^2`` the pass's weighted cost, ``p`` eliminated (scaled to norm 1)."""
+    sw = np.sqrt(w)[:, None]
+    qp, _r = np.linalg.qr(sw * vp_s)
+    # Residual of sw * zdot_j * vq after projecting out the span of sw * vp, per j:
+    # min over p of the weighted cost is |F c_q|^2 with F the R factor of the stack.
+    stacked = []
+    for j in range(zd.shape[1]):
+        x = (sqrt_cw[j] * sw) * zd[:, j : j + 1] * vq_s
+        stacked.append(x - qp @ (qp.T @ x))
+    # numpy's stubs type mode="r" as the (Q, R) pair; it returns R alone.
+    r_fac: FloatArray = np.linalg.qr(np.concatenate(stacked), mode="r")  # type: ignore[assignment]
+    f = r_fac * q_scale[None, :]  # acts on unscaled q coefficients (vq_s = vq / q_scale)
+    norm = np.linalg.norm(f, 2)
+    return f / (norm if norm > 0 else 1.0)
+
+
 def fit_rational(
     z: ArrayLike,
     zdot: ArrayLike,
@@ -297,25 +343,9 @@ def fit_rational(
     0.550459
     """
     _check_degrees(p_degree, q_degree, passes, q_margin, solver)
-    zz = np.asarray(z, dtype=float)
-    zd = np.asarray(zdot, dtype=float)
-    if zz.ndim != 2 or zd.shape != zz.shape:
-        raise ValueError(f"z and zdot must both be (n, k); got {zz.shape} and {zd.shape}")
+    zz, zd, w0, cw, present = _fit_inputs(z, zdot, weights, component_weights, invariant_variables)
     n, k = zz.shape
-    if not (np.all(np.isfinite(zz)) and np.all(np.isfinite(zd))):
-        raise ValueError("z and zdot must be finite")
-    w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    if w0.shape != (n,) or np.any(~np.isfinite(w0)) or np.any(w0 < 0) or not np.any(w0 > 0):
-        raise ValueError(f"weights must be ({n},), finite, >= 0 and not all zero")
-    cw = np.ones(k) if component_weights is None else np.asarray(component_weights, dtype=float)
-    if cw.shape != (k,) or np.any(~np.isfinite(cw)) or np.any(cw < 0) or not np.any(cw > 0):
-        raise ValueError(f"component_weights must be ({k},), finite, >= 0 and not all zero")
     sqrt_cw = np.sqrt(cw)
-
-    inv = tuple(sorted({int(i) for i in invariant_variables}))
-    if any(not 0 <= i < k for i in inv) or len(inv) >= k:
-        raise ValueError(f"invariant_variables must be fewer than {k} indices in [0, {k}), got {invariant_variables!r}")
-    present = [j for j in range(k) if j not in inv]
     p_mons = monomial_exponents(k, p_degree, variables=present)
     q_mons = monomial_exponents(k, q_degree, variables=present)
     basis = monomial_exponents(k, q_degree // 2, variables=present)
@@ -351,18 +381,7 @@ def fit_rational(
     best: tuple[float, int, FloatArray, FloatArray, FloatArray] | None = None
     sw0 = np.sqrt(w0 / np.mean(w0))[:, None]
     for k_pass in range(passes):
-        sw = np.sqrt(w)[:, None]
-        qp, _r = np.linalg.qr(sw * vp_s)
-        # Residual of sw * zdot_j * vq after projecting out the span of sw * vp, per j:
-        # min over p of the weighted cost is |F c_q|^2 with F the R factor of the stack.
-        stacked = []
-        for j in range(k):
-            x = (sqrt_cw[j] * sw) * zd[:, j : j + 1] * vq_s
-            stacked.append(x - qp @ (qp.T @ x))
-        r_fac = np.linalg.qr(np.concatenate(stacked), mode="r")
-        f = r_fac * q_scale[None, :]  # acts on unscaled q coefficients (vq_s = vq / q_scale)
-        norm = np.linalg.norm(f, 2)
-        f = f / (norm if norm > 0 else 1.0)
+        f = _q_cost_factor(vp_s, vq_s, q_scale, zd, w, sqrt_cw)
         t0 = time.perf_counter()
         q_gram, status = _solve_gram(f, a_map, rows, cols, nb, g_mean, q_margin, drake_solver)
         solve_seconds += time.perf_counter() - t0
@@ -444,6 +463,67 @@ def trig_interpolant(func: str, center: float, half_width: float, degree: int) -
     return Polynomial.from_terms(terms, 3), bound
 
 
+def _exact_kinematics(
+    scenario: Scenario, norm: Normalization, opts: FitOptions, p: tuple[Polynomial, ...], q: Polynomial,
+    how: dict[str, Any],
+) -> tuple[Polynomial, ...]:
+    """``p`` with the known ``x' = -v sin(psi)``, ``y' = v cos(psi)`` as interpolants times ``q``; ``how`` updated."""
+    v = scenario.aircraft.speed
+    c_psi, h_psi = float(norm.center[2]), float(norm.half_width[2])
+    sin_p, sin_err = trig_interpolant("sin", c_psi, h_psi, int(opts.trig_degrees[0]))
+    cos_p, cos_err = trig_interpolant("cos", c_psi, h_psi, int(opts.trig_degrees[1]))
+    hx, hy = float(norm.half_width[0]), float(norm.half_width[1])
+    how.update(
+        x_rate=f"exact: -v sin(psi), sin as a degree-{opts.trig_degrees[0]} Chebyshev interpolant, "
+        f"|error| <= {sin_err:.3g}",
+        y_rate=f"exact: v cos(psi), cos as a degree-{opts.trig_degrees[1]} Chebyshev interpolant, "
+        f"|error| <= {cos_err:.3g}",
+        sin_error_bound=sin_err,
+        cos_error_bound=cos_err,
+    )
+    return (q * sin_p * (-v / hx), q * cos_p * (v / hy), p[2])
+
+
+def _disturbance_band(
+    scenario: Scenario, norm: Normalization, opts: FitOptions, err: FloatArray, n_test: int, how: dict[str, Any]
+) -> tuple[float, ...]:
+    """The disturbance bounds of the exact kinematics (interpolation errors, the psi' band); ``how`` updated."""
+    # Band of the psi' error: the largest error over n_test held-out samples. With
+    # probability >= band_confidence, at least a fraction 1 - eps of the free domain
+    # has error <= band, eps = ln(1 / (1 - confidence)) / n_test.
+    band = float(np.max(np.abs(err[:, 2])))
+    eps = math.log(1.0 / (1.0 - opts.band_confidence)) / n_test
+    v = scenario.aircraft.speed
+    hx, hy, hp = (float(h) for h in norm.half_width)
+    bounds = (v * how["sin_error_bound"] / hx, v * how["cos_error_bound"] / hy, band / hp)
+    how.update(
+        psi_rate_band=band,
+        psi_rate_band_how=(
+            f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain"
+            f"{f' farther than {opts.collar:g} m from obstacles' if opts.collar else ''}: "
+            f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
+            "domain has a smaller error"
+        ),
+    )
+    return tuple(float(b) for b in bounds)
+
+
+def _error_bands(
+    scenario: Scenario, states: FloatArray, err: FloatArray, band_edges: tuple[float, ...]
+) -> list[dict[str, Any]]:
+    """The error report by distance to the nearest obstacle (:attr:`~uavcert.model.FitReport.bands`)."""
+    dist = np.full(len(states), np.inf)
+    for poly in scenario.polygons:
+        dist = np.minimum(dist, distance_to_polygon(states[:, :2], poly))
+    edges = (0.0, *band_edges, math.inf)
+    bands = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (dist >= lo) & (dist < hi)
+        b_rms, b_max = _errors(err[sel]) if np.any(sel) else (None, None)
+        bands.append({"lo": lo, "hi": hi, "n": int(sel.sum()), "rms": b_rms, "max": b_max})
+    return bands
+
+
 def fit_closed_loop(
     scenario: Scenario,
     options: FitOptions | None = None,
@@ -517,20 +597,7 @@ def fit_closed_loop(
     if opts.invariant_variables:
         how["invariant_variables"] = list(opts.invariant_variables)
     if opts.kinematics == "exact":
-        v = scenario.aircraft.speed
-        c_psi, h_psi = float(norm.center[2]), float(norm.half_width[2])
-        sin_p, sin_err = trig_interpolant("sin", c_psi, h_psi, int(opts.trig_degrees[0]))
-        cos_p, cos_err = trig_interpolant("cos", c_psi, h_psi, int(opts.trig_degrees[1]))
-        hx, hy = float(norm.half_width[0]), float(norm.half_width[1])
-        p = (q * sin_p * (-v / hx), q * cos_p * (v / hy), p[2])
-        how.update(
-            x_rate=f"exact: -v sin(psi), sin as a degree-{opts.trig_degrees[0]} Chebyshev interpolant, "
-            f"|error| <= {sin_err:.3g}",
-            y_rate=f"exact: v cos(psi), cos as a degree-{opts.trig_degrees[1]} Chebyshev interpolant, "
-            f"|error| <= {cos_err:.3g}",
-            sin_error_bound=sin_err,
-            cos_error_bound=cos_err,
-        )
+        p = _exact_kinematics(scenario, norm, opts, p, q, how)
     model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm, info=how,
                           invariant_variables=opts.invariant_variables)
 
@@ -538,34 +605,10 @@ def fit_closed_loop(
     test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1], opts.collar)
     err = model.field(test_states) - test_ds
     if opts.kinematics == "exact":
-        # Band of the psi' error: the largest error over n_test held-out samples. With
-        # probability >= band_confidence, at least a fraction 1 - eps of the free domain
-        # has error <= band, eps = ln(1 / (1 - confidence)) / n_test.
-        band = float(np.max(np.abs(err[:, 2])))
-        eps = math.log(1.0 / (1.0 - opts.band_confidence)) / n_test
-        v = scenario.aircraft.speed
-        hx, hy, hp = (float(h) for h in norm.half_width)
-        bounds = (v * how["sin_error_bound"] / hx, v * how["cos_error_bound"] / hy, band / hp)
-        how.update(
-            psi_rate_band=band,
-            psi_rate_band_how=(
-                f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain"
-                f"{f' farther than {opts.collar:g} m from obstacles' if opts.collar else ''}: "
-                f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
-                "domain has a smaller error"
-            ),
-        )
-        model = dataclasses.replace(model, disturbance=tuple(float(b) for b in bounds), info=how)
+        bounds = _disturbance_band(scenario, norm, opts, err, n_test, how)
+        model = dataclasses.replace(model, disturbance=bounds, info=how)
     rms, max_abs = _errors(err)
-    dist = np.full(n_test, np.inf)
-    for poly in scenario.polygons:
-        dist = np.minimum(dist, distance_to_polygon(test_states[:, :2], poly))
-    edges = (0.0, *opts.band_edges, math.inf)
-    bands = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (dist >= lo) & (dist < hi)
-        b_rms, b_max = _errors(err[sel]) if np.any(sel) else (None, None)
-        bands.append({"lo": lo, "hi": hi, "n": int(sel.sum()), "rms": b_rms, "max": b_max})
+    bands = _error_bands(scenario, test_states, err, opts.band_edges)
     report = FitReport(
         rms=np.array(rms),
         max_abs=np.array(max_abs),
