@@ -14,16 +14,11 @@ import pytest
 import sympy
 
 from uavcert import _sos
-from uavcert.barrier import (
-    BarrierProblem,
-    BarrierSolution,
-    SearchStatus,
-    SosCertificate,
-    parse_polynomial,
-    search_barrier,
-)
+from uavcert.barrier import search_barrier
 from uavcert.errors import SolverError
+from uavcert.parse import parse_polynomial
 from uavcert.polynomial import Polynomial, vandermonde
+from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus, SosCertificate
 
 V2 = ("x1", "x2")
 BOX3 = ("9 - x1^2", "9 - x2^2")
@@ -455,8 +450,9 @@ def test_volume_objective_bounds_b_below_and_still_checks():
 def test_sampled_lp_test_is_necessary_and_settles_a_hopeless_case():
     """x' = 1 carries X0 straight into Xu: no barrier exists, and the LP proves it on samples;
     the Prajna example, which has one, passes the test."""
-    from uavcert.barrier import BarrierProblem, sampled_feasibility
-    from uavcert.barrier import parse_polynomial as P
+    from uavcert.parse import parse_polynomial as P
+    from uavcert.precheck import sampled_feasibility
+    from uavcert.problem import BarrierProblem
 
     v = ("x", "y")
     rng = np.random.default_rng(0)
@@ -527,7 +523,8 @@ def test_multiplier_form_finds_what_the_convex_form_cannot():
     sign-changing multiplier L = 2x - 1 it is solvable, and the certified set lies in [-2, 1].
     """
     from uavcert.check import check_barrier
-    from uavcert.exact import exact_check_barrier, exact_problem_sets
+    from uavcert.exact import exact_check_barrier
+    from uavcert.sets import exact_problem_sets
 
     kw = dict(variables=("x",), field=("x^2 - x",), initial=("0.25 - x^2",), unsafe=("(x - 1.5) * (2 - x)",),
               domain=(("4 - x^2",),), degree=4)
@@ -552,7 +549,8 @@ def test_alternation_grows_the_certified_set_and_stays_sound():
     """Prajna's example: the alternation enlarges {B <= 0}; simulated trajectories from the new set stay safe."""
     from uavcert.barrier import alternate_barrier, search_multiplier
     from uavcert.check import check_barrier
-    from uavcert.exact import exact_check_barrier, exact_problem_sets
+    from uavcert.exact import exact_check_barrier
+    from uavcert.sets import exact_problem_sets
 
     prob = prajna_problem()
     pts = np.random.default_rng(3).uniform(-3, 3, size=(20000, 2))

@@ -10,7 +10,8 @@ import uavcert.pipeline as pipeline
 from uavcert import load_scenario
 from uavcert.campaign import process_map
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
-from uavcert.fit import FitOptions, fit_closed_loop, trig_interpolant
+from uavcert.fit import fit_closed_loop, trig_interpolant
+from uavcert.model import FitOptions
 from uavcert.pipeline import true_loop_options, verify, verify_options
 from uavcert.simulate import Outcome, simulate, wilson_interval
 
@@ -119,7 +120,8 @@ def test_disturbance_band_makes_the_program_harder():
     opts = verify_options("trusted", fit_changes={"samples": 3000, "holdout": 3000})
     model, _ = fit_closed_loop(s, opts.fit)
     huge = dataclasses.replace(model, disturbance=(model.disturbance[0], model.disturbance[1], 50.0))
-    from uavcert.barrier import SearchStatus, search_barrier
+    from uavcert.barrier import search_barrier
+    from uavcert.problem import SearchStatus
 
     sol = search_barrier(pipeline.obstacle_problem(s, huge, 1, opts))
     assert sol.status is not SearchStatus.FOUND

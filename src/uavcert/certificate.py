@@ -33,21 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from uavcert.barrier import BarrierSolution, SearchStatus, SosCertificate
 from uavcert.check import ROUNDING_ALLOWANCE, BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
-from uavcert.exact import (
-    ARITHMETIC,
-    DENOMINATOR_BITS,
-    METHOD,
-    ExactBarrierCheck,
-    ExactCheck,
-    exact_check_barrier,
-    exact_check_positive,
-    gram_from_json,
-    gram_to_json,
-)
-from uavcert.fit import FitOptions, RationalModel
+from uavcert.exact import METHOD, ExactBarrierCheck, ExactCheck, exact_check_barrier, exact_check_positive
+from uavcert.model import FitOptions, RationalModel
 from uavcert.pipeline import (
     Verification,
     VerifyOptions,
@@ -58,6 +47,8 @@ from uavcert.pipeline import (
     sample_barrier_sets,
 )
 from uavcert.polynomial import Normalization, Polynomial
+from uavcert.problem import BarrierSolution, SearchStatus, SosCertificate
+from uavcert.rational import ARITHMETIC, DENOMINATOR_BITS, gram_from_json, gram_to_json
 from uavcert.scenario import scenario_from_dict
 
 __all__ = ["FORMAT", "certificate_dict", "write_certificate", "read_certificate", "check_certificate", "FileCheck"]

@@ -1,7 +1,7 @@
 """Checks after the solve, in numpy only: the solver's answer is re-verified, not trusted.
 
 For an SOS identity ``target - sum_k lambda_k g_k = b^T G b`` (see
-:class:`~uavcert.barrier.SosCertificate`) the check recomputes ``target`` itself from the
+:class:`~uavcert.problem.SosCertificate`) the check recomputes ``target`` itself from the
 barrier and the problem, forms the coefficient residual
 
     r = target - sum_k lambda_k g_k - b^T G b,
@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.barrier import BarrierProblem, BarrierSolution, SearchStatus, SosCertificate
 from uavcert.polynomial import Polynomial
+from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus, SosCertificate
 
 __all__ = [
     "GramCheck",

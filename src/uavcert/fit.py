@@ -4,7 +4,7 @@ The seed paper (section IV-A) replaces the discontinuous closed loop by its best
 approximation: ``p`` a vector of polynomials, ``q`` one sums-of-squares polynomial, the
 coefficients minimising ``sum_i (q(z_i) zdot_i - p(z_i))^2`` over sampled states.
 
-How the fit is posed here (see NOTES.md, "Fitting the closed loop"):
+How the fit is posed here:
 
 - ``q = b(z)^T Q b(z)`` with ``b`` all monomials of degree ``<= q_degree / 2`` and
   ``Q >= q_margin * I``. Since ``b`` contains the monomial 1, ``q(z) >= q_margin`` for
@@ -30,28 +30,23 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from uavcert._sos import SOLVERS, make_solver, solver_status_name
+from uavcert._sos import make_solver, solver_status_name
 from uavcert.errors import SolverError
 from uavcert.geometry import distance_to_polygon
+from uavcert.model import FitOptions, FitReport, RationalModel, _check_degrees
 from uavcert.polynomial import Normalization, Polynomial, monomial_exponents, vandermonde
 from uavcert.scenario import Scenario
 from uavcert.simulate import closed_loop_field, in_any_obstacle
 
 __all__ = [
-    "SOLVERS",
-    "FitOptions",
-    "RationalModel",
-    "FitReport",
     "sample_field",
     "fit_rational",
     "fit_closed_loop",
-    "sparse_names",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -60,276 +55,6 @@ IntArray = NDArray[np.int64]
 
 _Q_CHECK_SAMPLES = 100_000  # random points of [-1, 1]^k on which q_min_sampled is taken
 _Q_CHECK_GRID = 11  # plus a regular grid with this many points per axis (k <= 4)
-
-
-@dataclass(frozen=True, kw_only=True)
-class FitOptions:
-    """Settings of :func:`fit_closed_loop`.
-
-    Attributes
-    ----------
-    samples
-        Number of samples of the true field used for the fit (states inside obstacles are
-        left out and replaced).
-    seed
-        Seed of the fitting sample; the held-out sample uses ``[seed, 1]``.
-    p_degree
-        Total degree of each numerator ``p_j``.
-    q_degree
-        Total degree of the denominator ``q`` (even: ``q`` is a sum of squares).
-    passes
-        Sanathanan-Koerner passes (1 = plain least squares on ``q zdot - p``).
-    q_margin
-        ``Q >= q_margin * I`` for the Gram matrix of ``q``, hence ``q(z) >= q_margin`` for all
-        ``z`` (``q`` is normalised to mean 1 on the samples). In ``(0, 1)``.
-    solver
-        ``"clarabel"`` (default when None), ``"scs"``, ``"csdp"`` or ``"mosek"``.
-    band_edges
-        Distances [m] to the nearest obstacle that split the error report into bands
-        ``[0, e_0), [e_0, e_1), ..., [e_last, inf)``; positive, increasing.
-    holdout
-        Number of held-out samples for the error report; None means ``samples``.
-    kinematics
-        ``"fitted"``: all three rates come from the fit (the seed paper). ``"exact"``: only
-        psi' is fitted; x' = -v sin(psi) and y' = v cos(psi) are known and enter as
-        Chebyshev interpolants of degrees ``trig_degrees`` in z_psi, times q, with a
-        rigorous bound on the interpolation error carried as a disturbance band; the
-        fit error of psi' gets a band too (see :func:`fit_closed_loop`).
-    trig_degrees
-        Degrees of the sin and cos interpolants (``kinematics="exact"``).
-    band_confidence
-        Confidence level of the psi' error band estimated on held-out samples.
-    collar
-        States closer than this [m] to an obstacle are left out of the fit and of the
-        error report and band (a certificate with the same collar does not use the model
-        there).
-    component_weights
-        Weights of the squared errors of ``x'``, ``y'``, ``psi'``, each relative to that
-        component's mean square on the sample (so (1, 1, 1) weighs relative errors
-        equally). One ``q`` is shared: weighting ``x', y'`` more keeps them close to the
-        true ``v (-sin psi, cos psi)`` at some cost in ``psi'``.
-    invariant_variables
-        State variables (0: x, 1: y) that the model leaves out: ``p`` and ``q`` are
-        polynomials in the others (a sparse basis). Sound for any scenario (the fit and
-        its error band simply see a model that ignores them), and exact where the true
-        field does not depend on them (:func:`uavcert.sensing.invariant_axes`).
-
-    Examples
-    --------
-    >>> FitOptions(samples=3000).q_degree
-    4
-    >>> FitOptions(q_degree=3)
-    Traceback (most recent call last):
-    ...
-    ValueError: q_degree must be even (q is a sum of squares), got 3
-    """
-
-    samples: int = 20000
-    seed: int = 0
-    p_degree: int = 5
-    q_degree: int = 4
-    passes: int = 3
-    q_margin: float = 1e-3
-    solver: str | None = None
-    band_edges: tuple[float, ...] = (1.0, 3.0)
-    holdout: int | None = None
-    component_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    kinematics: str = "fitted"
-    trig_degrees: tuple[int, int] = (3, 2)
-    band_confidence: float = 0.95
-    collar: float = 0.0
-    invariant_variables: tuple[int, ...] = ()
-
-    def __post_init__(self) -> None:
-        _check_degrees(self.p_degree, self.q_degree, self.passes, self.q_margin, self.solver)
-        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
-            raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
-        if self.holdout is not None and (
-            isinstance(self.holdout, bool) or not isinstance(self.holdout, int) or self.holdout < 1
-        ):
-            raise ValueError(f"holdout must be a positive integer or None, got {self.holdout!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        edges = tuple(self.band_edges)
-        if not all(isinstance(e, (int, float)) and not isinstance(e, bool) for e in edges):
-            raise ValueError(f"band_edges must be numbers [m], got {self.band_edges!r}")
-        if any(not (math.isfinite(e) and e > 0) for e in edges) or any(
-            b <= a for a, b in zip(edges, edges[1:])
-        ):
-            raise ValueError(
-                f"band_edges must be finite, positive and strictly increasing [m], got {edges}"
-            )
-        object.__setattr__(self, "band_edges", tuple(float(e) for e in edges))
-        cw = tuple(self.component_weights)
-        if (
-            len(cw) != 3
-            or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in cw)
-            or not all(math.isfinite(c) and c >= 0 for c in cw)
-            or not any(c > 0 for c in cw)
-        ):
-            raise ValueError(
-                "component_weights must be 3 finite numbers >= 0, not all zero, "
-                f"got {self.component_weights!r}"
-            )
-        object.__setattr__(self, "component_weights", tuple(float(c) for c in cw))
-        if self.kinematics not in ("fitted", "exact"):
-            raise ValueError(f"kinematics must be 'fitted' or 'exact', got {self.kinematics!r}")
-        if not 0.0 < self.band_confidence < 1.0:
-            raise ValueError(f"band_confidence must be in (0, 1), got {self.band_confidence!r}")
-        if len(self.trig_degrees) != 2 or any(int(d) < 0 for d in self.trig_degrees):
-            raise ValueError(f"trig_degrees must be two integers >= 0, got {self.trig_degrees!r}")
-        inv = tuple(self.invariant_variables)
-        bad = any(isinstance(i, bool) or not isinstance(i, int) or i not in (0, 1) for i in inv)
-        if bad or len(set(inv)) != len(inv):
-            raise ValueError(f"invariant_variables must be distinct indices among 0 (x) and 1 (y), got {inv!r}")
-        object.__setattr__(self, "invariant_variables", tuple(sorted(inv)))
-
-
-STATE_NAMES = ("x", "y", "psi")
-"""Names of the state variables, in column order."""
-
-
-def sparse_names(invariant_variables: tuple[int, ...]) -> tuple[str, str]:
-    """The state variables a sparse model keeps and leaves out, each comma-separated.
-
-    >>> sparse_names((1,))
-    ('x, psi', 'y')
-    """
-    kept = ", ".join(n for i, n in enumerate(STATE_NAMES) if i not in invariant_variables)
-    return kept, ", ".join(STATE_NAMES[i] for i in invariant_variables)
-
-
-def _check_degrees(
-    p_degree: object, q_degree: object, passes: object, q_margin: object, solver: object
-) -> None:
-    for name, value in (("p_degree", p_degree), ("q_degree", q_degree), ("passes", passes)):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-    assert isinstance(p_degree, int) and isinstance(q_degree, int) and isinstance(passes, int)
-    if p_degree < 0:
-        raise ValueError(f"p_degree must be >= 0, got {p_degree}")
-    if q_degree < 0:
-        raise ValueError(f"q_degree must be >= 0, got {q_degree}")
-    if q_degree % 2:
-        raise ValueError(f"q_degree must be even (q is a sum of squares), got {q_degree}")
-    if passes < 1:
-        raise ValueError(f"passes must be >= 1, got {passes}")
-    if (
-        isinstance(q_margin, bool)
-        or not isinstance(q_margin, (int, float))
-        or not (0.0 < q_margin < 1.0)
-    ):
-        raise ValueError(f"q_margin must be a number in (0, 1), got {q_margin!r}")
-    if solver is not None and solver not in SOLVERS:
-        raise ValueError(f"solver must be None or one of {', '.join(SOLVERS)}; got {solver!r}")
-
-
-@dataclass(frozen=True, eq=False)
-class RationalModel:
-    """The fitted closed loop ``dz/dt = p(z) / q(z)`` in normalised coordinates.
-
-    Attributes
-    ----------
-    p
-        Numerators, one per state component; ``p_j / q`` is ``dz_j/dt`` [1/s].
-    q
-        Common denominator, ``q = b^T Q b`` with ``Q = q_gram``.
-    q_gram
-        ``(nb, nb)`` Gram matrix ``Q`` of ``q``, as solved (eigenvalues >= the margin).
-    q_basis
-        ``(nb, k)`` exponents of the Gram basis ``b``.
-    normalization
-        ``z = (s - center) / half_width``.
-    disturbance
-        Bounds ``delta_j`` [1/s, normalised units] of an additive model error per rate:
-        the true ``dz_j/dt`` is assumed within ``p_j/q +- delta_j`` (empty: none claimed).
-    info
-        How the model was made (kinematics, bands and how they were obtained), for the
-        certificate file.
-    invariant_variables
-        Variables that ``q`` and every ``p_j`` leave out (the fit's sparse basis,
-        :attr:`FitOptions.invariant_variables`); the barrier programs then use sparse
-        bases in them too (:attr:`uavcert.barrier.BarrierProblem.invariant_variables`).
-    """
-
-    p: tuple[Polynomial, ...]
-    q: Polynomial
-    q_gram: FloatArray
-    q_basis: IntArray
-    normalization: Normalization
-    disturbance: tuple[float, ...] = ()
-    info: dict[str, Any] = dataclasses.field(default_factory=dict)
-    invariant_variables: tuple[int, ...] = ()
-
-    def rate(self, z: ArrayLike) -> FloatArray:
-        """``dz/dt = p(z) / q(z)`` at ``(n, k)`` normalised states, shape ``(n, k)`` [1/s]."""
-        zz = np.asarray(z, dtype=float).reshape(-1, len(self.p))
-        qz = self.q.evaluate(zz)
-        return np.stack([pj.evaluate(zz) for pj in self.p], axis=1) / qz[:, None]
-
-    def field(self, states: ArrayLike) -> FloatArray:
-        """Model ``ds/dt`` at ``(n, 3)`` states: ``x'`` [m/s], ``y'`` [m/s], ``psi'`` [rad/s]."""
-        s = np.asarray(states, dtype=float).reshape(-1, len(self.p))
-        return self.rate(self.normalization.to_z(s)) * self.normalization.half_width
-
-    def to_dict(self) -> dict[str, Any]:
-        """The ``model`` entry of the certificate file (FORMATS.md section 3)."""
-        out: dict[str, Any] = {
-            "p": [pj.to_dict() for pj in self.p],
-            "q": self.q.to_dict(),
-            "note": "dz/dt = p(z)/q(z), in the normalized variables z",
-        }
-        if self.disturbance:
-            out["disturbance"] = list(self.disturbance)
-            out["note"] += (
-                "; the certificate holds for every field dz_j/dt = p_j/q + w_j with |w_j| <= disturbance[j]"
-            )
-        if self.info:
-            out["how"] = self.info
-        return out
-
-
-@dataclass(frozen=True, eq=False)
-class FitReport:
-    """Quality of a fit, measured on held-out samples of the true field.
-
-    Attributes
-    ----------
-    rms, max_abs
-        ``(3,)`` RMS and largest absolute error of the model's ``ds/dt`` against the true
-        one: ``x'`` [m/s], ``y'`` [m/s], ``psi'`` [rad/s].
-    signal_rms
-        ``(3,)`` RMS of the true ``ds/dt`` on the same samples (the yardstick).
-    bands
-        One dict per distance band to the nearest obstacle: ``{"lo": m, "hi": m (inf for
-        the last), "n": count, "rms": [3] or None when empty, "max": [3] or None}``.
-    q_min_sampled
-        Smallest ``q`` on a dense sample of ``[-1, 1]^k`` (random points plus a grid).
-    passes
-        Sanathanan-Koerner passes run.
-    kept_pass
-        The pass whose model is returned (1-based; the one with the smallest weighted
-        training error of ``p/q``, see :func:`fit_rational`).
-    seconds
-        Wall time [s] of the whole :func:`fit_closed_loop` (sampling, solves, report).
-    solver, solver_status
-        Solver name and the status of its last solve.
-    samples, holdout
-        Sizes of the fitting and held-out samples.
-    """
-
-    rms: FloatArray
-    max_abs: FloatArray
-    signal_rms: FloatArray
-    bands: list[dict[str, Any]]
-    q_min_sampled: float
-    passes: int
-    seconds: float
-    solver: str
-    solver_status: str
-    samples: int = 0
-    holdout: int = 0
-    kept_pass: int = 0
 
 
 UNCERTAIN_VARIANTS = 8
@@ -493,6 +218,52 @@ def _solve_gram(
     return 0.5 * (q + q.T), status
 
 
+def _fit_inputs(
+    z: ArrayLike,
+    zdot: ArrayLike,
+    weights: ArrayLike | None,
+    component_weights: ArrayLike | None,
+    invariant_variables: tuple[int, ...],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, list[int]]:
+    """The checked inputs of :func:`fit_rational`: ``z``, ``zdot``, weights, component weights, present variables."""
+    zz = np.asarray(z, dtype=float)
+    zd = np.asarray(zdot, dtype=float)
+    if zz.ndim != 2 or zd.shape != zz.shape:
+        raise ValueError(f"z and zdot must both be (n, k); got {zz.shape} and {zd.shape}")
+    n, k = zz.shape
+    if not (np.all(np.isfinite(zz)) and np.all(np.isfinite(zd))):
+        raise ValueError("z and zdot must be finite")
+    w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if w0.shape != (n,) or np.any(~np.isfinite(w0)) or np.any(w0 < 0) or not np.any(w0 > 0):
+        raise ValueError(f"weights must be ({n},), finite, >= 0 and not all zero")
+    cw = np.ones(k) if component_weights is None else np.asarray(component_weights, dtype=float)
+    if cw.shape != (k,) or np.any(~np.isfinite(cw)) or np.any(cw < 0) or not np.any(cw > 0):
+        raise ValueError(f"component_weights must be ({k},), finite, >= 0 and not all zero")
+    inv = tuple(sorted({int(i) for i in invariant_variables}))
+    if any(not 0 <= i < k for i in inv) or len(inv) >= k:
+        raise ValueError(f"invariant_variables must be fewer than {k} indices in [0, {k}), got {invariant_variables!r}")
+    return zz, zd, w0, cw, [j for j in range(k) if j not in inv]
+
+
+def _q_cost_factor(
+    vp_s: FloatArray, vq_s: FloatArray, q_scale: FloatArray, zd: FloatArray, w: FloatArray, sqrt_cw: FloatArray
+) -> FloatArray:
+    """``F`` with ``|F c_q|^2`` the pass's weighted cost, ``p`` eliminated (scaled to norm 1)."""
+    sw = np.sqrt(w)[:, None]
+    qp, _r = np.linalg.qr(sw * vp_s)
+    # Residual of sw * zdot_j * vq after projecting out the span of sw * vp, per j:
+    # min over p of the weighted cost is |F c_q|^2 with F the R factor of the stack.
+    stacked = []
+    for j in range(zd.shape[1]):
+        x = (sqrt_cw[j] * sw) * zd[:, j : j + 1] * vq_s
+        stacked.append(x - qp @ (qp.T @ x))
+    # numpy's stubs type mode="r" as the (Q, R) pair; it returns R alone.
+    r_fac: FloatArray = np.linalg.qr(np.concatenate(stacked), mode="r")  # type: ignore[assignment]
+    f = r_fac * q_scale[None, :]  # acts on unscaled q coefficients (vq_s = vq / q_scale)
+    norm = np.linalg.norm(f, 2)
+    return f / (norm if norm > 0 else 1.0)
+
+
 def fit_rational(
     z: ArrayLike,
     zdot: ArrayLike,
@@ -572,25 +343,9 @@ def fit_rational(
     0.550459
     """
     _check_degrees(p_degree, q_degree, passes, q_margin, solver)
-    zz = np.asarray(z, dtype=float)
-    zd = np.asarray(zdot, dtype=float)
-    if zz.ndim != 2 or zd.shape != zz.shape:
-        raise ValueError(f"z and zdot must both be (n, k); got {zz.shape} and {zd.shape}")
+    zz, zd, w0, cw, present = _fit_inputs(z, zdot, weights, component_weights, invariant_variables)
     n, k = zz.shape
-    if not (np.all(np.isfinite(zz)) and np.all(np.isfinite(zd))):
-        raise ValueError("z and zdot must be finite")
-    w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    if w0.shape != (n,) or np.any(~np.isfinite(w0)) or np.any(w0 < 0) or not np.any(w0 > 0):
-        raise ValueError(f"weights must be ({n},), finite, >= 0 and not all zero")
-    cw = np.ones(k) if component_weights is None else np.asarray(component_weights, dtype=float)
-    if cw.shape != (k,) or np.any(~np.isfinite(cw)) or np.any(cw < 0) or not np.any(cw > 0):
-        raise ValueError(f"component_weights must be ({k},), finite, >= 0 and not all zero")
     sqrt_cw = np.sqrt(cw)
-
-    inv = tuple(sorted({int(i) for i in invariant_variables}))
-    if any(not 0 <= i < k for i in inv) or len(inv) >= k:
-        raise ValueError(f"invariant_variables must be fewer than {k} indices in [0, {k}), got {invariant_variables!r}")
-    present = [j for j in range(k) if j not in inv]
     p_mons = monomial_exponents(k, p_degree, variables=present)
     q_mons = monomial_exponents(k, q_degree, variables=present)
     basis = monomial_exponents(k, q_degree // 2, variables=present)
@@ -626,18 +381,7 @@ def fit_rational(
     best: tuple[float, int, FloatArray, FloatArray, FloatArray] | None = None
     sw0 = np.sqrt(w0 / np.mean(w0))[:, None]
     for k_pass in range(passes):
-        sw = np.sqrt(w)[:, None]
-        qp, _r = np.linalg.qr(sw * vp_s)
-        # Residual of sw * zdot_j * vq after projecting out the span of sw * vp, per j:
-        # min over p of the weighted cost is |F c_q|^2 with F the R factor of the stack.
-        stacked = []
-        for j in range(k):
-            x = (sqrt_cw[j] * sw) * zd[:, j : j + 1] * vq_s
-            stacked.append(x - qp @ (qp.T @ x))
-        r_fac = np.linalg.qr(np.concatenate(stacked), mode="r")
-        f = r_fac * q_scale[None, :]  # acts on unscaled q coefficients (vq_s = vq / q_scale)
-        norm = np.linalg.norm(f, 2)
-        f = f / (norm if norm > 0 else 1.0)
+        f = _q_cost_factor(vp_s, vq_s, q_scale, zd, w, sqrt_cw)
         t0 = time.perf_counter()
         q_gram, status = _solve_gram(f, a_map, rows, cols, nb, g_mean, q_margin, drake_solver)
         solve_seconds += time.perf_counter() - t0
@@ -719,6 +463,67 @@ def trig_interpolant(func: str, center: float, half_width: float, degree: int) -
     return Polynomial.from_terms(terms, 3), bound
 
 
+def _exact_kinematics(
+    scenario: Scenario, norm: Normalization, opts: FitOptions, p: tuple[Polynomial, ...], q: Polynomial,
+    how: dict[str, Any],
+) -> tuple[Polynomial, ...]:
+    """``p`` with the known ``x' = -v sin(psi)``, ``y' = v cos(psi)`` as interpolants times ``q``; ``how`` updated."""
+    v = scenario.aircraft.speed
+    c_psi, h_psi = float(norm.center[2]), float(norm.half_width[2])
+    sin_p, sin_err = trig_interpolant("sin", c_psi, h_psi, int(opts.trig_degrees[0]))
+    cos_p, cos_err = trig_interpolant("cos", c_psi, h_psi, int(opts.trig_degrees[1]))
+    hx, hy = float(norm.half_width[0]), float(norm.half_width[1])
+    how.update(
+        x_rate=f"exact: -v sin(psi), sin as a degree-{opts.trig_degrees[0]} Chebyshev interpolant, "
+        f"|error| <= {sin_err:.3g}",
+        y_rate=f"exact: v cos(psi), cos as a degree-{opts.trig_degrees[1]} Chebyshev interpolant, "
+        f"|error| <= {cos_err:.3g}",
+        sin_error_bound=sin_err,
+        cos_error_bound=cos_err,
+    )
+    return (q * sin_p * (-v / hx), q * cos_p * (v / hy), p[2])
+
+
+def _disturbance_band(
+    scenario: Scenario, norm: Normalization, opts: FitOptions, err: FloatArray, n_test: int, how: dict[str, Any]
+) -> tuple[float, ...]:
+    """The disturbance bounds of the exact kinematics (interpolation errors, the psi' band); ``how`` updated."""
+    # Band of the psi' error: the largest error over n_test held-out samples. With
+    # probability >= band_confidence, at least a fraction 1 - eps of the free domain
+    # has error <= band, eps = ln(1 / (1 - confidence)) / n_test.
+    band = float(np.max(np.abs(err[:, 2])))
+    eps = math.log(1.0 / (1.0 - opts.band_confidence)) / n_test
+    v = scenario.aircraft.speed
+    hx, hy, hp = (float(h) for h in norm.half_width)
+    bounds = (v * how["sin_error_bound"] / hx, v * how["cos_error_bound"] / hy, band / hp)
+    how.update(
+        psi_rate_band=band,
+        psi_rate_band_how=(
+            f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain"
+            f"{f' farther than {opts.collar:g} m from obstacles' if opts.collar else ''}: "
+            f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
+            "domain has a smaller error"
+        ),
+    )
+    return tuple(float(b) for b in bounds)
+
+
+def _error_bands(
+    scenario: Scenario, states: FloatArray, err: FloatArray, band_edges: tuple[float, ...]
+) -> list[dict[str, Any]]:
+    """The error report by distance to the nearest obstacle (:attr:`~uavcert.model.FitReport.bands`)."""
+    dist = np.full(len(states), np.inf)
+    for poly in scenario.polygons:
+        dist = np.minimum(dist, distance_to_polygon(states[:, :2], poly))
+    edges = (0.0, *band_edges, math.inf)
+    bands = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (dist >= lo) & (dist < hi)
+        b_rms, b_max = _errors(err[sel]) if np.any(sel) else (None, None)
+        bands.append({"lo": lo, "hi": hi, "n": int(sel.sum()), "rms": b_rms, "max": b_max})
+    return bands
+
+
 def fit_closed_loop(
     scenario: Scenario,
     options: FitOptions | None = None,
@@ -738,7 +543,7 @@ def fit_closed_loop(
     scenario
         The scenario.
     options
-        Degrees, sample sizes, margin, solver; :class:`FitOptions` by default.
+        Degrees, sample sizes, margin, solver; :class:`~uavcert.model.FitOptions` by default.
 
     Returns
     -------
@@ -792,20 +597,7 @@ def fit_closed_loop(
     if opts.invariant_variables:
         how["invariant_variables"] = list(opts.invariant_variables)
     if opts.kinematics == "exact":
-        v = scenario.aircraft.speed
-        c_psi, h_psi = float(norm.center[2]), float(norm.half_width[2])
-        sin_p, sin_err = trig_interpolant("sin", c_psi, h_psi, int(opts.trig_degrees[0]))
-        cos_p, cos_err = trig_interpolant("cos", c_psi, h_psi, int(opts.trig_degrees[1]))
-        hx, hy = float(norm.half_width[0]), float(norm.half_width[1])
-        p = (q * sin_p * (-v / hx), q * cos_p * (v / hy), p[2])
-        how.update(
-            x_rate=f"exact: -v sin(psi), sin as a degree-{opts.trig_degrees[0]} Chebyshev interpolant, "
-            f"|error| <= {sin_err:.3g}",
-            y_rate=f"exact: v cos(psi), cos as a degree-{opts.trig_degrees[1]} Chebyshev interpolant, "
-            f"|error| <= {cos_err:.3g}",
-            sin_error_bound=sin_err,
-            cos_error_bound=cos_err,
-        )
+        p = _exact_kinematics(scenario, norm, opts, p, q, how)
     model = RationalModel(p=p, q=q, q_gram=q_gram, q_basis=q_basis, normalization=norm, info=how,
                           invariant_variables=opts.invariant_variables)
 
@@ -813,34 +605,10 @@ def fit_closed_loop(
     test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1], opts.collar)
     err = model.field(test_states) - test_ds
     if opts.kinematics == "exact":
-        # Band of the psi' error: the largest error over n_test held-out samples. With
-        # probability >= band_confidence, at least a fraction 1 - eps of the free domain
-        # has error <= band, eps = ln(1 / (1 - confidence)) / n_test.
-        band = float(np.max(np.abs(err[:, 2])))
-        eps = math.log(1.0 / (1.0 - opts.band_confidence)) / n_test
-        v = scenario.aircraft.speed
-        hx, hy, hp = (float(h) for h in norm.half_width)
-        bounds = (v * how["sin_error_bound"] / hx, v * how["cos_error_bound"] / hy, band / hp)
-        how.update(
-            psi_rate_band=band,
-            psi_rate_band_how=(
-                f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain"
-                f"{f' farther than {opts.collar:g} m from obstacles' if opts.collar else ''}: "
-                f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
-                "domain has a smaller error"
-            ),
-        )
-        model = dataclasses.replace(model, disturbance=tuple(float(b) for b in bounds), info=how)
+        bounds = _disturbance_band(scenario, norm, opts, err, n_test, how)
+        model = dataclasses.replace(model, disturbance=bounds, info=how)
     rms, max_abs = _errors(err)
-    dist = np.full(n_test, np.inf)
-    for poly in scenario.polygons:
-        dist = np.minimum(dist, distance_to_polygon(test_states[:, :2], poly))
-    edges = (0.0, *opts.band_edges, math.inf)
-    bands = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (dist >= lo) & (dist < hi)
-        b_rms, b_max = _errors(err[sel]) if np.any(sel) else (None, None)
-        bands.append({"lo": lo, "hi": hi, "n": int(sel.sum()), "rms": b_rms, "max": b_max})
+    bands = _error_bands(scenario, test_states, err, opts.band_edges)
     report = FitReport(
         rms=np.array(rms),
         max_abs=np.array(max_abs),
