@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up (if needed) and run every check of the project: ruff, mypy, import-linter, pytest.
-# Works on a fresh machine with only python3. Extra arguments go to pytest
-# (e.g. `bash scripts/check.sh -m slow` for the slow checks).
+# Works on a fresh machine with only python3. Extra arguments go to pytest. By default
+# pytest leaves out the tests marked `slow` and `e2e` (pyproject's addopts: the fast lane);
+# `bash scripts/check.sh -m "slow or e2e"` runs only those; .ci/run runs both lanes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ]; then

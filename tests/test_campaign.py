@@ -417,6 +417,7 @@ def test_cli_bad_config_is_one_line_exit_2(tmp_path, capsys):
     assert main(["tune", str(cfg).replace("c.toml", "none.toml"), "--out", str(tmp_path / "b.toml")]) == 2
 
 
+@pytest.mark.e2e
 def test_cli_tune_tiny(tmp_path, capsys):
     text = SIM_TOML.replace("enabled = false\nsafe_set_samples = 16\n", "")
     text += "".join(f"{k} = {v}\n" for k, v in TINY_VERIFY.items())

@@ -241,6 +241,7 @@ def test_sparse_corridor_true_runs_keep_the_collar(corridor_sparse):
     assert res.clearance.min() >= 0.5 - s.aircraft.speed * v.options.simulate.dt / 2
 
 
+@pytest.mark.e2e
 def test_cli_says_when_it_uses_the_sparse_bases(tmp_path, capsys):
     from uavcert.cli import main
 

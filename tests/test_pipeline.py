@@ -115,6 +115,7 @@ def test_report_writes_one_level_set_figure_per_heading(corridor_run, tmp_path):
         write_report(v, tmp_path / "bad", psi_slices=(2.0,))
 
 
+@pytest.mark.e2e
 def test_cli_verify_exit_codes(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["verify", "corridor", "--method", "paper", "--out", str(out), "--samples", "3000", "--true-loop", "50",
