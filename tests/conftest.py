@@ -1,8 +1,14 @@
-"""Canonical small scenarios shared by the tests.
+"""Canonical small scenarios and the shared corridor verifications of the tests.
 
 ``scenario_dict(...)`` builds a valid ``uavcert.scenario/1`` dictionary (the parsed TOML)
 with every table present; keyword arguments replace whole tables or top-level keys, so a
 test can break exactly one field. The fixtures wrap the usual scenes built from it.
+
+The corridor verifications (seconds to tens of seconds each) run once per test session,
+one per configuration, with their certificate files: ``corridor_paper`` (the paper method
+at the ``FAST`` sample counts), ``corridor_trusted`` (the trusted method with the dense
+programs) and ``corridor_sparse`` (the trusted default on the corridor, sparse bases). A
+test that needs other settings runs its own verification.
 """
 
 from __future__ import annotations
@@ -13,6 +19,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from uavcert import load_scenario
+from uavcert.campaign import process_map
+from uavcert.certificate import write_certificate
+from uavcert.fit import FitOptions
+from uavcert.pipeline import VerifyOptions, verify, verify_options
 from uavcert.scenario import Scenario, scenario_from_dict
 
 # A 2 m x 2 m square 4 m straight ahead of the origin (the forest3 square).
@@ -128,3 +139,45 @@ def corridor_scene() -> Scenario:
 def rng() -> np.random.Generator:
     """A fixed-seed generator (each test gets a fresh one)."""
     return np.random.default_rng(20240611)
+
+
+# ----------------------------------------------------------------------------- shared corridor verifications
+
+FAST = VerifyOptions(
+    fit=FitOptions(samples=4000), check_samples=3000, volume_samples=20000, true_loop_samples=150, safe_set_samples=200
+)
+
+
+@pytest.fixture(scope="session")
+def corridor_paper(tmp_path_factory):
+    """The corridor verified by the paper method at the ``FAST`` sample counts: ``(v, certificate path)``."""
+    v = verify(load_scenario("corridor"), FAST)
+    path = write_certificate(v, tmp_path_factory.mktemp("paper") / "certificate.json")
+    return v, path
+
+
+@pytest.fixture(scope="session")
+def corridor_trusted(tmp_path_factory):
+    """The corridor verified by the trusted method, dense: ``(v, certificate path)``."""
+    # All three variables (the dense programs, 1.5 m collar); the sparse corridor default
+    # is ``corridor_sparse``.
+    opts = verify_options(
+        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
+        true_loop_samples=300, safe_set_samples=1000, refine_rounds=0, alternation_rounds=0, invariance="none",
+    )
+    v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
+    path = write_certificate(v, tmp_path_factory.mktemp("trusted") / "certificate.json")
+    return v, path
+
+
+@pytest.fixture(scope="session")
+def corridor_sparse(tmp_path_factory):
+    """The corridor verified by the trusted default there (sparse bases): ``(v, certificate path)``."""
+    # The default on the corridor (sparse, p5/q4, 0.5 m collar), with fewer samples and one alternation round.
+    opts = verify_options(
+        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
+        true_loop_samples=300, safe_set_samples=500, refine_rounds=0, alternation_rounds=1,
+    )
+    v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
+    return v, write_certificate(v, tmp_path_factory.mktemp("sparse") / "certificate.json")
+

@@ -10,7 +10,7 @@ import pytest
 
 from uavcert import exact
 from uavcert.barrier import BarrierSolution, SearchStatus
-from uavcert.certificate import check_certificate, read_certificate, write_certificate
+from uavcert.certificate import check_certificate, read_certificate
 from uavcert.check import gram_polynomial
 from uavcert.exact import (
     RationalPolynomial,
@@ -25,7 +25,7 @@ from uavcert.exact import (
     round_gram,
 )
 from uavcert.fit import FitOptions
-from uavcert.pipeline import VerifyOptions, obstacle_problem, verify
+from uavcert.pipeline import VerifyOptions, obstacle_problem
 from uavcert.polynomial import Polynomial, monomial_exponents
 from uavcert.scenario import load_scenario
 
@@ -320,17 +320,12 @@ def test_disturbed_derivative_condition_is_proved_exactly():
 
 # ----------------------------------------------------------------------------- a real certificate
 
-SMALL = VerifyOptions(
-    fit=FitOptions(samples=4000), check_samples=2000, volume_samples=10000, true_loop_samples=50, safe_set_samples=0
-)
-
-
-@pytest.fixture(scope="module")
-def corridor_cert(tmp_path_factory):
-    v = verify(load_scenario("corridor"), SMALL)
+@pytest.fixture
+def corridor_cert(corridor_paper):
+    """The shared paper-method corridor certificate (conftest.py), which must have verified."""
+    v, _ = corridor_paper
     assert v.verified, v.reasons
-    path = write_certificate(v, tmp_path_factory.mktemp("exact") / "certificate.json")
-    return v, path
+    return corridor_paper
 
 
 def test_corridor_barriers_are_proved_exactly(corridor_cert):

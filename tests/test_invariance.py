@@ -186,21 +186,6 @@ def test_effective_options_follow_the_scenario_and_the_option():
             VerifyOptions(**bad)
 
 
-@pytest.fixture(scope="module")
-def corridor_sparse(tmp_path_factory):
-    from uavcert.campaign import process_map
-    from uavcert.certificate import write_certificate
-    from uavcert.pipeline import verify
-
-    # The default on the corridor (sparse, p5/q4, 0.5 m collar), with fewer samples and one alternation round.
-    opts = verify_options(
-        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
-        true_loop_samples=300, safe_set_samples=500, refine_rounds=0, alternation_rounds=1,
-    )
-    v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
-    return v, write_certificate(v, tmp_path_factory.mktemp("sparse") / "certificate.json")
-
-
 def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse):
     import json
 

@@ -6,29 +6,18 @@ import json
 
 import numpy as np
 import pytest
+from conftest import FAST
 
 from uavcert import load_scenario
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.cli import main
-from uavcert.fit import FitOptions
-from uavcert.pipeline import BarrierStatus, VerifyOptions, find_barrier, verify
+from uavcert.pipeline import BarrierStatus, find_barrier, verify
 from uavcert.polynomial import Polynomial
 from uavcert.report import write_report
 
-FAST = VerifyOptions(
-    fit=FitOptions(samples=4000), check_samples=3000, volume_samples=20000, true_loop_samples=150, safe_set_samples=200
-)
 
-
-@pytest.fixture(scope="module")
-def corridor_run(tmp_path_factory):
-    v = verify(load_scenario("corridor"), FAST)
-    path = write_certificate(v, tmp_path_factory.mktemp("cert") / "certificate.json")
-    return v, path
-
-
-def test_corridor_verifies_and_file_follows_formats(corridor_run):
-    v, path = corridor_run
+def test_corridor_verifies_and_file_follows_formats(corridor_paper):
+    v, path = corridor_paper
     assert v.verified, v.reasons
     data = json.loads(path.read_text())
     assert data["format"] == "uavcert.certificate/1"
@@ -41,8 +30,8 @@ def test_corridor_verifies_and_file_follows_formats(corridor_run):
     assert set(data["solver"]) >= {"name", "seconds"}
 
 
-def test_exported_json_evaluates_to_the_in_memory_barrier(corridor_run):
-    v, path = corridor_run
+def test_exported_json_evaluates_to_the_in_memory_barrier(corridor_paper):
+    v, path = corridor_paper
     data = json.loads(path.read_text())
     rng = np.random.default_rng(5)
     states = v.scenario.domain.sample(rng, 500)
@@ -57,8 +46,8 @@ def test_exported_json_evaluates_to_the_in_memory_barrier(corridor_run):
         np.testing.assert_allclose(by_hand, in_memory, rtol=1e-12, atol=1e-12)
 
 
-def test_certified_set_contains_initial_set_and_excludes_obstacles(corridor_run):
-    v, _ = corridor_run
+def test_certified_set_contains_initial_set_and_excludes_obstacles(corridor_paper):
+    v, _ = corridor_paper
     rng = np.random.default_rng(2)
     assert np.all(v.barrier_max(v.scenario.initial_set.sample(rng, 2000)) <= 0)
     wall = np.column_stack([rng.uniform(5, 6, 2000), rng.uniform(-10, 10, 2000), rng.uniform(-1.3, 1.3, 2000)])
@@ -67,8 +56,8 @@ def test_certified_set_contains_initial_set_and_excludes_obstacles(corridor_run)
     assert v.true_loop["n"] > 0
 
 
-def test_check_accepts_the_file_and_rejects_a_nudged_coefficient(corridor_run, tmp_path):
-    _, path = corridor_run
+def test_check_accepts_the_file_and_rejects_a_nudged_coefficient(corridor_paper, tmp_path):
+    _, path = corridor_paper
     assert check_certificate(path).ok
     assert main(["check", str(path)]) == 0
     data = read_certificate(path)
@@ -92,8 +81,8 @@ def test_check_accepts_the_file_and_rejects_a_nudged_coefficient(corridor_run, t
     assert not check_certificate(f2).ok
 
 
-def test_check_rejects_a_missing_barrier(corridor_run, tmp_path):
-    _, path = corridor_run
+def test_check_rejects_a_missing_barrier(corridor_paper, tmp_path):
+    _, path = corridor_paper
     data = read_certificate(path)
     data["barriers"] = data["barriers"][:1]
     f = tmp_path / "one.json"
@@ -102,8 +91,8 @@ def test_check_rejects_a_missing_barrier(corridor_run, tmp_path):
     assert not res.ok and any("no barrier" in r for r in res.reasons)
 
 
-def test_report_writes_one_level_set_figure_per_heading(corridor_run, tmp_path):
-    v, _ = corridor_run
+def test_report_writes_one_level_set_figure_per_heading(corridor_paper, tmp_path):
+    v, _ = corridor_paper
     figs = write_report(v, tmp_path, psi_slices=(0.0, 0.4))
     assert figs["level_sets"].name == "level_sets.png"
     assert figs["level_sets psi = +0.40"].name == "level_sets_psi+0.40.png"
@@ -199,8 +188,8 @@ def test_find_barrier_rejects_unknown_option():
     assert isinstance(Polynomial.constant(1.0, 1), Polynomial)
 
 
-def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_run, tmp_path, capsys):
-    _, path = corridor_run
+def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_paper, tmp_path, capsys):
+    _, path = corridor_paper
     data = read_certificate(path)
     data["proof"]["barriers"][0]["sos"][-1]["piece"] = 99
     f = tmp_path / "piece.json"
@@ -209,7 +198,7 @@ def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_run, tmp_pat
     assert "is not a condition of this problem" in capsys.readouterr().err
 
 
-def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corridor_run, tmp_path):
+def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corridor_paper, tmp_path):
     """The B / multiplier alternation (paper method, constant L): a larger certified set, still proved.
 
     The file stores each barrier's multiplier L; ``uavcert check`` rebuilds dB/dt <= L B from
@@ -217,7 +206,7 @@ def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corr
     """
     opts = dataclasses.replace(FAST, alternation_rounds=2, alternation_multiplier_degree=0, true_loop_samples=300)
     v = verify(load_scenario("corridor"), opts)
-    base = corridor_run[0]
+    base = corridor_paper[0]
     assert v.verified and base.verified, v.reasons
     assert v.certified_fraction > 1.1 * base.certified_fraction
     assert v.true_loop["collisions"] == 0

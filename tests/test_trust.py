@@ -8,37 +8,23 @@ import pytest
 
 import uavcert.pipeline as pipeline
 from uavcert import load_scenario
-from uavcert.campaign import process_map
 from uavcert.certificate import check_certificate, read_certificate, write_certificate
 from uavcert.fit import FitOptions, fit_closed_loop, trig_interpolant
 from uavcert.pipeline import true_loop_options, verify, verify_options
 from uavcert.simulate import Outcome, simulate, wilson_interval
 
 
-@pytest.fixture(scope="module")
-def trusted(tmp_path_factory):
-    # All three variables (the dense programs, 1.5 m collar); the sparse corridor default
-    # has its own tests (test_invariance.py).
-    opts = verify_options(
-        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
-        true_loop_samples=300, safe_set_samples=1000, refine_rounds=0, alternation_rounds=0, invariance="none",
-    )
-    v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
-    path = write_certificate(v, tmp_path_factory.mktemp("trusted") / "certificate.json")
-    return v, path
-
-
-def test_trusted_corridor_verifies_with_guards_and_exact_proofs(trusted):
-    v, _ = trusted
+def test_trusted_corridor_verifies_with_guards_and_exact_proofs(corridor_trusted):
+    v, _ = corridor_trusted
     assert v.verified, v.reasons
     assert len(v.guards) == 2 and all(g.certified for g in v.guards)
     assert v.exact["q"].ok and all(v.exact[k].ok for k in (0, 1, -1, -2))
     assert v.true_loop["collisions"] == 0 and v.true_loop["n"] > 0
 
 
-def test_true_runs_from_the_certified_set_keep_the_collar(trusted):
+def test_true_runs_from_the_certified_set_keep_the_collar(corridor_trusted):
     """The trusted certificate promises the 1.5 m collar: check it on the true loop, and the bound it implies."""
-    v, path = trusted
+    v, path = corridor_trusted
     s = load_scenario("corridor")
     states = s.domain.sample(np.random.default_rng(5), 20000)
     inside = states[v.barrier_max(states) <= 0][:400]
@@ -57,8 +43,8 @@ def test_true_runs_from_the_certified_set_keep_the_collar(trusted):
     assert json.loads(path.read_text())["checks"]["empirical_collar_safe_fraction"] == pytest.approx(c)
 
 
-def test_band_and_kinematics_are_recorded_and_sound(trusted):
-    v, path = trusted
+def test_band_and_kinematics_are_recorded_and_sound(corridor_trusted):
+    v, path = corridor_trusted
     how = v.model.info
     assert how["kinematics"] == "exact" and how["psi_rate_band"] > 0
     d = v.model.disturbance
@@ -83,8 +69,8 @@ def test_trig_interpolant_bound_holds_on_a_dense_independent_grid():
         assert err.max() <= bound and bound < 2 * err.max() + 1e-3
 
 
-def test_certified_states_keep_the_collar_and_the_heading_bounds(trusted):
-    v, _ = trusted
+def test_certified_states_keep_the_collar_and_the_heading_bounds(corridor_trusted):
+    v, _ = corridor_trusted
     s = v.scenario
     states = s.domain.sample(np.random.default_rng(9), 40000)
     inside = states[v.barrier_max(states) <= 0]
@@ -93,8 +79,8 @@ def test_certified_states_keep_the_collar_and_the_heading_bounds(trusted):
     assert np.all(np.abs(inside[:, 2]) <= 1.3 * (1 - 0.05))  # guards on the psi slabs
 
 
-def test_trusted_file_rechecks_exactly_and_a_nudge_fails(trusted, tmp_path):
-    _, path = trusted
+def test_trusted_file_rechecks_exactly_and_a_nudge_fails(corridor_trusted, tmp_path):
+    _, path = corridor_trusted
     res = check_certificate(path)
     assert res.ok, res.reasons
     # The summary states the conditions as the file's proof.options give them.
@@ -190,10 +176,10 @@ def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
     assert not v.verified and any("band assumption refuted" in r for r in v.reasons)
 
 
-def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(trusted, tmp_path):
+def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(corridor_trusted, tmp_path):
     """guard_region="outside" (the trusted default): one guard piece on the corridor (between
     the grown walls); the file records it, and `uavcert check` re-proves the guards on that piece."""
-    v, _ = trusted
+    v, _ = corridor_trusted
     assert v.options.guard_region == "outside" and v.verified, v.reasons
     assert all(len(g.problem.domain) == 1 and len(g.problem.domain[0]) == 5 for g in v.guards)  # box + 2 walls
     path = write_certificate(v, tmp_path / "certificate.json")
