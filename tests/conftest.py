@@ -181,3 +181,21 @@ def corridor_sparse(tmp_path_factory):
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
     return v, write_certificate(v, tmp_path_factory.mktemp("sparse") / "certificate.json")
 
+
+@pytest.fixture
+def coarse_figures(monkeypatch):
+    """``uavcert.report``'s level-set and fit figures on coarser grids, for this test only.
+
+    For tests of what :func:`uavcert.report.write_report` writes (the files, their names, the
+    page's words), not of the pictures: the level sets on 61 points across x instead of 241,
+    their true-loop shading on 21 instead of 81 (about 15 times fewer simulations) and the
+    fit figure on 41 instead of 121. The defaults are patched in place, so ``write_report``
+    is called as usual.
+    """
+    from uavcert import report
+
+    coarse = ((report.plot_level_sets, {"grid": 61, "truth_grid": 21}), (report.plot_fit_quality, {"grid": 41}))
+    for func, grids in coarse:
+        for name, value in grids.items():
+            assert name in func.__kwdefaults__, (func.__name__, name)  # a renamed option must not go unnoticed
+            monkeypatch.setitem(func.__kwdefaults__, name, value)

@@ -269,7 +269,7 @@ def test_cli_says_when_it_uses_the_sparse_bases(tmp_path, capsys):
     assert "fit p5/q2 on 3000 samples" in text and "does not depend" not in text and "1.5 m collar" in text
 
 
-def test_report_says_which_fit_and_bases_it_used(corridor_sparse, tmp_path):
+def test_report_says_which_fit_and_bases_it_used(corridor_sparse, tmp_path, coarse_figures):
     from uavcert.report import write_report
 
     v, _ = corridor_sparse
