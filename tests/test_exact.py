@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from uavcert import exact, rational
-from uavcert.certificate import check_certificate, read_certificate, write_certificate
+from uavcert.certificate import check_certificate, read_certificate
 from uavcert.check import gram_polynomial
 from uavcert.exact import exact_check_barrier, exact_check_identity, exact_check_positive
 from uavcert.model import FitOptions
-from uavcert.pipeline import VerifyOptions, obstacle_problem, verify
+from uavcert.pipeline import VerifyOptions, obstacle_problem
 from uavcert.polynomial import Polynomial, monomial_exponents
 from uavcert.problem import BarrierSolution, SearchStatus
 from uavcert.rational import (
@@ -322,17 +322,12 @@ def test_disturbed_derivative_condition_is_proved_exactly():
 
 # ----------------------------------------------------------------------------- a real certificate
 
-SMALL = VerifyOptions(
-    fit=FitOptions(samples=4000), check_samples=2000, volume_samples=10000, true_loop_samples=50, safe_set_samples=0
-)
-
-
-@pytest.fixture(scope="module")
-def corridor_cert(tmp_path_factory):
-    v = verify(load_scenario("corridor"), SMALL)
+@pytest.fixture
+def corridor_cert(corridor_paper):
+    """The shared paper-method corridor certificate (conftest.py), which must have verified."""
+    v, _ = corridor_paper
     assert v.verified, v.reasons
-    path = write_certificate(v, tmp_path_factory.mktemp("exact") / "certificate.json")
-    return v, path
+    return corridor_paper
 
 
 def test_corridor_barriers_are_proved_exactly(corridor_cert):
