@@ -20,8 +20,9 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from uavcert import load_scenario, pipeline  # noqa: E402
+from uavcert import load_scenario, pipeline, stages  # noqa: E402
 from uavcert.campaign import process_map  # noqa: E402
+from uavcert.options import VerifyOptions  # noqa: E402
 
 
 def main() -> None:
@@ -29,7 +30,7 @@ def main() -> None:
     ap.add_argument("--runs", default="1.5:1,1.0:0,0.5:0,1.0:0.4", help="collar [m]:band factor, comma-separated")
     ap.add_argument("--true-loop", type=int, default=500)
     args = ap.parse_args()
-    real_fit = pipeline.fit_closed_loop
+    real_fit = stages.fit_closed_loop
     factor = 1.0
 
     def scaled_fit(*a, **k):  # noqa: ANN002, ANN003, ANN202 - the fit's own signature
@@ -39,7 +40,7 @@ def main() -> None:
             d[2] *= factor  # the psi' band; the trig interpolation bounds stay
         return dataclasses.replace(model, disturbance=tuple(d)), report
 
-    pipeline.fit_closed_loop = scaled_fit  # type: ignore[assignment]
+    stages.fit_closed_loop = scaled_fit  # type: ignore[assignment]
     scenario = load_scenario("corridor")
     base = None
     print(f"{'collar [m]':>10s} {'band x':>6s} {'status':>9s} {'certified':>9s} {'tightness':>9s} "
@@ -47,14 +48,13 @@ def main() -> None:
     for run in args.runs.split(","):
         collar, factor = (float(v) for v in run.split(":"))
         t0 = time.perf_counter()
-        v = pipeline.verify(scenario, pipeline.verify_options("trusted", collar=collar,
-                                                              true_loop_samples=args.true_loop),
+        v = pipeline.verify(scenario, VerifyOptions.trusted(collar=collar, true_loop_samples=args.true_loop),
                             mapper=process_map())
         sec = time.perf_counter() - t0
         base = base or sec
         print(f"{collar:10.2f} {factor:6.2f} {v.status.value.split(':')[0]:>9s} {v.certified_fraction:9.3f} "
               f"{v.tightness or 0:9.3f} {v.collar_safe_fraction or 0:11.3f} "
-              f"{v.true_loop['collisions']:>4d} / {v.true_loop['n']:<3d} {sec:8.1f} {sec / base:9.2f}", flush=True)
+              f"{v.true_loop.collisions:>4d} / {v.true_loop.n:<3d} {sec:8.1f} {sec / base:9.2f}", flush=True)
 
 
 if __name__ == "__main__":

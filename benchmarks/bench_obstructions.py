@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides  # noqa: E402
-from uavcert.pipeline import effective_options, true_loop_options, verify_options  # noqa: E402
+from uavcert.options import VerifyOptions, resolve, true_loop_options  # noqa: E402
 
 RANDOM = [(3, 1), (4, 2), (5, 3), (6, 4), (4, 5)]
 
@@ -49,9 +49,9 @@ def main() -> None:
           f"{'band':>6s} {'fit [s]':>7s} {'tests [s]':>9s} {'x fit':>6s}")
     for name, sc in named:
         starts = initial_samples(sc, args.n, 0)
-        trusted, paper = effective_options(sc, verify_options("trusted")), verify_options("paper")
+        trusted, paper = resolve(sc, VerifyOptions.trusted()), VerifyOptions.paper()
         t0 = time.perf_counter()
-        m_trusted, _ = fit_closed_loop(sc, trusted.fit)
+        m_trusted, _ = fit_closed_loop(sc, trusted.fit, collar=trusted.collar)
         t_fit = time.perf_counter() - t0
         m_paper, _ = fit_closed_loop(sc, paper.fit)
         t1 = time.perf_counter()

@@ -13,7 +13,6 @@ Run:  OPENBLAS_NUM_THREADS=1 python benchmarks/bench_solver.py [--verify]
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
@@ -23,24 +22,28 @@ from uavcert._sos import solve
 from uavcert.barrier import _build
 from uavcert.campaign import process_map
 from uavcert.fit import fit_closed_loop
-from uavcert.pipeline import heading_problem, obstacle_problem, verify, verify_options
+from uavcert.options import VerifyOptions
+from uavcert.pipeline import verify
+from uavcert.programs import barrier_problem
+from uavcert.results import BarrierId
 
 
 def _programs() -> list[tuple[str, object]]:
     corridor, forest3 = load_scenario("corridor"), load_scenario("forest3")
-    trusted, paper = verify_options("trusted"), verify_options("paper")
-    m_trusted, _ = fit_closed_loop(corridor, trusted.fit)
+    trusted, paper = VerifyOptions.trusted(invariance="none"), VerifyOptions.paper()
+    wall0, psi_max = BarrierId.of_obstacle(0), BarrierId.of_face("psi_max")
+    m_trusted, _ = fit_closed_loop(corridor, trusted.fit, collar=trusted.collar)
     m_paper, _ = fit_closed_loop(corridor, paper.fit)
     m_forest, _ = fit_closed_loop(forest3, paper.fit)
     return [
-        ("corridor trusted, wall 0", obstacle_problem(corridor, m_trusted, 0, trusted)),
-        ("corridor trusted, psi guard", heading_problem(corridor, m_trusted, 1, trusted)),
-        ("corridor trusted, wall 0, volume", obstacle_problem(
-            corridor, m_trusted, 0, dataclasses.replace(trusted, volume_objective=True))),
-        ("corridor paper, wall 0", obstacle_problem(corridor, m_paper, 0, paper)),
-        ("corridor paper degree 6, wall 0", obstacle_problem(
-            corridor, m_paper, 0, dataclasses.replace(paper, barrier_degree=6))),
-        ("forest3 paper, obstacle 0", obstacle_problem(forest3, m_forest, 0, paper)),
+        ("corridor trusted, wall 0", barrier_problem(corridor, m_trusted, wall0, trusted)),
+        ("corridor trusted, psi guard", barrier_problem(corridor, m_trusted, psi_max, trusted)),
+        ("corridor trusted, wall 0, volume", barrier_problem(
+            corridor, m_trusted, wall0, trusted.updated(volume_objective=True))),
+        ("corridor paper, wall 0", barrier_problem(corridor, m_paper, wall0, paper)),
+        ("corridor paper degree 6, wall 0", barrier_problem(
+            corridor, m_paper, wall0, paper.updated(barrier_degree=6))),
+        ("forest3 paper, obstacle 0", barrier_problem(forest3, m_forest, wall0, paper)),
     ]
 
 
@@ -67,12 +70,12 @@ def main() -> None:
         out = {}
         for solver in ("drake-clarabel", "clarabel"):
             t0 = time.perf_counter()
-            v = verify(corridor, verify_options("trusted", solver=solver), mapper=process_map())
+            v = verify(corridor, VerifyOptions.trusted(solver=solver), mapper=process_map())
             out[solver] = (time.perf_counter() - t0, v)
             tight = np.nan if v.tightness is None else v.tightness
             print(f"verify corridor (trusted), {solver:14s}: {out[solver][0]:6.1f} s, {v.status.name}, "
                   f"certified {v.certified_fraction:.3f}, tightness {tight:.3f}, "
-                  f"true-loop collisions {v.true_loop['collisions']}/{v.true_loop['n']}", flush=True)
+                  f"true-loop collisions {v.true_loop.collisions}/{v.true_loop.n}", flush=True)
         print(f"verify: {out['drake-clarabel'][0] / out['clarabel'][0]:.2f} x faster with faer")
 
 

@@ -11,7 +11,7 @@ counts add up to N):
   safe, and no correct certificate exists;
 * straddled: the true loop passes some obstacle on both sides. No certificate built from
   a continuous model and one polynomial barrier per obstacle can contain such an initial set
-  (README, "Why straddled forests are out of reach");
+  (docs/method.md, "Why a piecewise model does not escape the straddle");
 * < collar: some run comes closer than the trusted collar (1.5 m) to an obstacle, so no
   trusted certificate can hold (the paper method's could);
 * open: none of these: a certificate is not ruled out.
@@ -33,7 +33,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from uavcert import random_forest  # noqa: E402
 from uavcert.obstruction import initial_samples, obstruction_class, split_search, split_sides  # noqa: E402
-from uavcert.pipeline import true_loop_options, verify_options  # noqa: E402
+from uavcert.options import VerifyOptions, true_loop_options  # noqa: E402
 
 
 def main() -> None:
@@ -42,7 +42,7 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=500, help="states of the initial set per forest")
     ap.add_argument("--first-seed", type=int, default=1000)
     args = ap.parse_args()
-    opts = verify_options("trusted")
+    opts = VerifyOptions.trusted()
     sim = true_loop_options(opts)
     print(f"{'K':>2s} {'forests':>7s} {'crash':>6s} {'straddled':>9s} {'< collar':>8s} {'open':>5s} "
           f"{'bound on verified rate':>23s} {'s/forest':>9s} {'x first':>8s}")

@@ -22,7 +22,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.campaign import process_map  # noqa: E402
-from uavcert.pipeline import verify, verify_options  # noqa: E402
+from uavcert.options import VerifyOptions  # noqa: E402
+from uavcert.pipeline import verify  # noqa: E402
 from uavcert.report import plot_level_sets  # noqa: E402
 
 RANDOM = [(3, 1), (4, 2), (5, 3), (6, 4), (4, 5)]
@@ -65,7 +66,7 @@ def main() -> None:
         base = None
         runs = {}
         for label, (method, changes) in options.items():
-            opts = verify_options(method, true_loop_samples=args.sims, safe_set_samples=2000, **changes)
+            opts = VerifyOptions.preset(method, true_loop_samples=args.sims, safe_set_samples=2000, **changes)
             t = time.perf_counter()
             v = verify(sc, opts, mapper=process_map())
             dt = time.perf_counter() - t

@@ -38,9 +38,10 @@ import numpy as np  # noqa: E402
 
 from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
-from uavcert.pipeline import model_problems, sample_barrier_sets, verify_options  # noqa: E402
+from uavcert.options import VerifyOptions  # noqa: E402
 from uavcert.polynomial import gradient_vandermonde, monomial_exponents, vandermonde  # noqa: E402
 from uavcert.precheck import SampledTest, sampled_feasibility  # noqa: E402
+from uavcert.programs import model_problems, sample_barrier_sets  # noqa: E402
 from uavcert.simulate import closed_loop_field, in_any_obstacle  # noqa: E402
 
 DEFAULT = ["random-k4-s2", "random-k5-s3", "random-k6-s4"]
@@ -134,13 +135,13 @@ def main() -> None:
     for name in args.only.split(","):
         sc = scenario(name)
         for degree in (int(d) for d in args.degrees.split(",")):
-            opts = verify_options("paper", barrier_degree=degree, derivative_region="outside")
+            opts = VerifyOptions.paper(barrier_degree=degree, derivative_region="outside")
             model, _ = fit_closed_loop(sc, opts.fit)
             nz = model.normalization
             problems = model_problems(sc, model, opts)
             rng = np.random.default_rng(0)
-            for i, problem in enumerate(problems):
-                pts = sample_barrier_sets(sc, nz, i, args.samples, rng, problem)
+            for i, (bid, problem) in enumerate(problems):
+                pts = sample_barrier_sets(sc, nz, bid, args.samples, rng, problem)
                 # The derivative condition holds on the initial set too, but uniform domain
                 # samples put only a handful there, where B < 0 and a rate bites hardest: add
                 # the initial samples that lie in the derivative region (still a necessary test).

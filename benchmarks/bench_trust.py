@@ -20,7 +20,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from uavcert import load_scenario, random_forest  # noqa: E402
 from uavcert.campaign import process_map  # noqa: E402
-from uavcert.pipeline import verify, verify_options  # noqa: E402
+from uavcert.options import VerifyOptions  # noqa: E402
+from uavcert.pipeline import verify  # noqa: E402
 
 RANDOM = [(3, 1), (4, 2), (5, 3), (6, 4), (4, 5)]
 
@@ -41,7 +42,7 @@ def main() -> None:
     for name, sc in scenarios(args.only):
         base_time = None
         for method in ("paper", "trusted"):
-            opts = verify_options(method, true_loop_samples=args.sims, safe_set_samples=2000)
+            opts = VerifyOptions.preset(method, true_loop_samples=args.sims, safe_set_samples=2000)
             t = time.perf_counter()
             v = verify(sc, opts, mapper=process_map())
             dt = time.perf_counter() - t

@@ -17,7 +17,8 @@ from uavcert import load_scenario
 from uavcert.campaign import process_map
 from uavcert.fit import fit_closed_loop
 from uavcert.model import FitOptions
-from uavcert.pipeline import VerifyOptions, verify
+from uavcert.options import VerifyOptions
+from uavcert.pipeline import verify
 
 
 def main() -> None:
@@ -26,12 +27,12 @@ def main() -> None:
     t = time.perf_counter()
     fit_closed_loop(s, FitOptions(passes=1))
     baseline = time.perf_counter() - t
-    v = verify(s, VerifyOptions(), mapper=process_map())
+    v = verify(s, VerifyOptions.paper(), mapper=process_map())
     sec = v.seconds
     # The obstacles' programs run in worker processes; the sampled LP test is part of the search.
     barriers = sec["barriers_wall"] + sec.get("precheck", 0.0)
     print(f"{name}: status {v.status.name}, certified fraction {v.certified_fraction:.3f}, "
-          f"true-loop collisions {v.true_loop['collisions']}/{v.true_loop['n']}")
+          f"true-loop collisions {v.true_loop.collisions}/{v.true_loop.n}")
     print(f"{'stage':22s} {'seconds':>8s} {'x baseline':>11s}")
     print(f"{'baseline: 1-pass fit':22s} {baseline:8.2f} {1.0:11.2f}")
     for k, t in sec.items():

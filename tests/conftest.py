@@ -22,8 +22,9 @@ import pytest
 from uavcert import load_scenario
 from uavcert.campaign import process_map
 from uavcert.certificate import write_certificate
-from uavcert.fit import FitOptions
-from uavcert.pipeline import VerifyOptions, verify, verify_options
+from uavcert.model import FitOptions
+from uavcert.options import VerifyOptions
+from uavcert.pipeline import verify
 from uavcert.scenario import Scenario, scenario_from_dict
 
 # A 2 m x 2 m square 4 m straight ahead of the origin (the forest3 square).
@@ -143,7 +144,7 @@ def rng() -> np.random.Generator:
 
 # ----------------------------------------------------------------------------- shared corridor verifications
 
-FAST = VerifyOptions(
+FAST = VerifyOptions.paper(
     fit=FitOptions(samples=4000), check_samples=3000, volume_samples=20000, true_loop_samples=150, safe_set_samples=200
 )
 
@@ -161,8 +162,8 @@ def corridor_trusted(tmp_path_factory):
     """The corridor verified by the trusted method, dense: ``(v, certificate path)``."""
     # All three variables (the dense programs, 1.5 m collar); the sparse corridor default
     # is ``corridor_sparse``.
-    opts = verify_options(
-        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
+    opts = VerifyOptions.trusted(
+        fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
         true_loop_samples=300, safe_set_samples=1000, refine_rounds=0, alternation_rounds=0, invariance="none",
     )
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
@@ -174,8 +175,8 @@ def corridor_trusted(tmp_path_factory):
 def corridor_sparse(tmp_path_factory):
     """The corridor verified by the trusted default there (sparse bases): ``(v, certificate path)``."""
     # The default on the corridor (sparse, p5/q4, 0.5 m collar), with fewer samples and one alternation round.
-    opts = verify_options(
-        "trusted", fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
+    opts = VerifyOptions.trusted(
+        fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
         true_loop_samples=300, safe_set_samples=500, refine_rounds=0, alternation_rounds=1,
     )
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))

@@ -426,7 +426,7 @@ def test_volume_objective_bounds_b_below_and_still_checks():
     5 %; see the README), so only its constraint and the checks are asserted.
     """
     from uavcert.check import check_barrier
-    from uavcert.pipeline import find_barrier
+    from uavcert.engine import find_barrier
 
     common = dict(
         f=["x2", "-x1 + x1^3/3 - x2"], variables=["x1", "x2"],

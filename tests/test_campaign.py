@@ -68,8 +68,8 @@ def test_example_config_loads():
 def test_verify_method_picks_the_preset():
     assert config().verify_options().robust is False
     trusted = config(verify={"method": "trusted", "samples": 1000}).verify_options()
-    assert trusted.robust and trusted.guard_heading and trusted.fit.kinematics == "exact"
-    assert trusted.fit.samples == 1000 and trusted.fit.collar == trusted.collar == 1.5
+    assert trusted.robust and trusted.guards is not None and trusted.fit.kinematics == "exact"
+    assert trusted.fit.samples == 1000 and trusted.collar == 1.5
 
 
 def test_gain_lists_expand_and_sensors_multiply():

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from uavcert import exact, rational
-from uavcert.certificate import check_certificate, read_certificate
+from uavcert.certificate import read_certificate
 from uavcert.check import gram_polynomial
 from uavcert.exact import exact_check_barrier, exact_check_identity, exact_check_positive
-from uavcert.model import FitOptions
-from uavcert.pipeline import VerifyOptions, obstacle_problem
+from uavcert.options import VerifyOptions
 from uavcert.polynomial import Polynomial, monomial_exponents
 from uavcert.problem import BarrierSolution, SearchStatus
+from uavcert.programs import barrier_problem
 from uavcert.rational import (
     DENOMINATOR_BITS,
     RationalPolynomial,
@@ -27,6 +27,8 @@ from uavcert.rational import (
     round_gram,
     to_polynomial,
 )
+from uavcert.recheck import check_certificate
+from uavcert.results import BarrierId
 from uavcert.scenario import load_scenario
 from uavcert.sets import GUARD_PIECES_MAX, exact_heading_sets, exact_obstacle_sets, exact_problem_sets, exact_sets
 
@@ -209,11 +211,10 @@ def test_exact_sets_contain_the_obstacle_exactly(fixture, request):
 
 @pytest.mark.parametrize("opts", [{}, {"collar": 1.5, "derivative_region": "outside"}, {"collar": 0.3}])
 def test_exact_sets_round_to_the_pipeline_sets(corridor_scene, forest_scene, opts):
-    # same number, order and (up to rounding) coefficients as pipeline.obstacle_problem / heading_problem
-    from uavcert.pipeline import heading_problem
+    # same number, order and (up to rounding) coefficients as the solver's programs (programs.barrier_problem)
     from uavcert.polynomial import Normalization
 
-    vo = VerifyOptions(fit=FitOptions(), **opts)
+    vo = VerifyOptions.paper(guard_heading=True, **opts)
     for sc in (corridor_scene, forest_scene):
 
         class _Model:
@@ -224,11 +225,10 @@ def test_exact_sets_round_to_the_pipeline_sets(corridor_scene, forest_scene, opt
             invariant_variables = ()
 
         c, h = sc.domain.center, sc.domain.half_width
-        jobs = [(i, obstacle_problem(sc, _Model, i, vo)) for i in range(len(sc.obstacles))]
-        jobs += [(-1, heading_problem(sc, _Model, 1, vo)), (-2, heading_problem(sc, _Model, -1, vo))]
+        ids = [*range(len(sc.obstacles)), -1, -2]
+        jobs = [(i, barrier_problem(sc, _Model, BarrierId.from_index(i), vo)) for i in ids]
         for i, prob in jobs:
-            ex = exact_sets(sc, c, h, i, collar=vo.collar, derivative_region=vo.derivative_region,
-                                  heading_slab=vo.heading_slab)
+            ex = exact_sets(sc, c, h, i, collar=vo.collar, derivative_region=vo.barrier.region, heading_slab=0.05)
             assert len(ex["domain"]) == len(prob.domain)
             pairs = [(ex["initial"], prob.initial), (ex["unsafe"], prob.unsafe)]
             pairs += list(zip(ex["domain"], prob.domain))
@@ -361,7 +361,8 @@ def test_corridor_file_carries_and_rechecks_the_exact_proof(corridor_cert):
     assert res.ok, res.reasons
     assert res.exact_mode == "stored"
     assert res.exact_q is not None and res.exact_q.ok
-    assert sorted(res.exact) == [0, 1] and all(e.ok for e in res.exact.values())
+    assert set(res.exact) == {BarrierId.of_obstacle(0), BarrierId.of_obstacle(1)}
+    assert all(e.ok for e in res.exact.values())
     assert res.exact_seconds < 5.0
     text = "\n".join(res.summary_lines())
     assert "obstacle 0: float check proved; exact check ok" in text
@@ -381,7 +382,7 @@ def test_nudged_barrier_coefficient_fails_the_exact_check(corridor_cert, tmp_pat
     f.write_text(json.dumps(bad))
     res = check_certificate(f, samples=2000)
     assert not res.ok
-    assert not res.exact[0].ok and res.exact[1].ok
+    assert not res.exact[BarrierId.of_obstacle(0)].ok and res.exact[BarrierId.of_obstacle(1)].ok
     assert any("exact check failed" in r and "does not give the identity" in r for r in res.reasons)
 
 
@@ -394,7 +395,7 @@ def test_nudged_multiplier_or_q_fails_the_exact_check(corridor_cert, tmp_path):
     f = tmp_path / "mult.json"
     f.write_text(json.dumps(bad))
     res = check_certificate(f, samples=2000)
-    assert not res.ok and res.exact[0].ok and not res.exact[1].ok
+    assert not res.ok and res.exact[BarrierId.of_obstacle(0)].ok and not res.exact[BarrierId.of_obstacle(1)].ok
     bad = copy.deepcopy(data)
     bad["model"]["q"]["coefficients"][0] *= 1 + 1e-9
     f = tmp_path / "q.json"
@@ -421,8 +422,8 @@ def test_file_without_exact_grams_is_checked_by_projection(corridor_cert, tmp_pa
     coef[data["barriers"][0]["monomials"].index([0, 0, 0])] += float(np.sum(np.abs(coef)))
     f.write_text(json.dumps(data))
     res = check_certificate(f, samples=2000)
-    assert not res.ok and not res.exact[0].ok and res.exact[1].ok
-    assert not res.exact[0].by_name()["initial"].ok
+    assert not res.ok and not res.exact[BarrierId.of_obstacle(0)].ok and res.exact[BarrierId.of_obstacle(1)].ok
+    assert not res.exact[BarrierId.of_obstacle(0)].by_name()["initial"].ok
 
 
 def test_missing_identity_fails(corridor_cert):

@@ -11,7 +11,7 @@ from uavcert.check import check_barrier
 from uavcert.exact import exact_check_barrier
 from uavcert.fit import fit_rational
 from uavcert.model import FitOptions
-from uavcert.pipeline import VerifyOptions, effective_options, verify_options
+from uavcert.options import VerifyOptions, resolve
 from uavcert.precheck import sampled_feasibility
 from uavcert.problem import BarrierProblem, SearchStatus
 from uavcert.sensing import invariant_axes
@@ -166,33 +166,33 @@ def test_every_control_law_depends_on_the_position_only_through_the_readings():
 
 
 def test_explicit_collar_and_degrees_hold_under_invariance():
-    o = verify_options("trusted", collar=1.5, fit_changes={"q_degree": 2})
-    e = effective_options(load_scenario("corridor"), o)
+    o = VerifyOptions.trusted(collar=1.5, fit_changes={"q_degree": 2})
+    e = resolve(load_scenario("corridor"), o)
     assert (e.collar, e.fit.q_degree, e.fit.invariant_variables) == (1.5, 2, (1,))
     # Setting the invariant ones as well: those win there.
-    e = effective_options(load_scenario("corridor"), verify_options("trusted", collar=1.5, invariant_collar=0.75))
-    assert e.collar == 0.75 and verify_options("trusted", collar=1.5, invariant_collar=0.75).collar == 1.5
+    e = resolve(load_scenario("corridor"), VerifyOptions.trusted(collar=1.5, invariant_collar=0.75))
+    assert e.collar == 0.75 and VerifyOptions.trusted(collar=1.5, invariant_collar=0.75).collar == 1.5
     # Applying them twice changes nothing.
-    assert effective_options(load_scenario("corridor"), e) == e
+    assert resolve(load_scenario("corridor"), e) == e
 
 
-def test_effective_options_follow_the_scenario_and_the_option():
-    o = verify_options("trusted", invariance="auto", invariant_p_degree=9, invariant_q_degree=4, invariant_collar=0.5)
-    e = effective_options(load_scenario("corridor"), o)
-    assert (e.fit.invariant_variables, e.fit.p_degree, e.fit.q_degree, e.collar, e.fit.collar) == ((1,), 9, 4, 0.5, 0.5)
-    assert effective_options(load_scenario("forest3"), o) is o
-    off = dataclasses.replace(o, invariance="none")
-    assert effective_options(load_scenario("corridor"), off) is off
+def test_resolve_follows_the_scenario_and_the_option():
+    o = VerifyOptions.trusted(invariance="auto", invariant_p_degree=9, invariant_q_degree=4, invariant_collar=0.5)
+    e = resolve(load_scenario("corridor"), o)
+    assert (e.fit.invariant_variables, e.fit.p_degree, e.fit.q_degree, e.collar) == ((1,), 9, 4, 0.5)
+    assert resolve(load_scenario("forest3"), o) is o
+    off = o.updated(invariance="none")
+    assert resolve(load_scenario("corridor"), off) is off
     for bad in ({"invariance": "yes"}, {"invariant_p_degree": -1}, {"invariant_q_degree": 3},
                 {"invariant_collar": -0.5}):
         with pytest.raises(ValueError, match=next(iter(bad))):
-            VerifyOptions(**bad)
+            VerifyOptions.trusted(**bad)
 
 
 def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse):
     import json
 
-    from uavcert.certificate import check_certificate
+    from uavcert.recheck import check_certificate
 
     v, path = corridor_sparse
     assert v.verified, v.reasons
@@ -214,9 +214,8 @@ def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse)
 
 def test_sparse_corridor_true_runs_keep_the_collar(corridor_sparse):
     """Independent of the proof: true-loop runs from the certified set keep the 0.5 m collar."""
-    import dataclasses
 
-    from uavcert.pipeline import true_loop_options
+    from uavcert.options import true_loop_options
     from uavcert.simulate import simulate
 
     v, _ = corridor_sparse

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from conftest import SQUARE, make
 
-from uavcert import load_scenario, obstruction, pipeline
+from uavcert import load_scenario, obstruction, stages
 from uavcert.certificate import certificate_dict
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides
-from uavcert.pipeline import VerifyOptions, true_loop_options, verify, verify_options
+from uavcert.options import VerifyOptions, true_loop_options
+from uavcert.pipeline import verify
 from uavcert.problem import SearchStatus
 from uavcert.report import plot_split
 from uavcert.simulate import Outcome, simulate
@@ -115,7 +116,7 @@ def test_verify_fails_the_trusted_method_on_a_colliding_start_of_the_initial_set
     # A thin initial set across the head-on square's tie (x = 0, psi = 0): starts near the
     # tie fly into the square, so no certificate of the true loop exists.
     scene = make([SQUARE], initial_set={"x": [-1.0, 1.0], "y": [-9.0, -8.999], "psi": [-1e-9, 1e-9]})
-    v = verify(scene, verify_options("trusted", true_loop_samples=0, safe_set_samples=0, volume_samples=1000))
+    v = verify(scene, VerifyOptions.trusted(true_loop_samples=0, safe_set_samples=0, volume_samples=1000))
     assert not v.verified
     crash = [r for r in v.reasons if r.startswith("the initial set is not safe")]
     assert len(crash) == 1 and "np.float64" not in crash[0]
@@ -131,7 +132,7 @@ def test_verify_fails_the_trusted_method_on_a_colliding_start_of_the_initial_set
     rec = json.loads(json.dumps(certificate_dict(v)["checks"]["initial_set"]))
     hit = rec["collision"] or rec["bisection"]["collision"]
     assert hit["start"] == start.tolist() and hit["obstacle"] == 0 and hit["time"] > 0
-    assert rec["runs"] == v.options.obstruction_samples
+    assert rec["runs"] == v.options.sampling.obstruction
     assert rec["left"][0] + rec["right"][0] + rec["missed"][0] == rec["runs"]
 
 
@@ -147,7 +148,7 @@ def test_split_search_on_forest3_closes_in_on_a_jump_of_the_true_loop():
     # is discontinuous in its start there.
     scene = load_scenario("forest3")
     starts = initial_samples(scene, 60, 0)
-    sim = true_loop_options(verify_options("trusted"))  # psi faces are not exits (the guards' reading)
+    sim = true_loop_options(VerifyOptions.trusted())  # psi faces are not exits (the guards' reading)
     sides = split_sides(scene, starts, sim)
     assert 0 in sides.straddled()
     found = split_search(scene, sides, starts, sim)
@@ -166,7 +167,7 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
     # The square sits dead ahead of the middle of the initial set: by continuity a fitted
     # (continuous) model flies some start into it.
     scene = make([SQUARE])
-    opts = verify_options("paper", true_loop_samples=0, safe_set_samples=0, volume_samples=1000)
+    opts = VerifyOptions.paper(true_loop_samples=0, safe_set_samples=0, volume_samples=1000)
     v = verify(scene, opts)
     assert not v.verified
     assert v.reasons[0].startswith("no certificate of this model exists")
@@ -189,28 +190,28 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
     assert plot_split(dataclasses.replace(v, split_search=None), tmp_path / "none.png") is None
     assert not (tmp_path / "none.png").exists()
     # The counterexample is checked independently: its start is in the initial set.
-    starts = initial_samples(scene, opts.obstruction_samples, opts.seed)
+    starts = initial_samples(scene, opts.sampling.obstruction, opts.sampling.seed)
     hits = model_collisions(scene, v.model, starts)
     s = starts[hits.obstacle >= 0][0]
     assert -1.0 <= s[0] <= 1.0 and -10.0 <= s[1] <= -8.0 and -0.1 <= s[2] <= 0.1
 
 
 def test_obstruction_samples_is_validated():
-    with pytest.raises(ValueError, match="obstruction_samples must be >= 0"):
-        VerifyOptions(obstruction_samples=-1)
+    with pytest.raises(ValueError, match="obstruction_samples must be an integer >= 1 or None"):
+        VerifyOptions.paper(obstruction_samples=-1)
 
 
 def test_the_precheck_lp_runs_under_its_time_limit(monkeypatch):
     seen = []
-    real = pipeline.sampled_feasibility
+    real = stages.sampled_feasibility
 
     def spy(*args, **kwargs):
         seen.append(kwargs.get("time_limit"))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "sampled_feasibility", spy)
+    monkeypatch.setattr(stages, "sampled_feasibility", spy)
     scene = make([SQUARE], initial_set={"x": [-9.0, -8.0], "y": [-9.0, -8.0], "psi": [-0.1, 0.1]})
-    opts = verify_options("paper", true_loop_samples=0, safe_set_samples=0, volume_samples=200, check_samples=200,
+    opts = VerifyOptions.paper(true_loop_samples=0, safe_set_samples=0, volume_samples=200, check_samples=200,
                           precheck_seconds=7.5)
     v = verify(scene, opts)
     assert seen == [7.5]
@@ -236,5 +237,5 @@ def test_the_precheck_lp_runs_under_its_time_limit(monkeypatch):
     ]
     for change, word in cases:
         assert dataclasses.replace(v, **change).obstruction == word, word
-    with pytest.raises(ValueError, match="precheck_seconds must be positive"):
-        verify_options("paper", precheck_seconds=0.0)
+    with pytest.raises(ValueError, match="precheck_seconds must be a positive number"):
+        VerifyOptions.paper(precheck_seconds=0.0)

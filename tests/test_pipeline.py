@@ -1,7 +1,6 @@
 """End-to-end verification, the certificate file, `uavcert check`, exit codes, find_barrier."""
 
 import copy
-import dataclasses
 import json
 
 import numpy as np
@@ -9,10 +8,12 @@ import pytest
 from conftest import FAST
 
 from uavcert import load_scenario
-from uavcert.certificate import check_certificate, read_certificate, write_certificate
+from uavcert.certificate import read_certificate, write_certificate
 from uavcert.cli import main
-from uavcert.pipeline import BarrierStatus, find_barrier, verify
+from uavcert.engine import BarrierStatus, find_barrier
+from uavcert.pipeline import verify
 from uavcert.polynomial import Polynomial
+from uavcert.recheck import check_certificate
 from uavcert.report import write_report
 
 
@@ -53,7 +54,7 @@ def test_certified_set_contains_initial_set_and_excludes_obstacles(corridor_pape
     wall = np.column_stack([rng.uniform(5, 6, 2000), rng.uniform(-10, 10, 2000), rng.uniform(-1.3, 1.3, 2000)])
     assert np.all(v.barrier_max(wall) > 0)
     assert 0 < v.certified_fraction < 1
-    assert v.true_loop["n"] > 0
+    assert v.true_loop.n > 0
 
 
 def test_check_accepts_the_file_and_rejects_a_nudged_coefficient(corridor_paper, tmp_path):
@@ -204,12 +205,12 @@ def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corr
     The file stores each barrier's multiplier L; ``uavcert check`` rebuilds dB/dt <= L B from
     it, so a changed L (or a dropped one) fails the check.
     """
-    opts = dataclasses.replace(FAST, alternation_rounds=2, alternation_multiplier_degree=0, true_loop_samples=300)
+    opts = FAST.updated(alternation_rounds=2, alternation_multiplier_degree=0, true_loop_samples=300)
     v = verify(load_scenario("corridor"), opts)
     base = corridor_paper[0]
     assert v.verified and base.verified, v.reasons
     assert v.certified_fraction > 1.1 * base.certified_fraction
-    assert v.true_loop["collisions"] == 0
+    assert v.true_loop.collisions == 0
     # The certified set still holds the initial set and misses the walls (sampled, independently).
     sc = v.scenario
     assert np.all(v.barrier_max(sc.initial_set.sample(np.random.default_rng(1), 2000)) <= 0)

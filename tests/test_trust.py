@@ -7,11 +7,16 @@ import numpy as np
 import pytest
 
 import uavcert.pipeline as pipeline
+import uavcert.stages as stages
 from uavcert import load_scenario
-from uavcert.certificate import check_certificate, read_certificate, write_certificate
+from uavcert.certificate import read_certificate, write_certificate
 from uavcert.fit import fit_closed_loop, trig_interpolant
 from uavcert.model import FitOptions
-from uavcert.pipeline import true_loop_options, verify, verify_options
+from uavcert.options import VerifyOptions, true_loop_options
+from uavcert.pipeline import verify
+from uavcert.programs import barrier_problem
+from uavcert.recheck import check_certificate
+from uavcert.results import BarrierId
 from uavcert.simulate import Outcome, simulate, wilson_interval
 
 
@@ -19,8 +24,9 @@ def test_trusted_corridor_verifies_with_guards_and_exact_proofs(corridor_trusted
     v, _ = corridor_trusted
     assert v.verified, v.reasons
     assert len(v.guards) == 2 and all(g.certified for g in v.guards)
-    assert v.exact["q"].ok and all(v.exact[k].ok for k in (0, 1, -1, -2))
-    assert v.true_loop["collisions"] == 0 and v.true_loop["n"] > 0
+    assert v.exact_q is not None and v.exact_q.ok
+    assert all(v.exact[BarrierId.from_index(k)].ok for k in (0, 1, -1, -2))
+    assert v.true_loop.collisions == 0 and v.true_loop.n > 0
 
 
 def test_true_runs_from_the_certified_set_keep_the_collar(corridor_trusted):
@@ -103,13 +109,13 @@ def test_disturbance_band_makes_the_program_harder():
     import dataclasses
 
     s = load_scenario("corridor")
-    opts = verify_options("trusted", fit_changes={"samples": 3000, "holdout": 3000})
-    model, _ = fit_closed_loop(s, opts.fit)
+    opts = VerifyOptions.trusted(fit_changes={"samples": 3000, "holdout": 3000})
+    model, _ = fit_closed_loop(s, opts.fit, collar=opts.collar)
     huge = dataclasses.replace(model, disturbance=(model.disturbance[0], model.disturbance[1], 50.0))
     from uavcert.barrier import search_barrier
     from uavcert.problem import SearchStatus
 
-    sol = search_barrier(pipeline.obstacle_problem(s, huge, 1, opts))
+    sol = search_barrier(barrier_problem(s, huge, BarrierId.of_obstacle(1), opts))
     assert sol.status is not SearchStatus.FOUND
 
 
@@ -117,39 +123,40 @@ def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
     """A seeded run whose first certificate is reported with counterexamples ends with none.
 
     The first round's true-loop result is replaced by one with two counterexample states
-    (natural counterexamples did not occur in our measurements, see the README); the loop
+    (natural counterexamples did not occur in our measurements, docs/results.md); the loop
     must refit with them (and their upstream states) and stop once a round has none.
     """
-    real = pipeline._true_loop
+    real = pipeline.true_loop_check
     calls = []
     fits = []
-    real_fit = pipeline.fit_closed_loop
+    real_fit = stages.fit_closed_loop
 
     def fake_true_loop(barriers, nz, scenario, options, n):
         out = real(barriers, nz, scenario, options, n)
-        calls.append(out["collisions"])
+        calls.append(out.collisions)
         if len(calls) == 1:
-            out = dict(out, collisions=2, counterexamples=[[3.0, -2.0, 0.5], [-3.0, 0.0, -0.5]])
+            bad = np.array([[3.0, -2.0, 0.5], [-3.0, 0.0, -0.5]])
+            out = dataclasses.replace(out, collisions=2, counterexamples=bad)
         return out
 
     def counting_fit(scenario, options=None, **kw):
         fits.append(kw.get("extra_states"))
         return real_fit(scenario, options, **kw)
 
-    monkeypatch.setattr(pipeline, "_true_loop", fake_true_loop)
-    monkeypatch.setattr(pipeline, "fit_closed_loop", counting_fit)
-    opts = verify_options("paper", fit=FitOptions(samples=3000), refine_rounds=3, refine_samples=100,
+    monkeypatch.setattr(pipeline, "true_loop_check", fake_true_loop)
+    monkeypatch.setattr(stages, "fit_closed_loop", counting_fit)
+    opts = VerifyOptions.paper(fit=FitOptions(samples=3000), refine_rounds=3, refine_samples=100,
                           true_loop_samples=100, safe_set_samples=0, check_samples=1000, volume_samples=5000)
     v = verify(load_scenario("corridor"), opts)
-    assert [r["collisions"] for r in v.rounds] == [2, 0]
+    assert [r.collisions for r in v.rounds] == [2, 0]
     assert len(fits) == 2 and fits[0] is None and len(fits[1]) > 2  # starts plus upstream states
-    assert v.rounds[1]["extra_states"] == len(fits[1])
-    assert v.verified and v.true_loop["collisions"] == 0
+    assert v.rounds[1].extra_states == len(fits[1])
+    assert v.verified and v.true_loop.collisions == 0
 
 
 def test_unproved_band_is_not_written_and_a_planted_one_is_rejected(tmp_path):
     """A model band only appears in the file when the proof used it (robust)."""
-    opts = verify_options("paper", fit=FitOptions(kinematics="exact", q_degree=2, samples=3000),
+    opts = VerifyOptions.paper(fit=FitOptions(kinematics="exact", q_degree=2, samples=3000),
                           check_samples=1000, volume_samples=5000, true_loop_samples=50, safe_set_samples=0)
     v = verify(load_scenario("corridor"), opts)
     assert v.verified and v.model.disturbance  # the fit computed a band, but robust is off
@@ -166,13 +173,14 @@ def test_unproved_band_is_not_written_and_a_planted_one_is_rejected(tmp_path):
 
 def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
     """The band is the certificate's one assumption: a colliding true-loop run refutes it."""
-    real = pipeline._true_loop
+    real = pipeline.true_loop_check
 
     def colliding(barriers, nz, scenario, options, n):
-        return dict(real(barriers, nz, scenario, options, n), collisions=1, counterexamples=[[0.0, 0.0, 0.0]])
+        return dataclasses.replace(real(barriers, nz, scenario, options, n), collisions=1,
+                                   counterexamples=np.zeros((1, 3)))
 
-    monkeypatch.setattr(pipeline, "_true_loop", colliding)
-    opts = verify_options("paper", robust=True, fit=FitOptions(samples=3000), check_samples=1000,
+    monkeypatch.setattr(pipeline, "true_loop_check", colliding)
+    opts = VerifyOptions.paper(robust=True, fit=FitOptions(samples=3000), check_samples=1000,
                           volume_samples=5000, true_loop_samples=50, safe_set_samples=0)
     v = verify(load_scenario("corridor"), opts)
     assert not v.verified and any("band assumption refuted" in r for r in v.reasons)
@@ -182,7 +190,7 @@ def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(corrido
     """guard_region="outside" (the trusted default): one guard piece on the corridor (between
     the grown walls); the file records it, and `uavcert check` re-proves the guards on that piece."""
     v, _ = corridor_trusted
-    assert v.options.guard_region == "outside" and v.verified, v.reasons
+    assert v.options.guards is not None and v.options.guards.region == "outside" and v.verified, v.reasons
     assert all(len(g.problem.domain) == 1 and len(g.problem.domain[0]) == 5 for g in v.guards)  # box + 2 walls
     path = write_certificate(v, tmp_path / "certificate.json")
     data = read_certificate(path)

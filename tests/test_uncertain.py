@@ -9,7 +9,8 @@ from uavcert import load_scenario
 from uavcert.errors import ScenarioError
 from uavcert.geometry import ConvexPolygon, points_in_polygon
 from uavcert.model import FitOptions
-from uavcert.pipeline import verify, verify_options
+from uavcert.options import VerifyOptions
+from uavcert.pipeline import verify
 from uavcert.scenario import dump_scenario_toml, scenario_from_dict
 from uavcert.scenario import load_scenario as load
 from uavcert.sets import exact_obstacle_sets
@@ -68,7 +69,7 @@ def test_exact_unsafe_set_is_the_union_of_all_translations():
 
 def test_certificate_covers_every_translation():
     s = one_obstacle(1.0)
-    v = verify(s, verify_options("paper", fit=FitOptions(samples=4000), check_samples=2000, volume_samples=20000,
+    v = verify(s, VerifyOptions.paper(fit=FitOptions(samples=4000), check_samples=2000, volume_samples=20000,
                                  true_loop_samples=300, safe_set_samples=0))
     assert v.verified, v.reasons
     rng = np.random.default_rng(1)
@@ -80,4 +81,4 @@ def test_certificate_covers_every_translation():
         pts.append(cand[points_in_polygon(cand[:, :2] - d, poly)])
     pts = np.concatenate(pts)
     assert len(pts) > 1000 and np.all(v.barrier_max(pts) > 0)
-    assert "translated" in v.true_loop["note"] and v.true_loop["collisions"] == 0
+    assert "translated" in v.true_loop.note and v.true_loop.collisions == 0

@@ -23,7 +23,6 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.campaign import load_campaign as load_campaign
     from uavcert.campaign import run_campaign as run_campaign
     from uavcert.campaign import tune as tune
-    from uavcert.certificate import check_certificate as check_certificate
     from uavcert.certificate import read_certificate as read_certificate
     from uavcert.certificate import write_certificate as write_certificate
     from uavcert.controller import CONTROL_LAWS as CONTROL_LAWS
@@ -32,6 +31,9 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.controller import range_weight as range_weight
     from uavcert.controller import reactive_yaw_rate as reactive_yaw_rate
     from uavcert.controller import yaw_rate as yaw_rate
+    from uavcert.engine import BarrierResult as BarrierResult
+    from uavcert.engine import BarrierStatus as BarrierStatus
+    from uavcert.engine import find_barrier as find_barrier
     from uavcert.errors import CertificateError as CertificateError
     from uavcert.errors import ScenarioError as ScenarioError
     from uavcert.errors import SolverError as SolverError
@@ -39,15 +41,13 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.fit import fit_closed_loop as fit_closed_loop
     from uavcert.model import FitOptions as FitOptions
     from uavcert.model import RationalModel as RationalModel
-    from uavcert.pipeline import BarrierResult as BarrierResult
-    from uavcert.pipeline import BarrierStatus as BarrierStatus
-    from uavcert.pipeline import Verification as Verification
-    from uavcert.pipeline import VerifyOptions as VerifyOptions
-    from uavcert.pipeline import VerifyStatus as VerifyStatus
-    from uavcert.pipeline import find_barrier as find_barrier
+    from uavcert.options import VerifyOptions as VerifyOptions
     from uavcert.pipeline import verify as verify
     from uavcert.polynomial import Normalization as Normalization
     from uavcert.polynomial import Polynomial as Polynomial
+    from uavcert.recheck import check_certificate as check_certificate
+    from uavcert.results import Verification as Verification
+    from uavcert.results import VerifyStatus as VerifyStatus
     from uavcert.scenario import ControllerParams as ControllerParams
     from uavcert.scenario import Scenario as Scenario
     from uavcert.scenario import builtin_names as builtin_names
@@ -118,7 +118,7 @@ _EXPORTS = {
     "load_campaign": "uavcert.campaign",
     "run_campaign": "uavcert.campaign",
     "tune": "uavcert.campaign",
-    "check_certificate": "uavcert.certificate",
+    "check_certificate": "uavcert.recheck",
     "read_certificate": "uavcert.certificate",
     "write_certificate": "uavcert.certificate",
     "CONTROL_LAWS": "uavcert.controller",
@@ -134,12 +134,12 @@ _EXPORTS = {
     "fit_closed_loop": "uavcert.fit",
     "FitOptions": "uavcert.model",
     "RationalModel": "uavcert.model",
-    "BarrierResult": "uavcert.pipeline",
-    "BarrierStatus": "uavcert.pipeline",
-    "Verification": "uavcert.pipeline",
-    "VerifyOptions": "uavcert.pipeline",
-    "VerifyStatus": "uavcert.pipeline",
-    "find_barrier": "uavcert.pipeline",
+    "BarrierResult": "uavcert.engine",
+    "BarrierStatus": "uavcert.engine",
+    "Verification": "uavcert.results",
+    "VerifyOptions": "uavcert.options",
+    "VerifyStatus": "uavcert.results",
+    "find_barrier": "uavcert.engine",
     "verify": "uavcert.pipeline",
     "Normalization": "uavcert.polynomial",
     "Polynomial": "uavcert.polynomial",

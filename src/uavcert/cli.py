@@ -1,6 +1,6 @@
 """The ``uavcert`` command: a thin shell over the library.
 
-Exit codes (FORMATS.md section 4): 0 success (for ``verify``: verified), 1 ran but no
+Exit codes (docs/format-additions.md): 0 success (for ``verify``: verified), 1 ran but no
 certificate or the run failed, 2 bad input or usage. Errors print as one line.
 """
 
@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError
-from uavcert.model import FitOptions, sparse_names
-from uavcert.pipeline import PRESETS, VerifyOptions, verify_options
+from uavcert.options import PRESETS, VerifyOptions
 from uavcert.scenario import builtin_names, load_scenario, random_forest, write_scenario
 from uavcert.simulate import (
     Outcome,
@@ -106,33 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--method", choices=PRESETS, default="trusted",
                      help="trusted (default): exact kinematics, error bands, heading guards, refinement; "
                           "paper: the seed paper's method")
-    ver.add_argument("--degree", type=_positive_int, default=None,
-                     help=f"barrier degree (even; default {_default(VerifyOptions, 'barrier_degree')})")
-    ver.add_argument("--p-degree", type=_nonneg_int, default=None,
-                     help=f"numerator degree of the fit (default {_default(FitOptions, 'p_degree')})")
-    ver.add_argument("--q-degree", type=_nonneg_int, default=None,
-                     help="denominator degree of the fit (even; default 2 for trusted, 4 for paper and for "
-                          "trusted with the sparse bases)")
-    ver.add_argument("--samples", type=_positive_int, default=None,
-                     help=f"samples of the true field for the fit (default {_default(FitOptions, 'samples')})")
-    ver.add_argument("--seed", type=_nonneg_int, default=None, help="random seed (default 0)")
-    ver.add_argument("--collar", type=float, default=None,
-                     help="clearance around obstacles [m] (trusted: 1.5, or 0.5 with the sparse bases of "
-                          "--invariance auto)")
-    ver.add_argument("--refine", type=_nonneg_int, default=None,
-                     help="rounds of counterexample-guided refitting (trusted: 2, paper: 0)")
-    ver.add_argument("--alternate", type=_nonneg_int, default=None,
-                     help="rounds of B / multiplier alternation that grow each certified set (0: the convex program)")
-    ver.add_argument("--invariance", choices=("auto", "none"), default=None,
-                     help="auto: leave x or y out of the model and the barriers' sparse bases where the true field "
-                          "does not depend on it (an infinite corridor; trusted default); none: always all three")
-    ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
-    ver.add_argument("--true-loop", type=_nonneg_int, default=None,
-                     help=f"true-loop simulations from the certified set (default "
-                          f"{_default(VerifyOptions, 'true_loop_samples')})")
-    ver.add_argument("--safe-samples", type=_nonneg_int, default=None,
-                     help=f"Monte Carlo states for the empirical safe fraction (0: skip; default "
-                          f"{_default(VerifyOptions, 'safe_set_samples')})")
+    _add_verify_settings(ver)
     ver.add_argument("--no-figures", action="store_true", help="write only certificate.json")
     ver.add_argument("--psi-slices", type=_headings, default=(0.0,), metavar="PSI[,PSI...]",
                      help="headings [rad] of the level-set figures, comma-separated (default 0; write "
@@ -153,6 +126,46 @@ def build_parser() -> argparse.ArgumentParser:
     rnd.add_argument("--out", type=Path, default=None, help="TOML file to write (default: print)")
     _add_campaign_parsers(sub)
     return p
+
+
+def _both(key: str) -> str:
+    """``"trusted: X, paper: Y"`` (or one value where they agree): a flat setting's preset defaults."""
+    t, p = (VerifyOptions.preset(m).flat()[key] for m in ("trusted", "paper"))
+    return f"{t}" if t == p else f"trusted: {t}, paper: {p}"
+
+
+def _add_verify_settings(ver: argparse.ArgumentParser) -> None:
+    """``uavcert verify``'s settings; the defaults shown come from the presets (:mod:`uavcert.options`)."""
+    trusted, paper = VerifyOptions.trusted(), VerifyOptions.paper()
+    sparse = trusted.sparse or paper.sparse
+    ver.add_argument("--degree", type=_positive_int, default=None,
+                     help=f"barrier degree (even; default {_both('barrier_degree')})")
+    ver.add_argument("--p-degree", type=_nonneg_int, default=None,
+                     help=f"numerator degree of the fit (default {trusted.fit.p_degree})")
+    ver.add_argument("--q-degree", type=_nonneg_int, default=None,
+                     help=f"denominator degree of the fit (even; default trusted: {trusted.fit.q_degree}, paper: "
+                          f"{paper.fit.q_degree}, trusted with the sparse bases: {sparse.q_degree if sparse else '-'})")
+    ver.add_argument("--samples", type=_positive_int, default=None,
+                     help=f"samples of the true field for the fit (default {trusted.fit.samples})")
+    ver.add_argument("--seed", type=_nonneg_int, default=None, help=f"random seed (default {_both('seed')})")
+    ver.add_argument("--collar", type=float, default=None,
+                     help=f"clearance around obstacles [m] (default {_both('collar')}; trusted with the sparse "
+                          f"bases of --invariance auto: {sparse.collar if sparse else '-'})")
+    ver.add_argument("--refine", type=_nonneg_int, default=None,
+                     help=f"rounds of counterexample-guided refitting (0: none; default {_both('refine_rounds')})")
+    ver.add_argument("--alternate", type=_nonneg_int, default=None,
+                     help="rounds of B / multiplier alternation that grow each certified set (0: the convex "
+                          f"program; default {_both('alternation_rounds')})")
+    ver.add_argument("--invariance", choices=("auto", "none"), default=None,
+                     help="auto: leave x or y out of the model and the barriers' sparse bases where the true field "
+                          f"does not depend on it (an infinite corridor); none: always all three (default "
+                          f"{_both('invariance')})")
+    ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
+    ver.add_argument("--true-loop", type=_nonneg_int, default=None,
+                     help=f"true-loop simulations from the certified set (default {_both('true_loop_samples')})")
+    ver.add_argument("--safe-samples", type=_nonneg_int, default=None,
+                     help=f"Monte Carlo states for the empirical safe fraction (0: skip; default "
+                          f"{_both('safe_set_samples')})")
 
 
 def _add_campaign_parsers(sub: Any) -> None:
@@ -223,7 +236,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
                                      ("collar", args.collar), ("refine_rounds", args.refine),
                                      ("alternation_rounds", args.alternate),
                                      ("invariance", args.invariance)) if v is not None}
-        opts = verify_options(args.method, fit_changes=fit_changes, **changes)
+        opts = VerifyOptions.preset(args.method, fit_changes=fit_changes, **changes)
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -245,80 +258,21 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         mapper=process_map(args.workers),
     )
     path = write_certificate(v, out / "certificate.json")
-    fr = v.fit_report
-    opts = v.options  # as run: with the invariant settings where they apply
-    fo = opts.fit
-    kept, names = sparse_names(fo.invariant_variables)
-    sparse = f" in {kept}" if fo.invariant_variables else ""
-    print(f"scenario {scenario.name} ({args.method} method): {len(scenario.obstacles)} obstacles; "
-          f"fit p{fo.p_degree}/q{fo.q_degree}{sparse} on {fo.samples} samples, psi' RMS error "
-          f"{fr.rms[2]:.3f} rad/s (signal {fr.signal_rms[2]:.3f})")
-    if fo.invariant_variables:
-        print(f"  the true field does not depend on {names} here: sparse bases (model in {kept}; each "
-              f"barrier a polynomial in {kept} plus a linear term in {names})")
-    how = v.model.info
-    if how.get("kinematics") == "exact":
-        print(f"  x', y' exact (sin, cos errors <= {how['sin_error_bound']:.2g}, {how['cos_error_bound']:.2g}); "
-              f"psi' error band +-{how['psi_rate_band']:.3g} rad/s ({how['psi_rate_band_how']})")
-    for r in v.rounds[:-1]:
-        print(f"  refinement round {r['round']}: {r['collisions']} of {r['simulations']} true-loop runs collided; "
-              "refitted with counterexamples")
-    q_rep = v.q_check[1]
-    print(f"  q > 0 on the domain: {'proved' if q_rep['ok'] else 'NOT proved'} (q >= {q_rep['lower_bound']:.3g})")
-    if v.split is not None:
-        n_runs = opts.obstruction_samples
-        both = v.split.straddled()
-        print(f"  initial set, {n_runs} true-loop runs: closest approach to an obstacle "
-              f"{float(min(v.split.clearance)):.2f} m"
-              + (f"; obstacle(s) {both} passed on both sides" if both else "; every obstacle passed on one side"))
-    if v.split_search is not None:
-        print(f"  {v.split_search.summary()}")
-    if v.split is not None and v.split.crash is not None:
-        print(f"  a sampled start of the initial set collides in the true loop (obstacle {v.split.crash_obstacle} "
-              f"after {v.split.crash_time:.2f} s)")
-    for o in v.obstacles:
-        word = "certified" if o.certified else "NOT certified"
-        why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"
-        print(f"  obstacle {o.obstacle}: {word} (degree {opts.barrier_degree}, {o.solution.solver}: "
-              f"{o.solution.solver_status}, {o.solution.seconds:.1f} s){why}")
-    for o in v.guards:
-        word = "certified" if o.certified else "NOT certified"
-        side = "psi_max" if o.obstacle == -1 else "psi_min"
-        print(f"  heading guard {side}: {word} ({o.solution.solver_status}, {o.solution.seconds:.1f} s)")
-    lo, hi = v.certified_interval
-    print(f"  certified fraction of the domain: {v.certified_fraction:.3f} (95% {lo:.3f} - {hi:.3f})")
-    if v.safe is not None:
-        tight = "n/a" if v.tightness is None else f"{v.tightness:.3f}"
-        print(f"  empirical safe fraction (true loop): {v.safe.fraction:.3f}; tightness {tight}")
-        collar = v.collar_summary()
-        if collar is not None:
-            print(f"  {collar}")
-    tl = v.true_loop
-    if tl["n"]:
-        assumption = (
-            "the proof covers every field within the error bands; the true loop is assumed to stay in them"
-            if opts.robust
-            else "the certificate is a proof about the fitted model p/q, which only approximates the true loop"
-        )
-        print(f"  true ray-casting loop from the certified set: {tl['collisions']} of {tl['n']} simulations "
-              f"collided ({assumption})")
-    print("  time [s]: " + ", ".join(f"{k} {t:.2f}" for k, t in v.seconds.items()))
+    for line in v.summary_lines(args.method):
+        print(line)
     if not args.no_figures:
         from uavcert.report import write_report
 
         figs = write_report(v, out, psi_slices=args.psi_slices)
         print(f"  report: {figs['html']}")
     print(f"  certificate: {path}")
-    for reason in v.reasons:
-        if not reason.startswith(("obstacle ", "heading guard ")):  # those are on their own lines above
-            print(f"  why: {reason}")
-    why = "" if v.verified else f" ({'; '.join(v.reasons)[:300]})"
-    print(f"status: {'verified' if v.verified else 'failed'}{why}")
+    for line in v.outcome_lines():
+        print(line if line.startswith("status:") else "  " + line)
     return EXIT_OK if v.verified else EXIT_FAILED
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from uavcert.certificate import check_certificate
+    from uavcert.recheck import check_certificate
 
     res = check_certificate(args.certificate)
     print(f"{args.certificate}: file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s")

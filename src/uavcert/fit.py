@@ -485,7 +485,8 @@ def _exact_kinematics(
 
 
 def _disturbance_band(
-    scenario: Scenario, norm: Normalization, opts: FitOptions, err: FloatArray, n_test: int, how: dict[str, Any]
+    scenario: Scenario, norm: Normalization, opts: FitOptions, err: FloatArray, n_test: int, how: dict[str, Any],
+    collar: float,
 ) -> tuple[float, ...]:
     """The disturbance bounds of the exact kinematics (interpolation errors, the psi' band); ``how`` updated."""
     # Band of the psi' error: the largest error over n_test held-out samples. With
@@ -500,7 +501,7 @@ def _disturbance_band(
         psi_rate_band=band,
         psi_rate_band_how=(
             f"largest |psi' true - psi' model| over {n_test} held-out uniform samples of the free domain"
-            f"{f' farther than {opts.collar:g} m from obstacles' if opts.collar else ''}: "
+            f"{f' farther than {collar:g} m from obstacles' if collar else ''}: "
             f"with confidence {opts.band_confidence:g}, at least a fraction {1 - eps:.6f} of the free "
             "domain has a smaller error"
         ),
@@ -530,6 +531,7 @@ def fit_closed_loop(
     *,
     extra_states: ArrayLike | None = None,
     extra_weight: float = 10.0,
+    collar: float = 0.0,
 ) -> tuple[RationalModel, FitReport]:
     """Fit ``p/q`` to the true closed-loop field of a scenario and measure the fit.
 
@@ -544,6 +546,11 @@ def fit_closed_loop(
         The scenario.
     options
         Degrees, sample sizes, margin, solver; :class:`~uavcert.model.FitOptions` by default.
+    extra_states, extra_weight
+        States added to the fit (counterexamples) and their weight relative to the samples.
+    collar
+        States closer than this [m] to an obstacle are left out of the fit, the error
+        report and the band: a certificate with the same collar does not use the model there.
 
     Returns
     -------
@@ -566,7 +573,7 @@ def fit_closed_loop(
     opts = options or FitOptions()
     t0 = time.perf_counter()
     norm = Normalization(center=scenario.domain.center, half_width=scenario.domain.half_width)
-    states, ds = sample_field(scenario, opts.samples, opts.seed, opts.collar)
+    states, ds = sample_field(scenario, opts.samples, opts.seed, collar)
     weights = np.ones(len(states))
     if extra_states is not None and len(np.asarray(extra_states)):
         extra = np.asarray(extra_states, dtype=float).reshape(-1, 3)
@@ -602,10 +609,10 @@ def fit_closed_loop(
                           invariant_variables=opts.invariant_variables)
 
     n_test = opts.holdout if opts.holdout is not None else opts.samples
-    test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1], opts.collar)
+    test_states, test_ds = sample_field(scenario, n_test, [opts.seed, 1], collar)
     err = model.field(test_states) - test_ds
     if opts.kinematics == "exact":
-        bounds = _disturbance_band(scenario, norm, opts, err, n_test, how)
+        bounds = _disturbance_band(scenario, norm, opts, err, n_test, how, collar)
         model = dataclasses.replace(model, disturbance=bounds, info=how)
     rms, max_abs = _errors(err)
     bands = _error_bands(scenario, test_states, err, opts.band_edges)

@@ -67,10 +67,6 @@ class FitOptions:
         Degrees of the sin and cos interpolants (``kinematics="exact"``).
     band_confidence
         Confidence level of the psi' error band estimated on held-out samples.
-    collar
-        States closer than this [m] to an obstacle are left out of the fit and of the
-        error report and band (a certificate with the same collar does not use the model
-        there).
     component_weights
         Weights of the squared errors of ``x'``, ``y'``, ``psi'``, each relative to that
         component's mean square on the sample (so (1, 1, 1) weighs relative errors
@@ -105,7 +101,6 @@ class FitOptions:
     kinematics: str = "fitted"
     trig_degrees: tuple[int, int] = (3, 2)
     band_confidence: float = 0.95
-    collar: float = 0.0
     invariant_variables: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:

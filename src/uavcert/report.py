@@ -21,7 +21,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavcert.model import sparse_names
-from uavcert.pipeline import Verification, certified_value, true_loop_options
+from uavcert.options import true_loop_options
+from uavcert.results import Verification, certified_value
 from uavcert.scenario import Scenario
 from uavcert.sensing import cast_rays, ray_directions
 from uavcert.simulate import (
@@ -264,7 +265,7 @@ def plot_level_sets(
             tx, ty, unsafe = truth[key]
             ax.contourf(tx, ty, unsafe.astype(float), levels=[0.5, 1.5], colors=["#b0b0b0"], alpha=0.8)
         draw_scene(ax, sc)
-        found = [(o.obstacle, o.solution.barrier) for o in ver.obstacles if o.solution.barrier is not None]
+        found = [(o.id.index, o.solution.barrier) for o in ver.obstacles if o.solution.barrier is not None]
         for i, b in found:
             ax.contour(gx, gy, b.evaluate(z).reshape(gx.shape), levels=[0.0],
                        colors=[LEVEL_COLOURS[i % len(LEVEL_COLOURS)]], linewidths=1.2)
@@ -450,8 +451,7 @@ def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[floa
                 f"<td>{html.escape(o.solution.solver)} / {html.escape(o.solution.solver_status)}</td>"
                 f"<td>{o.solution.seconds:.2f}</td><td>{html.escape('; '.join(o.check.reasons))}</td></tr>")
 
-    rows = "".join(row(o, f"obstacle {o.obstacle}") for o in v.obstacles)
-    rows += "".join(row(o, "heading guard " + ("psi_max" if o.obstacle == -1 else "psi_min")) for o in v.guards)
+    rows = "".join(row(o, o.id.label) for o in v.obstacles + v.guards)
     tl = v.true_loop
     safe = "" if v.safe is None else (
         f"<li>empirical safe fraction of the true loop: {v.safe.fraction:.3f} "
@@ -467,7 +467,7 @@ def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[floa
         meaning = (
             "every true closed-loop trajectory from the certified set (max over all barriers <= 0) stays "
             f"{v.options.collar:g} m clear of every obstacle until it leaves the domain"
-            f"{' x-y box' if v.options.guard_heading else ''}, provided its psi' stays within "
+            f"{' x-y box' if v.options.guards is not None else ''}, provided its psi' stays within "
             f"+-{band:.3g} rad/s of the model's (the band, estimated as stated in the certificate); "
             "x' and y' are exact up to proved interpolation bounds."
         )
@@ -490,7 +490,7 @@ def write_report(v: Verification, out_dir: str | Path, *, psi_slices: tuple[floa
 td,th{{border:1px solid #ccc;padding:3px 8px}} table{{border-collapse:collapse}}</style></head><body>
 <h1>uavcert verification: {html.escape(v.scenario.name)}</h1>
 <p><b>{html.escape(v.status.value)}</b></p>{why}
-<p>What this means: {html.escape(meaning)} {tl.get('collisions', 0)} of {tl.get('n', 0)}
+<p>What this means: {html.escape(meaning)} {tl.collisions} of {tl.n}
 true-loop simulations started in the certified set collided.</p>
 <ul><li>certified fraction of the domain: {v.certified_fraction:.3f}
 (95% {v.certified_interval[0]:.3f}-{v.certified_interval[1]:.3f})</li>{safe}

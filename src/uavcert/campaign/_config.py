@@ -13,7 +13,7 @@ from typing import Any
 
 from uavcert.errors import ScenarioError
 from uavcert.model import FitOptions
-from uavcert.pipeline import VerifyOptions, verify_options
+from uavcert.options import FLAT_KEYS, VerifyOptions
 from uavcert.scenario import (
     CONTROLLER_GAINS,
     ControllerParams,
@@ -46,7 +46,7 @@ CAMPAIGN_VERIFY_DEFAULTS: dict[str, Any] = {
 """Reduced-cost verification settings used by a campaign unless its ``[verify]`` table says otherwise."""
 
 _FIT_FIELDS = {f.name: f for f in dataclasses.fields(FitOptions)}
-_VERIFY_FIELDS = {f.name: f for f in dataclasses.fields(VerifyOptions) if f.name not in ("fit", "simulate")}
+_VERIFY_FIELDS = FLAT_KEYS
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -151,7 +151,7 @@ class CampaignConfig:
         At least one sensor setting.
     fit, verify
         Keyword arguments of :class:`~uavcert.fit.FitOptions` and
-        :class:`~uavcert.pipeline.VerifyOptions` (plain values, so tasks stay small).
+        :class:`~uavcert.options.VerifyOptions` (plain values, so tasks stay small).
     run_verify
         False: only the empirical safe set (no fit, no SOS programs).
     tune
@@ -171,15 +171,18 @@ class CampaignConfig:
     source: str = "<campaign>"
 
     def verify_options(self) -> VerifyOptions:
-        """The :class:`~uavcert.pipeline.VerifyOptions` every task uses."""
+        """The :class:`~uavcert.options.VerifyOptions` every task uses."""
         return _verify_options(self.fit, self.verify)
 
 
 def _verify_options(fit: Mapping[str, Any], options: Mapping[str, Any]) -> VerifyOptions:
-    """``[verify]``: ``method`` picks the preset (:func:`uavcert.pipeline.verify_options`), the rest change it."""
+    """``[verify]``: ``method`` picks the preset (:meth:`uavcert.options.VerifyOptions.preset`), the rest change it.
+
+    The keys are the flat names of :data:`uavcert.options.FLAT_KEYS` and the fit's fields.
+    """
     rest = dict(options)
     method = rest.pop("method", "paper")
-    return verify_options(method, fit_changes=dict(fit), **rest)
+    return VerifyOptions.preset(method, fit_changes=dict(fit), **rest)
 
 
 def _fail(source: str, where: str, reason: str) -> ScenarioError:
@@ -332,8 +335,8 @@ def _parse_verify(source: str, v: Mapping[str, Any]) -> tuple[dict[str, Any], di
     for key, val in merged.items():
         if key not in _FIT_FIELDS and key not in _VERIFY_FIELDS:
             raise _fail(source, f"verify.{key}", f"unknown key (allowed: {', '.join(allowed)})")
-        f = _FIT_FIELDS.get(key) or _VERIFY_FIELDS[key]
-        if isinstance(val, list) and isinstance(f.default, tuple):
+        f = _FIT_FIELDS.get(key)
+        if isinstance(val, list) and f is not None and isinstance(f.default, tuple):
             val = tuple(val)
         if key in _FIT_FIELDS:
             fit[key] = val

@@ -159,9 +159,9 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
         row["certified_fraction"] = v.certified_fraction
         row["certified_lo"], row["certified_hi"] = v.certified_interval
         row["tightness"] = "" if v.tightness is None else v.tightness
-        row["true_loop_n"] = v.true_loop["n"]
-        row["counterexamples"] = v.true_loop["collisions"]
-        row["counterexample_states"] = json.dumps(v.true_loop["counterexamples"][:10])
+        row["true_loop_n"] = v.true_loop.n
+        row["counterexamples"] = v.true_loop.collisions
+        row["counterexample_states"] = json.dumps(v.true_loop.counterexamples[:10].tolist())
         row["fit_rms_psi"] = float(v.fit_report.rms[2])
         row["seconds_fit"] = v.seconds.get("fit", "")
         row["seconds_barriers"] = v.seconds.get("barriers_wall", "")
@@ -169,7 +169,7 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
         row["obstruction"] = v.obstruction
         row["reasons"] = "; ".join(v.reasons)[:500]
     else:
-        safe = estimate_safe_fraction(scenario, opts.safe_set_samples or 500, opts.seed, opts.simulate)
+        safe = estimate_safe_fraction(scenario, opts.sampling.safe_set or 500, opts.sampling.seed, opts.simulate)
         row["status"] = "simulated"
         row["seconds_safe_set"] = time.perf_counter() - t0
     if safe is not None:
