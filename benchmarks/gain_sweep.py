@@ -14,7 +14,8 @@ import itertools
 
 import numpy as np
 
-from uavcert.scenario import load_scenario, random_forest
+from uavcert.forests import random_forest
+from uavcert.scenario import load_scenario
 from uavcert.simulate import in_any_obstacle, simulate
 
 

@@ -3,7 +3,8 @@
 import numpy as np
 
 from uavcert.cli import main
-from uavcert.scenario import load_scenario, random_forest
+from uavcert.forests import random_forest
+from uavcert.scenario import load_scenario
 
 
 def test_simulate_prints_counts_and_writes_the_figure(tmp_path, capsys):

@@ -15,6 +15,7 @@ import pytest
 from shapely.geometry import Polygon, box
 
 from uavcert.errors import ScenarioError
+from uavcert.forests import random_forest
 from uavcert.geometry import polygon_problem
 from uavcert.scenario import (
     FORMAT,
@@ -22,7 +23,6 @@ from uavcert.scenario import (
     builtin_names,
     dump_scenario_toml,
     load_scenario,
-    random_forest,
     scenario_from_dict,
 )
 

@@ -37,6 +37,7 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.errors import SolverError as SolverError
     from uavcert.errors import UavcertError as UavcertError
     from uavcert.fit import fit_closed_loop as fit_closed_loop
+    from uavcert.forests import random_forest as random_forest
     from uavcert.model import FitOptions as FitOptions
     from uavcert.model import RationalModel as RationalModel
     from uavcert.pipeline import BarrierResult as BarrierResult
@@ -52,7 +53,6 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.scenario import Scenario as Scenario
     from uavcert.scenario import builtin_names as builtin_names
     from uavcert.scenario import load_scenario as load_scenario
-    from uavcert.scenario import random_forest as random_forest
     from uavcert.scenario import scenario_from_dict as scenario_from_dict
     from uavcert.sensing import cast_rays as cast_rays
     from uavcert.simulate import Outcome as Outcome
@@ -132,6 +132,7 @@ _EXPORTS = {
     "SolverError": "uavcert.errors",
     "UavcertError": "uavcert.errors",
     "fit_closed_loop": "uavcert.fit",
+    "random_forest": "uavcert.forests",
     "FitOptions": "uavcert.model",
     "RationalModel": "uavcert.model",
     "BarrierResult": "uavcert.pipeline",
@@ -147,7 +148,6 @@ _EXPORTS = {
     "Scenario": "uavcert.scenario",
     "builtin_names": "uavcert.scenario",
     "load_scenario": "uavcert.scenario",
-    "random_forest": "uavcert.scenario",
     "scenario_from_dict": "uavcert.scenario",
     "cast_rays": "uavcert.sensing",
     "Outcome": "uavcert.simulate",

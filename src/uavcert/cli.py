@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError
+from uavcert.forests import random_forest
 from uavcert.model import FitOptions, sparse_names
 from uavcert.pipeline import PRESETS, VerifyOptions, verify_options
-from uavcert.scenario import builtin_names, load_scenario, random_forest, write_scenario
+from uavcert.scenario import builtin_names, load_scenario, write_scenario
 from uavcert.simulate import (
     Outcome,
     SimulateOptions,

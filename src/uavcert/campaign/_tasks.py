@@ -22,12 +22,12 @@ import numpy as np
 
 from uavcert.campaign._config import CampaignConfig, EnvironmentSpec, _verify_options
 from uavcert.campaign._engine import execute, restore_malloc_thresholds
+from uavcert.forests import random_forest
 from uavcert.pipeline import verify
 from uavcert.scenario import (
     CONTROLLER_GAINS,
     Scenario,
     load_scenario,
-    random_forest,
     scenario_from_dict,
 )
 from uavcert.simulate import estimate_safe_fraction
