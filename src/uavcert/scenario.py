@@ -466,14 +466,26 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
     name = d.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         raise r.fail("name", f"must be a non-empty string, got {_kind(name)}")
+    aircraft = _parse_aircraft(r, r.table(d, "aircraft", "", required=True))
+    sensor = _parse_sensor(r, r.table(d, "sensor", "", required=True))
+    controller = _parse_controller(r, r.table(d, "controller", "", required=True))
+    domain, initial = _parse_boxes(r, d)
+    obstacles = _parse_obstacles(r, d.get("obstacles", []), initial)
+    return Scenario(name=name, aircraft=aircraft, sensor=sensor, controller=controller, domain=domain,
+                    initial_set=initial, obstacles=obstacles, source=source)
 
-    a = r.table(d, "aircraft", "", required=True)
+
+def _parse_aircraft(r: _Reader, a: dict[str, Any]) -> Aircraft:
+    """The ``[aircraft]`` table: a positive ``speed``."""
     r.no_unknown(a, ("speed",), "aircraft")
     speed = r.number(a, "speed", "aircraft", required=True)
     if speed <= 0:
         raise r.fail("aircraft.speed", f"must be positive, got {speed}")
+    return Aircraft(speed=speed)
 
-    s = r.table(d, "sensor", "", required=True)
+
+def _parse_sensor(r: _Reader, s: dict[str, Any]) -> Sensor:
+    """The ``[sensor]`` table: ``rays >= 1``, ``0 < fov_deg < 360``, a positive ``max_range``."""
     r.no_unknown(s, ("rays", "fov_deg", "max_range"), "sensor")
     rays = r.integer(s, "rays", "sensor", 101)
     if rays < 1:
@@ -484,9 +496,11 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
     max_range = r.number(s, "max_range", "sensor", 25.0)
     if max_range <= 0:
         raise r.fail("sensor.max_range", f"must be positive, got {max_range}")
+    return Sensor(rays=rays, fov_deg=fov, max_range=max_range)
 
-    controller = _parse_controller(r, r.table(d, "controller", "", required=True))
 
+def _parse_boxes(r: _Reader, d: dict[str, Any]) -> tuple[Box, Box]:
+    """The ``[domain]`` and ``[initial_set]`` boxes, the initial set inside the domain."""
     boxes = {}
     for key in ("domain", "initial_set"):
         t = r.table(d, key, "", required=True)
@@ -498,8 +512,14 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
         dlo, dhi = getattr(domain, k)
         if lo < dlo or hi > dhi:
             raise r.fail(f"initial_set.{k}", f"[{lo}, {hi}] is not inside the domain's [{dlo}, {dhi}]")
+    return domain, initial
 
-    raw_obs = d.get("obstacles", [])
+
+def _parse_obstacles(r: _Reader, raw_obs: object, initial: Box) -> tuple[Obstacle, ...]:
+    """The ``[[obstacles]]`` array: convex ``vertices`` and ``position_uncertainty >= 0`` each.
+
+    No obstacle may touch the initial set grown by its position uncertainty.
+    """
     if not isinstance(raw_obs, list):
         raise r.fail("obstacles", f"must be an array of tables, got {_kind(raw_obs)}")
     obstacles = []
@@ -531,17 +551,7 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
             what = "obstacle touches the initial set" + (" (within its position uncertainty)" if unc else "")
             raise r.fail(f"{where}.vertices", what)
         obstacles.append(obstacle)
-
-    return Scenario(
-        name=name,
-        aircraft=Aircraft(speed=speed),
-        sensor=Sensor(rays=rays, fov_deg=fov, max_range=max_range),
-        controller=controller,
-        domain=domain,
-        initial_set=initial,
-        obstacles=tuple(obstacles),
-        source=source,
-    )
+    return tuple(obstacles)
 
 
 def _parse_controller(r: _Reader, c: dict[str, Any]) -> ControllerParams:
