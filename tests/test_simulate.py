@@ -258,6 +258,26 @@ def test_batched_equals_single(forest_scene, rng):
         np.testing.assert_allclose(res_chunked.end_state[i], res.end_state[i], atol=1e-9)
 
 
+def test_recorded_steps_are_rk4_of_the_field_bit_for_bit(forest_scene, rng):
+    # One trajectory at a time, so that the field is evaluated on the same batches as here.
+    s, dt = forest_scene, 0.05
+    stops = set()
+    for start in np.concatenate([[[0.0, 3.0, 0.0]], s.initial_set.sample(rng, 3), s.domain.sample(rng, 5)]):
+        res = simulate(s, start[None], SimulateOptions(dt=dt, record=True))
+        traj = res.trajectories[0]
+        valid = traj[~np.isnan(traj[:, 0])]
+        stops.add(Outcome(res.outcome[0]))
+        for k in range(len(valid) - 2):  # the last recorded state is the stop point on the chord
+            cur = valid[k : k + 1]
+            k1 = closed_loop_field(s, cur)
+            k2 = closed_loop_field(s, cur + 0.5 * dt * k1)
+            k3 = closed_loop_field(s, cur + 0.5 * dt * k2)
+            k4 = closed_loop_field(s, cur + dt * k3)
+            np.testing.assert_array_equal(valid[k + 1], (cur + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))[0])
+        np.testing.assert_array_equal(valid[-1], res.end_state[0])
+    assert stops >= {Outcome.COLLIDED, Outcome.EXITED}
+
+
 def test_progress_counts_every_trajectory(square_scene, rng):
     seen = []
     starts = np.concatenate([[[0.0, 5.0, 0.0]], square_scene.domain.sample(rng, 9)])
