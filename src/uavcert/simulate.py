@@ -275,26 +275,8 @@ def _simulate_chunk(
     lo, hi = scenario.domain.lower.copy(), scenario.domain.upper.copy()
     if not opts.exit_through_heading:
         lo[2], hi[2] = -np.inf, np.inf
-    outcome = np.full(n, Outcome.HORIZON, dtype=np.int8)
-    end_state = s.copy()
-    hit_point = np.full((n, 2), np.nan)
-    obstacle = np.full(n, -1, dtype=np.int64)
-    end_time = np.full(n, n_steps * dt)
-    traj = np.full((n, n_steps + 1, 3), np.nan) if opts.record else None
-    if traj is not None:
-        traj[:, 0] = s
-    clearance = _clearance(scenario, s[:, :2], np.full(n, np.inf)) if opts.track_clearance else None
-
-    # Trajectories that start in an obstacle have collided; outside the domain, exited.
-    active = np.ones(n, dtype=bool)
-    for j, poly in enumerate(scenario.polygons):
-        inside = active & points_in_polygon(s[:, :2], poly)
-        outcome[inside], hit_point[inside], obstacle[inside] = Outcome.COLLIDED, s[inside, :2], j
-        end_time[inside] = 0.0
-        active &= ~inside
-    outside = active & ~np.all((s >= lo) & (s <= hi), axis=1)
-    outcome[outside], end_time[outside] = Outcome.EXITED, 0.0
-    active &= ~outside
+    c = _Chunk.at_horizon(scenario, s, n_steps, opts)
+    active = c.stop_at_start(scenario, s, lo, hi)
     if progress is not None and n - int(active.sum()):
         progress(n - int(active.sum()))
 
@@ -303,63 +285,142 @@ def _simulate_chunk(
     for step in range(n_steps):
         if idx.size == 0:
             break
-        k1 = closed_loop_field(scenario, cur)
-        k2 = closed_loop_field(scenario, cur + 0.5 * dt * k1)
-        k3 = closed_loop_field(scenario, cur + 0.5 * dt * k2)
-        k4 = closed_loop_field(scenario, cur + dt * k3)
-        nxt = cur + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-        # First contact along the chord, per obstacle.
-        t_col = np.full(idx.size, np.inf)
-        which = np.full(idx.size, -1, dtype=np.int64)
-        for j, poly in enumerate(scenario.polygons):
-            t = segment_polygon_entry(cur[:, :2], nxt[:, :2], poly)
-            closer = t < t_col
-            t_col[closer], which[closer] = t[closer], j
-        # Exit fraction: where the linear interpolation leaves the box.
-        delta = nxt - cur
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_hi = np.where(nxt > hi, (hi - cur) / delta, np.inf)
-            t_lo = np.where(nxt < lo, (lo - cur) / delta, np.inf)
-        t_exit = np.min(np.minimum(t_hi, t_lo), axis=1)
-
-        collided = np.isfinite(t_col) & (t_col <= t_exit)
-        exited = ~collided & np.isfinite(t_exit)
-        if traj is not None:
-            traj[idx, step + 1] = nxt
-        if np.any(collided):
-            g = idx[collided]
-            p = cur[collided] + t_col[collided, None] * delta[collided]
-            outcome[g], obstacle[g] = Outcome.COLLIDED, which[collided]
-            hit_point[g], end_state[g] = p[:, :2], p
-            end_time[g] = step * dt + t_col[collided] * dt
-            if traj is not None:
-                traj[g, step + 1] = p
-        if np.any(exited):
-            g = idx[exited]
-            p = cur[exited] + t_exit[exited, None] * delta[exited]
-            outcome[g], end_state[g] = Outcome.EXITED, p
-            end_time[g] = step * dt + t_exit[exited] * dt
-            if traj is not None:
-                traj[g, step + 1] = p
-        keep = ~(collided | exited)
-        if clearance is not None:
-            g = idx[exited]
-            clearance[g] = _clearance(scenario, end_state[g, :2], clearance[g])
-            clearance[idx[keep]] = _clearance(scenario, nxt[keep, :2], clearance[idx[keep]])
+        nxt = _rk4_step(scenario, cur, dt)
+        keep = c.stop_in_step(scenario, idx, cur, nxt, step, dt, lo, hi)
         if progress is not None and idx.size - int(keep.sum()):
             progress(idx.size - int(keep.sum()))
         idx, cur = idx[keep], nxt[keep]
         if step == n_steps - 1:
-            end_state[idx] = cur
+            c.end_state[idx] = cur
             if progress is not None and idx.size:
                 progress(idx.size)
-    if clearance is not None:
-        clearance[outcome == Outcome.COLLIDED] = 0.0
+    if c.clearance is not None:
+        c.clearance[c.outcome == Outcome.COLLIDED] = 0.0
     return SimulationResult(
-        starts=s, outcome=outcome, end_state=end_state, hit_point=hit_point,
-        obstacle=obstacle, end_time=end_time, trajectories=traj, clearance=clearance,
+        starts=s, outcome=c.outcome, end_state=c.end_state, hit_point=c.hit_point,
+        obstacle=c.obstacle, end_time=c.end_time, trajectories=c.traj, clearance=c.clearance,
     )
+
+
+def _rk4_step(scenario: Scenario, cur: FloatArray, dt: float) -> FloatArray:
+    """One classical RK4 step of :func:`closed_loop_field` from the ``(m, 3)`` states ``cur``."""
+    k1 = closed_loop_field(scenario, cur)
+    k2 = closed_loop_field(scenario, cur + 0.5 * dt * k1)
+    k3 = closed_loop_field(scenario, cur + 0.5 * dt * k2)
+    k4 = closed_loop_field(scenario, cur + dt * k3)
+    return cur + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _step_events(
+    scenario: Scenario, cur: FloatArray, nxt: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray]:
+    """Where along the chords ``cur -> nxt`` each trajectory first touches an obstacle and leaves the box.
+
+    Returns ``(t_col, which, t_exit, delta)``: the fraction of the step at first contact
+    (inf for none) and the obstacle touched (-1 for none), the fraction at which the
+    linear interpolation leaves the box ``[lo, hi]`` (inf for none), and ``nxt - cur``.
+    """
+    t_col = np.full(cur.shape[0], np.inf)
+    which = np.full(cur.shape[0], -1, dtype=np.int64)
+    for j, poly in enumerate(scenario.polygons):
+        t = segment_polygon_entry(cur[:, :2], nxt[:, :2], poly)
+        closer = t < t_col
+        t_col[closer], which[closer] = t[closer], j
+    delta = nxt - cur
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_hi = np.where(nxt > hi, (hi - cur) / delta, np.inf)
+        t_lo = np.where(nxt < lo, (lo - cur) / delta, np.inf)
+    t_exit = np.min(np.minimum(t_hi, t_lo), axis=1)
+    return t_col, which, t_exit, delta
+
+
+@dataclass
+class _Chunk:
+    """The outputs of one chunk of trajectories (as in :class:`SimulationResult`), filled in as they stop."""
+
+    outcome: NDArray[np.int8]
+    end_state: FloatArray
+    hit_point: FloatArray
+    obstacle: NDArray[np.int64]
+    end_time: FloatArray
+    traj: FloatArray | None
+    clearance: FloatArray | None
+
+    @classmethod
+    def at_horizon(cls, scenario: Scenario, s: FloatArray, n_steps: int, opts: SimulateOptions) -> _Chunk:
+        """Every trajectory reaching the horizon, at its start (its start recorded, its clearance measured)."""
+        n = s.shape[0]
+        traj = np.full((n, n_steps + 1, 3), np.nan) if opts.record else None
+        if traj is not None:
+            traj[:, 0] = s
+        return cls(
+            outcome=np.full(n, Outcome.HORIZON, dtype=np.int8),
+            end_state=s.copy(),
+            hit_point=np.full((n, 2), np.nan),
+            obstacle=np.full(n, -1, dtype=np.int64),
+            end_time=np.full(n, n_steps * opts.dt),
+            traj=traj,
+            clearance=_clearance(scenario, s[:, :2], np.full(n, np.inf)) if opts.track_clearance else None,
+        )
+
+    def stop_at_start(self, scenario: Scenario, s: FloatArray, lo: FloatArray, hi: FloatArray) -> NDArray[np.bool_]:
+        """Stop the trajectories that start in an obstacle (collided) or outside the box (exited).
+
+        Returns the mask of the others (still active).
+        """
+        active = np.ones(s.shape[0], dtype=bool)
+        for j, poly in enumerate(scenario.polygons):
+            inside = active & points_in_polygon(s[:, :2], poly)
+            self.outcome[inside], self.hit_point[inside], self.obstacle[inside] = Outcome.COLLIDED, s[inside, :2], j
+            self.end_time[inside] = 0.0
+            active &= ~inside
+        outside = active & ~np.all((s >= lo) & (s <= hi), axis=1)
+        self.outcome[outside], self.end_time[outside] = Outcome.EXITED, 0.0
+        active &= ~outside
+        return active
+
+    def stop_in_step(
+        self,
+        scenario: Scenario,
+        idx: NDArray[np.intp],
+        cur: FloatArray,
+        nxt: FloatArray,
+        step: int,
+        dt: float,
+        lo: FloatArray,
+        hi: FloatArray,
+    ) -> NDArray[np.bool_]:
+        """Record step ``step`` (``cur -> nxt``) of the trajectories ``idx``; stop those that collide or exit in it.
+
+        A contact no later than the exit along the chord is a collision. Returns the mask
+        (over ``idx``) of the trajectories that go on.
+        """
+        t_col, which, t_exit, delta = _step_events(scenario, cur, nxt, lo, hi)
+        collided = np.isfinite(t_col) & (t_col <= t_exit)
+        exited = ~collided & np.isfinite(t_exit)
+        if self.traj is not None:
+            self.traj[idx, step + 1] = nxt
+        if np.any(collided):
+            g = idx[collided]
+            p = cur[collided] + t_col[collided, None] * delta[collided]
+            self.outcome[g], self.obstacle[g] = Outcome.COLLIDED, which[collided]
+            self.hit_point[g], self.end_state[g] = p[:, :2], p
+            self.end_time[g] = step * dt + t_col[collided] * dt
+            if self.traj is not None:
+                self.traj[g, step + 1] = p
+        if np.any(exited):
+            g = idx[exited]
+            p = cur[exited] + t_exit[exited, None] * delta[exited]
+            self.outcome[g], self.end_state[g] = Outcome.EXITED, p
+            self.end_time[g] = step * dt + t_exit[exited] * dt
+            if self.traj is not None:
+                self.traj[g, step + 1] = p
+        keep = ~(collided | exited)
+        if self.clearance is not None:
+            g = idx[exited]
+            self.clearance[g] = _clearance(scenario, self.end_state[g, :2], self.clearance[g])
+            self.clearance[idx[keep]] = _clearance(scenario, nxt[keep, :2], self.clearance[idx[keep]])
+        return keep
 
 
 def _clearance(scenario: Scenario, points: FloatArray, so_far: FloatArray) -> FloatArray:
