@@ -14,6 +14,12 @@ from uavcert.pipeline import true_loop_options, verify, verify_options
 from uavcert.simulate import Outcome, simulate, wilson_interval
 
 
+@pytest.fixture(scope="module")
+def trusted_check(corridor_trusted):
+    """``check_certificate`` of the shared trusted corridor file (an exact re-check: seconds)."""
+    return check_certificate(corridor_trusted[1])
+
+
 def test_trusted_corridor_verifies_with_guards_and_exact_proofs(corridor_trusted):
     v, _ = corridor_trusted
     assert v.verified, v.reasons
@@ -79,9 +85,9 @@ def test_certified_states_keep_the_collar_and_the_heading_bounds(corridor_truste
     assert np.all(np.abs(inside[:, 2]) <= 1.3 * (1 - 0.05))  # guards on the psi slabs
 
 
-def test_trusted_file_rechecks_exactly_and_a_nudge_fails(corridor_trusted, tmp_path):
+def test_trusted_file_rechecks_exactly_and_a_nudge_fails(corridor_trusted, trusted_check, tmp_path):
     _, path = corridor_trusted
-    res = check_certificate(path)
+    res = trusted_check
     assert res.ok, res.reasons
     # The summary states the conditions as the file's proof.options give them.
     assert res.summary_lines()[0] == (
@@ -176,16 +182,15 @@ def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
     assert not v.verified and any("band assumption refuted" in r for r in v.reasons)
 
 
-def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(corridor_trusted, tmp_path):
+def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(corridor_trusted, trusted_check, tmp_path):
     """guard_region="outside" (the trusted default): one guard piece on the corridor (between
     the grown walls); the file records it, and `uavcert check` re-proves the guards on that piece."""
-    v, _ = corridor_trusted
+    v, path = corridor_trusted  # path: write_certificate(v, ...)
     assert v.options.guard_region == "outside" and v.verified, v.reasons
     assert all(len(g.problem.domain) == 1 and len(g.problem.domain[0]) == 5 for g in v.guards)  # box + 2 walls
-    path = write_certificate(v, tmp_path / "certificate.json")
     data = read_certificate(path)
     assert data["proof"]["options"]["guard_region"] == "outside"
-    res = check_certificate(path)
+    res = trusted_check
     assert res.ok, res.reasons
     assert "their dB/dt condition outside the grown obstacles" in res.summary_lines()[0]
     # The same proofs read as box guards must fail: the pieces differ.
