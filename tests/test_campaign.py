@@ -241,6 +241,7 @@ def test_execute_reports_exceptions_in_place():
 # ------------------------------------------------------------------ Dask
 
 
+@pytest.mark.e2e
 def test_local_cluster_gives_the_same_rows(tmp_path):
     distributed = pytest.importorskip("distributed")
     c = config(environments={"count": 2, "obstacles": [1, 2], "seed": 5})
