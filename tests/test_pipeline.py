@@ -198,6 +198,7 @@ def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_paper, tmp_p
     assert "is not a condition of this problem" in capsys.readouterr().err
 
 
+@pytest.mark.e2e
 def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corridor_paper, tmp_path):
     """The B / multiplier alternation (paper method, constant L): a larger certified set, still proved.
 
