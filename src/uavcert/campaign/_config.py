@@ -51,7 +51,7 @@ _VERIFY_FIELDS = FLAT_KEYS
 
 @dataclass(frozen=True, kw_only=True)
 class EnvironmentSpec:
-    """The distribution of random forests (:func:`uavcert.scenario.random_forest`).
+    """The distribution of random forests (:func:`uavcert.forests.random_forest`).
 
     Environment ``i`` uses seed ``seed + i``; its obstacle count is drawn uniformly from
     ``obstacles`` (inclusive), or, with ``density`` set, is ``round(d * area / 100)`` with
