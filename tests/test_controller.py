@@ -1,4 +1,5 @@
-"""The reactive controller: hand-computed values, signs, the x-mirror symmetry, saturation."""
+"""The control laws (reactive, nearest, optical_flow): hand-computed values, signs, the x-mirror symmetry,
+saturation, batched equals a loop, gains in the scenario file."""
 
 from __future__ import annotations
 
@@ -7,8 +8,23 @@ import math
 import numpy as np
 import pytest
 
-from uavcert.controller import range_weight, reactive_yaw_rate
-from uavcert.scenario import ControllerParams, Sensor
+from uavcert.controller import (
+    CONTROL_LAWS,
+    nearest_yaw_rate,
+    optical_flow_yaw_rate,
+    range_weight,
+    reactive_yaw_rate,
+    yaw_rate,
+)
+from uavcert.errors import ScenarioError
+from uavcert.scenario import (
+    CONTROLLER_GAINS,
+    ControllerParams,
+    Sensor,
+    dump_scenario_toml,
+    load_scenario,
+    scenario_from_dict,
+)
 from uavcert.sensing import cast_rays
 from uavcert.simulate import closed_loop_field
 
@@ -183,3 +199,175 @@ def test_batched_equals_loop(forest_scene, rng):
     for i in range(50):
         ui = reactive_yaw_rate(states[i : i + 1], ranges[i : i + 1], forest_scene.controller, forest_scene.sensor)
         assert ui[0] == pytest.approx(u[i], rel=1e-13, abs=1e-15)
+
+
+INF = math.inf
+KINDS = ["reactive", "nearest", "optical_flow"]
+# Each kind with its obstacle term switched on and the goal term off.
+NO_GOAL = {
+    "reactive": {"kind": "reactive", "c1": 1.0, "c2": 0.0, "c3": 12.0},
+    "nearest": {"kind": "nearest", "c2": 0.0, "k": 4.0, "d0": 12.0},
+    "optical_flow": {"kind": "optical_flow", "c2": 0.0, "k": 3.0, "d_min": 1.0},
+}
+
+
+def test_every_kind_has_a_law_and_gains():
+    assert set(CONTROL_LAWS) == set(CONTROLLER_GAINS) >= set(KINDS)
+    for kind in KINDS:
+        assert CONTROLLER_GAINS[kind][0].name in ("c1", "c2")
+        assert "c2" in [g.name for g in CONTROLLER_GAINS[kind]]
+
+
+def test_nearest_hand_value():
+    # Five rays at -60, -30, 0, 30, 60 deg; nearest hit 4 m at +30 deg, goal 0.2 rad to the right.
+    p = ControllerParams.from_gains("nearest", {"c2": 0.5, "k": 3.0, "d0": 10.0}, goal_heading=-0.2)
+    sensor = Sensor(rays=5, fov_deg=120.0)
+    ranges = np.array([[9.0, INF, 6.0, 4.0, 5.0]])
+    u = nearest_yaw_rate(np.array([[1.0, 2.0, 0.1]]), ranges, p, sensor)
+    want = -0.5 * math.sin(0.1 + 0.2) - 3.0 * math.sin(math.radians(30)) * (1 - 4.0 / 10.0) ** 2
+    assert u[0] == pytest.approx(want, rel=1e-13)
+    # Beyond d0 nothing pushes; with no hit at all only the goal term is left.
+    far = nearest_yaw_rate(np.array([[0, 0, 0.1]]), np.array([[INF, 12.0, INF, 11.0, INF]]), p, sensor)
+    assert far[0] == pytest.approx(-0.5 * math.sin(0.3), rel=1e-14)
+    none = nearest_yaw_rate(np.array([[0, 0, 0.1]]), np.full((1, 5), INF), p, sensor)
+    assert none[0] == pytest.approx(-0.5 * math.sin(0.3), rel=1e-14)
+
+
+def test_nearest_ties_are_averaged():
+    p = ControllerParams.from_gains("nearest", {"c2": 0.0, "k": 1.0, "d0": 10.0})
+    sensor = Sensor(rays=5, fov_deg=120.0)
+    # Symmetric ties: zero. Ties at 30 and 60 deg: the mean of their sines.
+    sym = nearest_yaw_rate(np.zeros((1, 3)), np.array([[5.0, INF, INF, INF, 5.0]]), p, sensor)
+    assert sym[0] == 0.0
+    two = nearest_yaw_rate(np.zeros((1, 3)), np.array([[INF, INF, 7.0, 5.0, 5.0]]), p, sensor)
+    s = (math.sin(math.radians(30)) + math.sin(math.radians(60))) / 2
+    assert two[0] == pytest.approx(-s * 0.25, rel=1e-13)
+
+
+def test_optical_flow_hand_value():
+    p = ControllerParams.from_gains("optical_flow", {"c2": 0.7, "k": 2.0, "d_min": 1.0}, goal_heading=0.1)
+    sensor = Sensor(rays=5, fov_deg=120.0)
+    ranges = np.array([[2.0, INF, 3.0, 4.0, 0.25]])  # the last one is clamped to d_min = 1
+    v = 8.0
+    u = optical_flow_yaw_rate(np.array([[0.0, 0.0, -0.2]]), ranges, p, sensor, v)
+    f_left = v * (math.sin(math.radians(30)) / 4.0 + math.sin(math.radians(60)) / 1.0) / 5
+    f_right = v * (math.sin(math.radians(60)) / 2.0) / 5
+    want = -0.7 * math.sin(-0.2 - 0.1) - 2.0 * (f_left - f_right)
+    assert u[0] == pytest.approx(want, rel=1e-13)
+    # The flow scales with the speed.
+    u2 = optical_flow_yaw_rate(np.array([[0.0, 0.0, -0.2]]), ranges, p, sensor, 2 * v)
+    assert u2[0] - (-0.7 * math.sin(-0.3)) == pytest.approx(2 * (want + 0.7 * math.sin(-0.3)), rel=1e-13)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_saturation_applies_to_every_kind(kind):
+    gains = {k: v for k, v in NO_GOAL[kind].items() if k != "kind"}
+    gains = {k: (50.0 * v if k in ("c1", "k") else v) for k, v in gains.items()}
+    p = ControllerParams.from_gains(kind, gains, u_max=0.5)
+    sensor = Sensor(rays=3, fov_deg=90.0)
+    u = yaw_rate(np.zeros((2, 3)), np.array([[INF, INF, 1.0], [1.0, INF, INF]]), p, sensor, 10.0)
+    np.testing.assert_array_equal(u, [-0.5, 0.5])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("side", [+1.0, -1.0])
+def test_obstacle_on_the_left_turns_right_for_every_kind(make_scenario, kind, side):
+    sq = [[-6.0, 3.0], [-3.0, 3.0], [-3.0, 6.0], [-6.0, 6.0]]
+    if side < 0:
+        sq = [[-x, y] for x, y in reversed(sq)]
+    s = make_scenario([sq], controller=NO_GOAL[kind])
+    state = np.array([[0.0, 0.0, 0.0]])
+    theta = s.sensor.ray_angles
+    hit = np.isfinite(cast_rays(s, state)[0])
+    assert hit.any() and np.all(np.sign(theta[hit]) == side)
+    u = closed_loop_field(s, state)[0, 2]
+    assert np.sign(u) == -side
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_mirror_flips_the_sign_of_u_for_every_kind(forest_scene, mirror, rng, kind):
+    ctrl = dict(NO_GOAL[kind], c2=0.8, goal_heading=0.3)
+    s = forest_scene.replace(controller=ctrl)
+    m = mirror(s)
+    states = s.domain.sample(rng, 400)
+    f = closed_loop_field(s, states)
+    fm = closed_loop_field(m, states * [-1.0, 1.0, -1.0])
+    np.testing.assert_allclose(fm[:, 2], -f[:, 2], rtol=0, atol=1e-9)
+    pure_goal = -0.8 * np.sin(states[:, 2] - 0.3)
+    assert np.mean(np.abs(f[:, 2] - pure_goal) > 1e-6) > 0.3  # the obstacles are seen
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_corridor_centre_line_balances(corridor_scene, kind):
+    s = corridor_scene.replace(controller=NO_GOAL[kind])
+    states = np.column_stack([np.zeros(5), np.linspace(-8, 8, 5), np.zeros(5)])
+    np.testing.assert_allclose(closed_loop_field(s, states)[:, 2], 0.0, atol=1e-9)
+    u = closed_loop_field(s, np.array([[-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]]))[:, 2]
+    assert u[0] < 0 < u[1]  # nearer the left wall: turn right
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_batched_equals_loop_for_every_kind(forest_scene, rng, kind):
+    s = forest_scene.replace(controller=NO_GOAL[kind])
+    states = s.domain.sample(rng, 40)
+    ranges = cast_rays(s, states)
+    u = yaw_rate(states, ranges, s.controller, s.sensor, 10.0)
+    for i in range(40):
+        ui = yaw_rate(states[i : i + 1], ranges[i : i + 1], s.controller, s.sensor, 10.0)
+        assert ui[0] == pytest.approx(u[i], rel=1e-12, abs=1e-12)
+
+
+# ------------------------------------------------------------------ scenario files
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_scenario_round_trip(make_scenario_dict, kind, tmp_path):
+    d = make_scenario_dict(controller=dict(NO_GOAL[kind], goal_heading=0.25, u_max=2.0))
+    s = scenario_from_dict(d)
+    assert s.controller.kind == kind
+    assert s.to_dict()["controller"] == d["controller"]
+    assert scenario_from_dict(s.to_dict()) == s
+    p = tmp_path / "s.toml"
+    p.write_text(dump_scenario_toml(s))
+    assert load_scenario(p) == s
+
+
+def test_defaults_fill_in_for_the_new_kinds(make_scenario_dict):
+    s = scenario_from_dict(make_scenario_dict(controller={"kind": "nearest"}))
+    assert s.controller.gain_values == {g.name: g.default for g in CONTROLLER_GAINS["nearest"]}
+    assert s.to_dict()["controller"] == {"kind": "nearest", **s.controller.gain_values, "goal_heading": 0.0}
+
+
+@pytest.mark.parametrize(
+    ("controller", "field", "reason"),
+    [
+        ({"kind": "nearest", "c1": 1.0}, "controller.c1", "unknown key for controller kind 'nearest'"),
+        ({"kind": "nearest", "d_min": 1.0}, "controller.d_min", "unknown key"),
+        ({"kind": "optical_flow", "d0": 1.0}, "controller.d0", "unknown key"),
+        ({"kind": "reactive", "c1": 1.0, "c2": 1.0, "c3": 1.0, "k": 2.0}, "controller.k", "unknown key"),
+        ({"kind": "nearest", "k": -1.0}, "controller.k", ">= 0"),
+        ({"kind": "nearest", "d0": 0.0}, "controller.d0", "positive"),
+        ({"kind": "optical_flow", "d_min": -1.0}, "controller.d_min", "positive"),
+        ({"kind": "optical_flow", "k": "big"}, "controller.k", "must be a number"),
+        ({"kind": "optical_flow", "c2": math.nan}, "controller.c2", "finite"),
+        ({"kind": "pid"}, "controller.kind", "unknown controller 'pid'"),
+    ],
+)
+def test_bad_gains_name_file_and_field(make_scenario_dict, controller, field, reason):
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(make_scenario_dict(controller=controller), source="mine.toml")
+    assert exc.value.field == field and exc.value.path == "mine.toml"
+    assert reason in exc.value.reason
+    assert str(exc.value).startswith(f"mine.toml: {field}: ")
+
+
+def test_controller_params_api():
+    p = ControllerParams.from_gains("optical_flow", {"k": 1.5, "c2": 0.2}, u_max=3.0)
+    assert p.gain_values == {"c2": 0.2, "k": 1.5, "d_min": 1.0} and p.c2 == 0.2 and p.gain("k") == 1.5
+    assert p == ControllerParams.from_gains("optical_flow", {"c2": 0.2, "k": 1.5, "d_min": 1.0}, u_max=3.0)
+    with pytest.raises(ValueError, match="not gains of 'nearest'"):
+        ControllerParams.from_gains("nearest", {"c3": 1.0})
+    with pytest.raises(ValueError, match="unknown controller kind"):
+        ControllerParams(kind="pid")
+    with pytest.raises(KeyError):
+        p.gain("c1")

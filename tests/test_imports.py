@@ -22,9 +22,10 @@ def run_python(code: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
 
 
-def test_checker_modules_load_no_pydrake():
+def test_checker_modules_and_the_certificate_reader_load_no_pydrake():
     out = run_python(
-        "import uavcert.check, uavcert.exact, uavcert.sets, uavcert.problem, uavcert.model; import sys; "
+        "import uavcert.check, uavcert.exact, uavcert.sets, uavcert.problem, uavcert.model, uavcert.options, "
+        "uavcert.results, uavcert.certificate, uavcert.recheck; import sys; "
         "assert not any(m.startswith('pydrake') for m in sys.modules), "
         "sorted(m for m in sys.modules if m.startswith('pydrake'))[:5]; "
         "assert uavcert.__file__.startswith(" + repr(str(SRC)) + "), uavcert.__file__"

@@ -1,4 +1,4 @@
-"""End-to-end verification, the certificate file, `uavcert check`, exit codes, find_barrier."""
+"""verify end to end: the certificate file, `uavcert check`, exit codes, figures; the slow whole runs."""
 
 import copy
 import json
@@ -8,11 +8,12 @@ import pytest
 from conftest import FAST
 
 from uavcert import load_scenario
+from uavcert.campaign import process_map
 from uavcert.certificate import read_certificate, write_certificate
 from uavcert.cli import main
-from uavcert.engine import BarrierStatus, find_barrier
+from uavcert.options import VerifyOptions
 from uavcert.pipeline import verify
-from uavcert.polynomial import Polynomial
+from uavcert.problem import SearchStatus
 from uavcert.recheck import check_certificate
 from uavcert.report import write_report
 
@@ -151,44 +152,6 @@ def test_bad_scenario_file_exit_2(tmp_path, capsys):
     assert "bad.toml: aircraft.speed: must be positive" in capsys.readouterr().err
 
 
-def test_find_barrier_prajna_example():
-    """Prajna & Jadbabaie (HSCC 2004), Example 1: a known safe system, strings parsed safely."""
-    res = find_barrier(
-        ["x2", "-x1 + x1^3/3 - x2"],
-        ["x1", "x2"],
-        initial=["0.25 - (x1 - 1.5)^2 - x2^2"],
-        unsafe=["0.16 - (x1 + 1)^2 - (x2 + 1)^2"],
-        domain=["9 - x1^2", "9 - x2^2"],
-        degree=4,
-        derivative_rate=0.1,
-        sample_bounds=[(-3, 3), (-3, 3)],
-        solver="csdp",
-    )
-    assert res.status is BarrierStatus.VERIFIED, res.checks.reasons
-    # Independent of the checker: signs on the two discs, by brute force.
-    t = np.linspace(0, 2 * np.pi, 200)
-    r = np.sqrt(np.random.default_rng(0).uniform(0, 1, 200))
-    x0 = np.column_stack([1.5 + 0.5 * r * np.cos(t), 0.5 * r * np.sin(t)])
-    xu = np.column_stack([-1 + 0.4 * r * np.cos(t), -1 + 0.4 * r * np.sin(t)])
-    assert np.all(res.evaluate(x0) <= 0) and np.all(res.evaluate(xu) > 0)
-
-
-def test_find_barrier_reachable_unsafe_set_is_not_verified():
-    res = find_barrier(
-        ["1", "0"], ["x", "y"],
-        initial=["0.01 - x^2 - y^2"], unsafe=["0.01 - (x - 1)^2 - y^2"],
-        domain=["4 - x^2", "4 - y^2"], degree=4, solver="csdp", sample_bounds=[(-2, 2), (-2, 2)],
-    )
-    assert res.status is not BarrierStatus.VERIFIED
-    assert not res.verified
-
-
-def test_find_barrier_rejects_unknown_option():
-    with pytest.raises(TypeError):
-        find_barrier(["1"], ["x"], ["1 - x^2"], ["x - 2"], frobnicate=1)
-    assert isinstance(Polynomial.constant(1.0, 1), Polynomial)
-
-
 def test_check_rejects_a_malformed_proof_piece_with_exit_2(corridor_paper, tmp_path, capsys):
     _, path = corridor_paper
     data = read_certificate(path)
@@ -231,3 +194,31 @@ def test_alternation_grows_the_corridor_and_the_file_proves_the_multipliers(corr
         f = tmp_path / f"{change}.json"
         f.write_text(json.dumps(bad))
         assert not check_certificate(f).ok, change
+
+
+@pytest.mark.slow
+def test_trusted_corridor_certificate_survives_10000_true_loop_runs(tmp_path):
+    """The trust issue's figure: 0 collisions in 10,000 runs started in the certified set."""
+    v = verify(load_scenario("corridor"), VerifyOptions.trusted(true_loop_samples=10_000, safe_set_samples=0),
+               mapper=process_map())
+    assert v.verified, v.reasons
+    assert v.true_loop.n == 10_000 and v.true_loop.collisions == 0
+    assert check_certificate(write_certificate(v, tmp_path / "certificate.json")).ok
+
+
+@pytest.mark.slow
+def test_forest3_fails_honestly_and_fast():
+    """forest3 has no trusted certificate, and verify says so in seconds, without an SOS program.
+
+    Since the obstruction tests, the trusted model's own trajectories from the initial set
+    reach a grown obstacle (267 of 500), so every barrier is OBSTRUCTED before the sampled
+    LP test would run; without them the LP test settles every obstacle instead.
+    """
+    v = verify(load_scenario("forest3"), VerifyOptions.trusted(safe_set_samples=0), mapper=process_map())
+    assert not v.verified and v.certified_fraction == 0.0
+    assert all(o.solution.status is SearchStatus.OBSTRUCTED for o in v.obstacles)
+    assert v.seconds["total"] < 60
+    off = verify(load_scenario("forest3"), VerifyOptions.trusted(safe_set_samples=0, obstruction_samples=0),
+                 mapper=process_map())
+    assert not off.verified and all(o.solution.solver == "lp-precheck" for o in off.obstacles)
+    assert off.seconds["total"] < 60

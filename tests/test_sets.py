@@ -1,4 +1,5 @@
-"""Obstacles with a bounded position uncertainty (position_uncertainty = r, a box of translations)."""
+"""The exact sets of obstacles with a bounded position uncertainty (position_uncertainty = r, a box of
+translations): parsing, the union of all translations, and a certificate that covers every one."""
 
 from fractions import Fraction
 

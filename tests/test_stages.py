@@ -1,4 +1,5 @@
-"""The trusted method: exact kinematics, error bands, collars, heading guards, refinement."""
+"""The stages of the trusted method: exact kinematics, error bands, collars, heading guards, refinement,
+the band refuted by true-loop collisions."""
 
 import dataclasses
 import json
