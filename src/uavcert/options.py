@@ -3,22 +3,18 @@
 :class:`VerifyOptions` holds one object per concern. A part that can be switched off is
 an optional sub-object, and ``None`` is the one way to say "off":
 
-========================  =====================================================  ===========
-field                     what it sets                                           off
-========================  =====================================================  ===========
-``fit``                   samples and rational fit (:class:`~uavcert.fit.FitOptions`)
-``barrier``               the SOS programs' form (:class:`BarrierOptions`)
-``solver``                the SDP solver (None: Clarabel)
-``collar``                clearance [m] the certificate promises around obstacles
-``robust``                derivative condition for every field in the error bands
-``guards``                barriers on the psi faces (:class:`GuardOptions`)          None
-``precheck``              sampled LP before each SOS program (:class:`PrecheckOptions`)  None
-``refine``                counterexample-guided refitting (:class:`RefineOptions`)   None
-``alternation``           B / multiplier alternation (:class:`AlternationOptions`)    None
-``sparse``                sparse bases where the field is invariant (:class:`SparseOptions`)  None
-``sampling``              Monte Carlo sizes and the seed (:class:`SamplingOptions`)
-``simulate``              true-loop simulation (:class:`~uavcert.simulate.SimulateOptions`)
-========================  =====================================================  ===========
+- ``fit``: samples and rational fit (:class:`~uavcert.model.FitOptions`);
+- ``barrier``: the SOS programs' form (:class:`BarrierOptions`);
+- ``solver``: the SDP solver (None: Clarabel);
+- ``collar``: the clearance [m] the certificate promises around obstacles;
+- ``robust``: the derivative condition for every field within the error bands;
+- ``guards``: barriers on the psi faces (:class:`GuardOptions`; None: off);
+- ``precheck``: a sampled LP before each SOS program (:class:`PrecheckOptions`; None: off);
+- ``refine``: counterexample-guided refitting (:class:`RefineOptions`; None: off);
+- ``alternation``: the B / multiplier alternation (:class:`AlternationOptions`; None: off);
+- ``sparse``: sparse bases where the field is invariant (:class:`SparseOptions`; None: off);
+- ``sampling``: Monte Carlo sizes and the seed (:class:`SamplingOptions`);
+- ``simulate``: the true-loop simulation (:class:`~uavcert.simulate.SimulateOptions`).
 
 The presets are constructors: :meth:`VerifyOptions.trusted` (the default, in Python as in
 the CLI) and :meth:`VerifyOptions.paper`. Both take changes as *flat keys*
