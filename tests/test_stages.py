@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 
-import uavcert.pipeline as pipeline
 import uavcert.stages as stages
 from uavcert import load_scenario
 from uavcert.certificate import read_certificate, write_certificate
@@ -133,7 +132,7 @@ def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
     (natural counterexamples did not occur in our measurements, docs/results.md); the loop
     must refit with them (and their upstream states) and stop once a round has none.
     """
-    real = pipeline.true_loop_check
+    real = stages.true_loop_check
     calls = []
     fits = []
     real_fit = stages.fit_closed_loop
@@ -150,7 +149,7 @@ def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
         fits.append(kw.get("extra_states"))
         return real_fit(scenario, options, **kw)
 
-    monkeypatch.setattr(pipeline, "true_loop_check", fake_true_loop)
+    monkeypatch.setattr(stages, "true_loop_check", fake_true_loop)
     monkeypatch.setattr(stages, "fit_closed_loop", counting_fit)
     opts = VerifyOptions.paper(fit=FitOptions(samples=3000), refine_rounds=3, refine_samples=100,
                           true_loop_samples=100, safe_set_samples=0, check_samples=1000, volume_samples=5000)
@@ -180,13 +179,13 @@ def test_unproved_band_is_not_written_and_a_planted_one_is_rejected(tmp_path):
 
 def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
     """The band is the certificate's one assumption: a colliding true-loop run refutes it."""
-    real = pipeline.true_loop_check
+    real = stages.true_loop_check
 
     def colliding(barriers, nz, scenario, options, n):
         return dataclasses.replace(real(barriers, nz, scenario, options, n), collisions=1,
                                    counterexamples=np.zeros((1, 3)))
 
-    monkeypatch.setattr(pipeline, "true_loop_check", colliding)
+    monkeypatch.setattr(stages, "true_loop_check", colliding)
     opts = VerifyOptions.paper(robust=True, fit=FitOptions(samples=3000), check_samples=1000,
                           volume_samples=5000, true_loop_samples=50, safe_set_samples=0)
     v = verify(load_scenario("corridor"), opts)

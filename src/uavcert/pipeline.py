@@ -17,23 +17,11 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
-
 from uavcert.model import sparse_names
 from uavcert.options import VerifyOptions, resolve
-from uavcert.results import Clock, RoundRecord, Verification, VerifyStatus
+from uavcert.results import Clock, Verification, VerifyStatus
 from uavcert.scenario import Scenario
-from uavcert.stages import (
-    Mapper,
-    certified_volume,
-    certify,
-    fit,
-    judge,
-    obstructions,
-    refit_states,
-    safe_set,
-    true_loop_check,
-)
+from uavcert.stages import Mapper, certified_volume, fit, judge, obstructions, refine, safe_set
 
 __all__ = ["verify"]
 
@@ -72,28 +60,8 @@ def verify(
     with clock("fit"):
         model, report = fit(scenario, opts)
     obs = obstructions(scenario, opts, clock)
-    rng = np.random.default_rng([opts.sampling.seed, 1])
-    rounds: list[RoundRecord] = []
-    extra = np.zeros((0, 3))
-    while True:
-        cert = certify(scenario, model, opts, run, rng, say, clock, obs.starts)
-        with clock("true_loop"):
-            loop = true_loop_check(cert.barriers, model.normalization, scenario, opts,
-                                   opts.refine.samples if opts.refine else opts.sampling.true_loop)
-        rounds.append(RoundRecord(len(rounds), tuple(r.check.ok for r in cert.results + cert.guards),
-                                  loop.collisions, loop.n, float(report.rms[2]), len(extra), cert.alternation))
-        say(rounds[-1].summary())
-        if (opts.refine is None or loop.collisions == 0 or len(rounds) > opts.refine.rounds
-                or clock.elapsed() > opts.refine.seconds):
-            break
-        extra = np.concatenate([extra, refit_states(scenario, loop, opts)])
-        say(f"refitting with {len(extra)} counterexample and upstream states (weight {opts.refine.weight:g})")
-        with clock("fit"):
-            model, report = fit(scenario, opts, extra)
-    nz = model.normalization
-    if opts.refine and opts.sampling.true_loop != loop.n and cert.complete:
-        with clock("true_loop"):
-            loop = true_loop_check(cert.barriers, nz, scenario, opts, opts.sampling.true_loop)
+    done = refine(scenario, opts, (model, report), obs, run, say, clock)
+    cert, loop, nz = done.certification, done.true_loop, done.model.normalization
     say("certified volume")
     with clock("volume"):
         fraction, interval = certified_volume(cert.barriers, nz, scenario, opts)
@@ -106,9 +74,9 @@ def verify(
     failures, notes = judge(opts, cert, loop, obs, len(scenario.obstacles))
     return Verification(
         status=VerifyStatus.FAILED if failures else VerifyStatus.VERIFIED, failures=failures, notes=notes,
-        scenario=scenario, options=opts, model=model, fit_report=report, obstacles=cert.results, guards=cert.guards,
-        q_check=cert.q_check, certified_fraction=fraction, certified_interval=interval, safe=safe,
+        scenario=scenario, options=opts, model=done.model, fit_report=done.report, obstacles=cert.results,
+        guards=cert.guards, q_check=cert.q_check, certified_fraction=fraction, certified_interval=interval, safe=safe,
         tightness=fraction / safe.fraction if safe is not None and safe.fraction > 0 else None, true_loop=loop,
-        seconds=clock.seconds, rounds=tuple(rounds), exact=cert.exact, exact_q=cert.exact_q, split=obs.split,
+        seconds=clock.seconds, rounds=done.rounds, exact=cert.exact, exact_q=cert.exact_q, split=obs.split,
         split_search=obs.search,
     )

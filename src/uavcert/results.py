@@ -34,6 +34,7 @@ __all__ = [
     "Obstructions",
     "ObstacleResult",
     "PositivityCheck",
+    "Refinement",
     "RoundRecord",
     "TrueLoopCheck",
     "Verification",
@@ -248,6 +249,21 @@ class RoundRecord:
         """One line for the progress messages."""
         return (f"round {self.round}: {sum(self.certified)}/{len(self.certified)} barriers certified, "
                 f"{self.collisions} of {self.simulations} true-loop runs from the certified set collided")
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The certification after counterexample-guided refinement (:func:`uavcert.stages.refine`).
+
+    The last round's model, fit report, certification and true-loop runs (at the full
+    ``sampling.true_loop`` count), and one :class:`RoundRecord` per round.
+    """
+
+    model: RationalModel
+    report: FitReport
+    certification: Certification
+    true_loop: TrueLoopCheck
+    rounds: tuple[RoundRecord, ...]
 
 
 def certified_value(

@@ -1,7 +1,8 @@
 """The stages of :func:`uavcert.pipeline.verify`, each a function returning a frozen result.
 
-fit -> obstructions -> certify (precheck, SOS search, alternation, float and exact checks)
--> true-loop check -> [refit and certify again] -> certified volume -> safe set -> judge.
+fit -> obstructions -> refine: certify (precheck, SOS search, alternation, float and exact
+checks) and check on the true loop, refit on its counterexamples and certify again ->
+certified volume -> safe set -> judge.
 """
 
 from __future__ import annotations
@@ -31,14 +32,16 @@ from uavcert.results import (
     ObstacleResult,
     Obstructions,
     PositivityCheck,
+    Refinement,
+    RoundRecord,
     TrueLoopCheck,
     certified_mask,
 )
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SafeSetEstimate, estimate_safe_fraction, simulate, wilson_interval
 
-__all__ = ["Mapper", "certified_volume", "certify", "fit", "judge", "obstructions", "refit_states", "safe_set",
-           "true_loop_check"]
+__all__ = ["Mapper", "certified_volume", "certify", "fit", "judge", "obstructions", "refine", "refit_states",
+           "safe_set", "true_loop_check"]
 
 FloatArray = NDArray[np.float64]
 
@@ -276,6 +279,42 @@ def true_loop_check(
             + ("; obstacles translated at random within their position uncertainty (5 environments)" if uncertain
                else ""))
     return TrueLoopCheck(int(len(starts)), int(bad.sum()), starts[bad], hits[bad], note)
+
+
+def refine(
+    scenario: Scenario, opts: VerifyOptions, fitted: tuple[RationalModel, FitReport], obs: Obstructions, run: Mapper,
+    say: Say, clock: Clock,
+) -> Refinement:
+    """Certify the fitted model; while true-loop runs from its certified set collide, refit with them and again.
+
+    At most ``opts.refine.rounds`` refits (none when ``opts.refine`` is None), stopping
+    early when no run collides or after ``opts.refine.seconds`` [s] since the clock started.
+    The rounds' true-loop checks use ``refine.samples`` runs; the final one is redone at
+    ``sampling.true_loop`` runs.
+    """
+    model, report = fitted
+    rng = np.random.default_rng([opts.sampling.seed, 1])
+    rounds: list[RoundRecord] = []
+    extra = np.zeros((0, 3))
+    while True:
+        cert = certify(scenario, model, opts, run, rng, say, clock, obs.starts)
+        with clock("true_loop"):
+            loop = true_loop_check(cert.barriers, model.normalization, scenario, opts,
+                                   opts.refine.samples if opts.refine else opts.sampling.true_loop)
+        rounds.append(RoundRecord(len(rounds), tuple(r.check.ok for r in cert.results + cert.guards),
+                                  loop.collisions, loop.n, float(report.rms[2]), len(extra), cert.alternation))
+        say(rounds[-1].summary())
+        if (opts.refine is None or loop.collisions == 0 or len(rounds) > opts.refine.rounds
+                or clock.elapsed() > opts.refine.seconds):
+            break
+        extra = np.concatenate([extra, refit_states(scenario, loop, opts)])
+        say(f"refitting with {len(extra)} counterexample and upstream states (weight {opts.refine.weight:g})")
+        with clock("fit"):
+            model, report = fit(scenario, opts, extra)
+    if opts.refine and opts.sampling.true_loop != loop.n and cert.complete:
+        with clock("true_loop"):
+            loop = true_loop_check(cert.barriers, model.normalization, scenario, opts, opts.sampling.true_loop)
+    return Refinement(model, report, cert, loop, tuple(rounds))
 
 
 def refit_states(scenario: Scenario, loop: TrueLoopCheck, opts: VerifyOptions) -> FloatArray:
