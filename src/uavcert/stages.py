@@ -101,17 +101,20 @@ def _settle(
                     for _, p in problems], [why]
     if opts.precheck is None or not problems:
         return solutions, []
+    def obstacle_lost() -> bool:
+        return any(s is not None for (bid, _), s in zip(problems, solutions, strict=True) if not bid.is_guard)
+
     with clock("precheck"):
         for i, (bid, problem) in enumerate(problems):
-            if bid.is_guard and any(s is not None for s in solutions):
-                break  # an obstacle is already lost; the guards are skipped below
+            if bid.is_guard and obstacle_lost():
+                break  # the guards are skipped below
             test = sampled_feasibility(problem, {k: v[: opts.precheck.samples] for k, v in points[i].items()},
                                        time_limit=opts.precheck.seconds)
             if not test.feasible_on_samples:
                 solutions[i] = _skipped(problem, SearchStatus.INFEASIBLE, "lp-precheck",
                                         f"no degree-{problem.degree} barrier{_form(problem)} exists even on "
                                         f"{sum(test.n.values())} sampled states (LP margin {test.margin:.2g})")
-    if any(s is not None for (bid, _), s in zip(problems, solutions, strict=True) if not bid.is_guard):
+    if obstacle_lost():
         # An obstacle is already lost: the heading guards cannot make the certificate whole.
         for i, (bid, problem) in enumerate(problems):
             if bid.is_guard and solutions[i] is None:
