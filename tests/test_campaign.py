@@ -110,6 +110,9 @@ def test_environments_follow_the_distribution():
         ({"controllers": []}, "controllers", "non-empty"),
         ({"controllers": [{"kind": "nearest", "c1": 1.0}]}, "controllers[0].c1", "unknown key"),
         ({"controllers": [{"kind": "pid"}]}, "controllers[0].kind", "unknown controller"),
+        ({"controllers": [{"kind": "reactive", "c1": []}]}, "controllers[0].c1", "empty list"),
+        ({"controllers": [{"kind": "reactive"}, {"kind": "nearest", "k": [], "d0": [4.0, 8.0]}]},
+         "controllers[1].k", "empty list"),
         ({"controllers": [{"kind": "nearest"}, {"kind": "nearest"}]}, "controllers", "names must differ"),
         ({"sensors": [{"rays": 0}]}, "sensors[0].rays", ">= 1"),
         ({"verify": {"sample": 10}}, "verify.sample", "unknown key"),
@@ -416,6 +419,15 @@ def test_cli_bad_config_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["error: c.toml: environments.count: must be a whole number >= 1, got -2"]
     assert main(["tune", str(cfg).replace("c.toml", "none.toml"), "--out", str(tmp_path / "b.toml")]) == 2
+
+
+def test_cli_empty_gain_list_is_one_line_exit_2(tmp_path, capsys):
+    # Before: a gain list [] expanded into no controller at all, and "nearest" silently left the campaign.
+    cfg = write_toml(tmp_path / "c.toml", SIM_TOML.replace('kind = "nearest"\n', 'kind = "nearest"\nk = []\n'))
+    assert main(["campaign", str(cfg), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: c.toml: controllers[1].k: empty list of values (give one value or a non-empty list)"]
+    assert not (tmp_path / "o" / "results.csv").exists()
 
 
 @pytest.mark.e2e

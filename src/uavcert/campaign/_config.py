@@ -248,9 +248,16 @@ def _parse_environments(source: str, e: Mapping[str, Any]) -> EnvironmentSpec:
     )
 
 
-def _expand_gains(entry: Mapping[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    """A controller entry with list-valued gains -> one entry per combination."""
+def _expand_gains(source: str, entry: Mapping[str, Any], where: str) -> list[tuple[str, dict[str, Any]]]:
+    """A controller entry with list-valued gains -> one entry per combination.
+
+    An empty list would expand into no controller at all (the entry silently gone from
+    the campaign): it is an error naming the key.
+    """
     lists = {k: v for k, v in entry.items() if isinstance(v, list) and k not in ("name",)}
+    for k, v in lists.items():
+        if not v:
+            raise _fail(source, f"{where}.{k}", "empty list of values (give one value or a non-empty list)")
     if not lists:
         return [("", dict(entry))]
     out = []
@@ -273,7 +280,7 @@ def _parse_controllers(source: str, raw: Any, base: Scenario) -> tuple[Controlle
         name = entry.get("name", kind)
         if not isinstance(name, str) or not name or "|" in name:
             raise _fail(source, f"{where}.name", "must be a non-empty string without '|'")
-        for suffix, e in _expand_gains(entry):
+        for suffix, e in _expand_gains(source, entry, where):
             table = {k: v for k, v in e.items() if k != "name"}
             if table.get("kind", "reactive") == "reactive":
                 # The reactive kind needs every gain: take the missing ones from the base scenario.
