@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import json
 import math
 import platform
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -165,11 +167,87 @@ def test_torn_last_line_is_dropped_and_rerun(tmp_path):
     c = config(environments={"count": 1, "obstacles": [1, 1]})
     run_campaign(c, tmp_path, workers=1, progress=False)
     path = tmp_path / "results.csv"
-    text = path.read_text()
-    path.write_text(text[: len(text) - 40])  # killed while writing the last row
-    assert len(read_results(path)) == 1
+    text = path.read_bytes()
+    path.write_bytes(text[: len(text) - 40])  # killed while writing the last row
+    damaged: list = []
+    assert len(read_results(path, damaged)) == 1
+    assert [d.line for d in damaged] == [3] and damaged[0].reason.startswith("no line ending")
     again = run_campaign(c, tmp_path, workers=1, progress=False)
     assert again.ran == 1 and len(read_results(path)) == 2 and len(rows_of(path)) == 2
+    (side,) = rows_of(tmp_path / "results.damaged.csv")
+    assert side["line"] == "3" and side["text"].encode() == text.splitlines()[2][:-38]
+
+
+def test_a_torn_header_starts_afresh_and_a_foreign_header_is_an_error(tmp_path):
+    c = config(environments={"count": 1, "obstacles": [1, 1]})
+    path = tmp_path / "results.csv"
+    path.write_text("task,key,envi")  # killed while writing the header
+    assert run_campaign(c, tmp_path, workers=1, progress=False).ran == 2 and len(read_results(path)) == 2
+    path.write_text("name,value\nx,1\n")
+    with pytest.raises(ScenarioError, match="line 1: not the header of a uavcert results file"):
+        run_campaign(c, tmp_path, workers=1, progress=False)
+    assert path.read_text() == "name,value\nx,1\n"
+
+
+def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, capsys):
+    c = config(environments={"count": 3, "obstacles": [1, 1]})
+    first = run_campaign(c, tmp_path, workers=1, progress=False)
+    path = tmp_path / "results.csv"
+    header, *good = path.read_bytes().decode().split("\r\n")[:-1]
+    assert len(good) == 6 and [r["key"] for r in first.rows] == [g.split(",")[1] for g in good]
+    fields = list(csv.reader(good))
+    crash = campaign.COLUMNS.index("crash_rate")
+    open_quote = '"' + good[1]  # an unterminated quote at the start of the row
+    short = good[3].rsplit(",", 1)[0]  # the last field gone: 34 fields
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow(fields[4][:crash] + ["abc"] + fields[4][crash + 1:])
+    not_a_number = buf.getvalue()
+    lines = [header, good[0], open_quote, good[2], short, not_a_number, good[5], "garbage"]
+    path.write_bytes(("\r\n".join(lines) + "\r\n").encode())
+
+    damaged: list = []
+    rows = read_results(path, damaged)
+    # The row after the open quote survives: a multi-line reader took it into the quoted field.
+    assert [r["key"] for r in rows] == [first.rows[i]["key"] for i in (0, 2, 5)]
+    assert [(d.line, d.text) for d in damaged] == [(3, open_quote), (5, short), (6, not_a_number), (8, "garbage")]
+    reasons = [d.reason for d in damaged]
+    assert reasons[0] == "unterminated quote" and reasons[1] == "34 fields, expected 35"
+    assert reasons[2] == "crash_rate = 'abc' is not a number" and reasons[3] == "1 fields, expected 35"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert len(read_results(path)) == 3
+    assert [str(w.message) for w in caught] == [d.message(path) for d in damaged]
+    assert str(caught[0].message) == f"{path}: line 3: damaged row (unterminated quote)"
+
+    again = run_campaign(c, tmp_path, workers=1, progress=False)
+    assert (again.ran, again.skipped) == (3, 3) and [d.line for d in again.damaged] == [3, 5, 6, 8]
+    err = capsys.readouterr().err
+    assert err.count("moved to results.damaged.csv, its task runs again") == 4 and "line 6:" in err
+    text = path.read_bytes().decode().split("\r\n")
+    assert text[:4] == [header, good[0], good[2], good[5]]  # the good rows, kept exactly
+    assert len(text) == 8 and text[-1] == ""
+    assert [r["task"] for r in again.rows] == [r["task"] for r in first.rows]
+    assert [r["crash_rate"] for r in again.rows] == [r["crash_rate"] for r in first.rows]
+    side = rows_of(tmp_path / "results.damaged.csv")
+    assert [(d["line"], d["text"]) for d in side] == [("3", open_quote), ("5", short), ("6", not_a_number),
+                                                      ("8", "garbage")]
+    assert side[0]["reason"] == "unterminated quote" and side[0]["moved_at"].endswith("Z")
+    # Nothing left to move: a third run neither re-runs nor reports anything.
+    third = run_campaign(c, tmp_path, workers=1, progress=False)
+    assert (third.ran, third.damaged) == (0, ()) and len(rows_of(tmp_path / "results.damaged.csv")) == 4
+
+
+def test_line_breaks_in_an_error_stay_on_one_line_of_the_file(tmp_path, monkeypatch):
+    def two_lines(payload, row):
+        raise RuntimeError("first line\nsecond line\r\nthird")
+
+    monkeypatch.setattr(campaign, "_run_one", two_lines)
+    c = config(environments={"count": 1, "obstacles": [1, 1]})
+    run_campaign(c, tmp_path, workers=1, progress=False)
+    assert len((tmp_path / "results.csv").read_bytes().split(b"\n")) == 4  # header, 2 rows, final ""
+    damaged: list = []
+    rows = read_results(tmp_path / "results.csv", damaged)
+    assert damaged == [] and rows[0]["error"].startswith("RuntimeError: first line second line third (at ")
 
 
 def test_a_results_file_of_an_earlier_version_is_kept_and_given_the_new_columns(tmp_path):

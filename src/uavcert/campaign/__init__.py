@@ -45,7 +45,9 @@ from uavcert.campaign._stats import mean_interval as mean_interval
 from uavcert.campaign._stats import paired_comparison as paired_comparison
 from uavcert.campaign._stats import write_summary as write_summary
 from uavcert.campaign._tasks import COLUMNS as COLUMNS
+from uavcert.campaign._tasks import DAMAGED_NAME as DAMAGED_NAME
 from uavcert.campaign._tasks import CampaignRun as CampaignRun
+from uavcert.campaign._tasks import DamagedLine as DamagedLine
 from uavcert.campaign._tasks import Task as Task
 from uavcert.campaign._tasks import environment as environment
 from uavcert.campaign._tasks import make_tasks as make_tasks
@@ -75,6 +77,8 @@ __all__ = [
     "make_tasks",
     "run_task",
     "read_results",
+    "DamagedLine",
+    "DAMAGED_NAME",
     "CampaignRun",
     "run_campaign",
     "campaign_statistics",

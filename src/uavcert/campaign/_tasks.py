@@ -13,6 +13,7 @@ import socket
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ import numpy as np
 
 from uavcert.campaign._config import CampaignConfig, EnvironmentSpec, _verify_options
 from uavcert.campaign._engine import execute, restore_malloc_thresholds
+from uavcert.errors import ScenarioError
 from uavcert.forests import random_forest
 from uavcert.pipeline import verify
 from uavcert.scenario import (
@@ -32,7 +34,10 @@ from uavcert.scenario import (
 )
 from uavcert.simulate import estimate_safe_fraction
 
-__all__ = ["COLUMNS", "Task", "environment", "make_tasks", "run_task", "read_results", "CampaignRun", "run_campaign"]
+__all__ = [
+    "COLUMNS", "DAMAGED_NAME", "DamagedLine", "Task", "environment", "make_tasks", "run_task", "read_results",
+    "CampaignRun", "run_campaign",
+]
 
 
 
@@ -203,39 +208,191 @@ def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
 
 
 
-def _parse_row(raw: Mapping[str, str | None]) -> dict[str, Any] | None:
-    if any(raw.get(c) is None for c in COLUMNS if c not in _OPTIONAL) or not raw.get("key") or not raw.get("status"):
-        return None  # a torn line (the campaign was killed while writing it)
+STATUSES = ("verified", "failed", "error", "simulated")
+"""Values of the ``status`` column."""
+
+DAMAGED_NAME = "results.damaged.csv"
+"""Side file (next to ``results.csv``) that damaged lines are moved to, with their line numbers."""
+
+DAMAGED_COLUMNS = ("line", "moved_at", "reason", "text")
+"""Columns of the side file: line number in ``results.csv`` when it was read, UTC time of the move,
+what was wrong, and the line's original text (without its line ending)."""
+
+_KEY_DIGITS = set("0123456789abcdef")
+
+
+@dataclass(frozen=True)
+class DamagedLine:
+    """A line of ``results.csv`` that is not a well-formed row.
+
+    Attributes
+    ----------
+    line
+        Its line number in the file (1 is the header).
+    text
+        Its original text, without the line ending.
+    reason
+        What is wrong with it (wrong field count, a value that is not a number, an
+        unterminated quote, a missing key or status, no line ending).
+    """
+
+    line: int
+    text: str
+    reason: str
+
+    def message(self, path: str | Path) -> str:
+        """One line for the user: ``results.csv: line 7: 12 fields, expected 35``."""
+        return f"{path}: line {self.line}: damaged row ({self.reason})"
+
+
+@dataclass(frozen=True)
+class _Scan:
+    header: tuple[str, ...] | None  # None: no header (an empty or missing file, or a torn header only)
+    rows: list[dict[str, Any]]
+    raw: list[str]  # the original text of each good row
+    damaged: list[DamagedLine]
+    needs_rewrite: bool  # lines to drop, an earlier header, or no final line ending
+
+
+def _check_fields(fields: Sequence[str], header: Sequence[str]) -> tuple[dict[str, Any] | None, str]:
+    """The row of one line's fields, or None and why it is damaged."""
+    if len(fields) != len(header):
+        return None, f"{len(fields)} fields, expected {len(header)}"
+    raw = dict(zip(header, fields))
+    key = raw.get("key", "")
+    if len(key) != 16 or not set(key) <= _KEY_DIGITS:
+        return None, f"key {key[:40]!r} is not a task key (16 hex digits)"
+    if raw.get("status") not in STATUSES:
+        return None, f"status {raw.get('status', '')[:40]!r} is not one of {', '.join(STATUSES)}"
     row: dict[str, Any] = {}
     for c in COLUMNS:
-        v = raw.get(c) or ""
+        v = raw.get(c, "")
         if c in _NUMERIC:
             try:
                 row[c] = float(v) if v != "" else math.nan
             except ValueError:
-                row[c] = math.nan
+                return None, f"{c} = {v[:40]!r} is not a number"
         else:
             row[c] = v
-    return row
+    return row, ""
 
 
-def read_results(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a ``results.csv`` (numbers as floats, blanks as NaN); torn lines are skipped."""
+def _scan_results(path: Path) -> _Scan:
+    """Read ``results.csv`` one physical line at a time.
+
+    Every row the campaign writes is one line (line breaks in text fields are written as
+    spaces), so a line is parsed on its own: a damaged one (an unterminated quote, a
+    wrong number of fields, a value that does not parse) is reported and cannot take the
+    next line with it, as a multi-line CSV reader lets an open quote do.
+    """
+    if not path.exists() or path.stat().st_size == 0:
+        return _Scan(None, [], [], [], False)
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    ends_with_newline = lines[-1] == b""
+    if ends_with_newline:
+        lines.pop()
+    texts = [ln.decode("utf-8", errors="replace").removesuffix("\r") for ln in lines]
+    head_line = texts[0]
+    columns_line = ",".join(COLUMNS)
+    if len(texts) == 1 and not ends_with_newline and columns_line.startswith(head_line):
+        return _Scan(None, [], [], [], True)  # killed while writing the header: start afresh
+    try:
+        header = tuple(next(csv.reader([head_line], strict=True)))
+    except (csv.Error, StopIteration):
+        header = ()
+    required = {c for c in COLUMNS if c not in _OPTIONAL}
+    if not required <= set(header) or not set(header) <= set(COLUMNS) or len(set(header)) != len(header):
+        raise ScenarioError(str(path), "line 1", "not the header of a uavcert results file; move the file away")
+    rows: list[dict[str, Any]] = []
+    raw: list[str] = []
+    damaged: list[DamagedLine] = []
+    for number, text in enumerate(texts[1:], start=2):
+        if text.strip() == "":
+            continue  # a blank line holds no row
+        if text.count('"') % 2:
+            row, why = None, "unterminated quote"
+        else:
+            try:
+                fields = next(csv.reader([text], strict=True))
+            except csv.Error as exc:
+                row, why = None, f"not CSV ({exc})"
+            else:
+                row, why = _check_fields(fields, header)
+        if number == len(texts) and not ends_with_newline:
+            # Every row is written with its line ending: this one was cut off (the campaign was killed).
+            row, why = None, f"no line ending, cut off while being written{'; ' + why if why else ''}"
+        if row is None:
+            damaged.append(DamagedLine(number, text, why))
+        else:
+            rows.append(row)
+            raw.append(text)
+    rewrite = bool(damaged) or not ends_with_newline or header != COLUMNS
+    return _Scan(header, rows, raw, damaged, rewrite)
+
+
+def read_results(path: str | Path, damaged: list[DamagedLine] | None = None) -> list[dict[str, Any]]:
+    """The good rows of a ``results.csv`` (numbers as floats, blanks as NaN).
+
+    Damaged lines (see :class:`DamagedLine`) are not rows: they are appended to
+    ``damaged`` when a list is given, else each is reported with a ``UserWarning`` naming
+    its line number. The file is not changed (:func:`run_campaign` moves them aside).
+    """
     p = Path(path)
-    if not p.exists():
-        return []
-    with p.open(newline="", encoding="utf-8") as fh:
-        rows = [_parse_row(r) for r in csv.DictReader(fh)]
-    return [r for r in rows if r is not None]
+    scan = _scan_results(p)
+    if damaged is not None:
+        damaged.extend(scan.damaged)
+    else:
+        for d in scan.damaged:
+            warnings.warn(d.message(p), stacklevel=2)
+    return scan.rows
 
 
-def _rewrite(path: Path, keep: Sequence[Mapping[str, Any]]) -> None:
+def _one_line(v: Any) -> Any:
+    """Text fields without line breaks, so that every row stays one line of the file."""
+    if isinstance(v, float) and math.isnan(v):
+        return ""
+    if isinstance(v, str) and ("\n" in v or "\r" in v):
+        return v.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
+    return v
+
+
+def _csv_row(r: Mapping[str, Any]) -> dict[str, Any]:
+    return {c: _one_line(r.get(c, "")) for c in COLUMNS}
+
+
+def _move_damaged(path: Path, damaged: Sequence[DamagedLine]) -> Path:
+    """Append the damaged lines to the side file (before they leave ``results.csv``)."""
+    side = path.with_name(DAMAGED_NAME)
+    new = not side.exists() or side.stat().st_size == 0
+    stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    with side.open("a", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        if new:
+            w.writerow(DAMAGED_COLUMNS)
+        for d in damaged:
+            w.writerow([d.line, stamp, d.reason, d.text])
+        fh.flush()
+        os.fsync(fh.fileno())
+    return side
+
+
+def _rewrite(path: Path, scan: _Scan, keep: Sequence[bool] | None = None) -> None:
+    """``results.csv`` with the current header and the kept rows (their original lines where possible)."""
+    keep = [True] * len(scan.rows) if keep is None else keep
     tmp = path.with_suffix(".csv.tmp")
     with tmp.open("w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
-        for r in keep:
-            w.writerow({c: ("" if isinstance(r[c], float) and math.isnan(r[c]) else r[c]) for c in COLUMNS})
+        for r, text, k in zip(scan.rows, scan.raw, keep, strict=True):
+            if not k:
+                continue
+            if scan.header == COLUMNS:
+                fh.write(text + "\r\n")  # kept exactly
+            else:
+                w.writerow(_csv_row(r))  # an earlier version's columns: written anew
+        fh.flush()
+        os.fsync(fh.fileno())
     tmp.replace(path)
 
 
@@ -253,6 +410,9 @@ class CampaignRun:
         Wall time of this run [s].
     results
         Path of ``results.csv``.
+    damaged
+        Damaged lines found in ``results.csv`` at the start, moved to
+        ``results.damaged.csv`` (their tasks ran again).
     """
 
     rows: list[dict[str, Any]]
@@ -261,6 +421,7 @@ class CampaignRun:
     errors: int
     seconds: float
     results: Path
+    damaged: tuple[DamagedLine, ...] = ()
 
 
 def run_campaign(
@@ -301,16 +462,15 @@ def run_campaign(
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.csv"
     all_tasks = list(tasks) if tasks is not None else make_tasks(config)
-    old = read_results(path)
-    torn = path.exists() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
-    if path.exists() and path.stat().st_size > 0:
-        with path.open(newline="", encoding="utf-8") as fh:
-            torn = torn or next(csv.reader(fh), []) != list(COLUMNS)  # an earlier version's header: rewrite
-    if retry_errors and any(r["status"] == "error" for r in old):
-        old = [r for r in old if r["status"] != "error"]
-        torn = True
-    if torn:
-        _rewrite(path, old)
+    scan = _scan_results(path)
+    if scan.damaged:
+        side = _move_damaged(path, scan.damaged)  # first, so that a kill here loses no line
+        for d in scan.damaged:
+            print(f"{d.message(path)}; moved to {side.name}, its task runs again", file=sys.stderr, flush=True)
+    keep = [not (retry_errors and r["status"] == "error") for r in scan.rows]
+    if scan.needs_rewrite or not all(keep):
+        _rewrite(path, scan, keep)
+    old = [r for r, k in zip(scan.rows, keep, strict=True) if k]
     done = {r["key"]: r for r in old}
     pending = [t for t in all_tasks if t.key not in done]
     from tqdm import tqdm
@@ -329,17 +489,18 @@ def run_campaign(
                 row = _blank_row(pending[i].payload)
                 row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"[:1000]
             row["key"] = pending[i].key
-            writer.writerow(row)
+            writer.writerow(_csv_row(row))
             fh.flush()
             errors += row["status"] == "error"
             bar.update(1)
             bar.set_postfix(errors=errors, refresh=False)
-    rows_by_key = {r["key"]: r for r in read_results(path)}
+    rows_by_key = {r["key"]: r for r in _scan_results(path).rows}
     rows = [rows_by_key[t.key] for t in all_tasks if t.key in rows_by_key]
     _write_parquet(rows, out / "results.parquet")
     return CampaignRun(
         rows=rows, ran=len(pending), skipped=len(all_tasks) - len(pending),
         errors=sum(r["status"] == "error" for r in rows), seconds=time.perf_counter() - t0, results=path,
+        damaged=tuple(scan.damaged),
     )
 
 
