@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import ctypes
 import multiprocessing
 import os
+import signal
 import sys
-from collections.abc import Callable, Iterator, Sequence
+import threading
+import time
+from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import Any
 
 from uavcert.errors import ScenarioError
 
 __all__ = ["default_workers", "process_map", "execute", "restore_malloc_thresholds"]
-
-
 
 def default_workers() -> int:
     """Number of usable cores (``os.sched_getaffinity`` where available)."""
@@ -42,12 +45,119 @@ def _one_thread_per_worker() -> None:
     threadpool_limits(limits=1)
 
 
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+_WATCHDOG_PERIOD = 0.5  # [s]
+
+
+def _die_with_parent(parent: int, *, prctl: bool = True) -> str:
+    """Make this worker process exit when its parent ``parent`` dies, even by SIGKILL.
+
+    On Linux the kernel does it: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` sends the worker
+    SIGKILL when the thread that forked it ends (the thread that submitted the first task,
+    which holds the pool until it is shut down). The parent may already have died before
+    the call, so ``os.getppid()`` is checked right after it. Elsewhere (or if prctl fails,
+    or ``prctl=False``) a daemon thread polls ``os.getppid()`` every 0.5 s and ends the
+    process with ``os._exit`` once the parent is gone. Returns ``"pdeathsig"`` or
+    ``"watchdog"``.
+    """
+    if prctl and sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            ok = False
+        if ok:
+            if os.getppid() != parent:  # died before the prctl call: nobody would signal us
+                os._exit(1)
+            return "pdeathsig"
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(_WATCHDOG_PERIOD)
+        os._exit(1)
+
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=watch, name="uavcert-parent-watchdog", daemon=True).start()
+    return "watchdog"
+
+
+def _init_worker(parent: int) -> None:
+    """Pool initializer: die with the parent, leave Ctrl-C to the parent, one BLAS thread.
+
+    A Ctrl-C in a terminal reaches every process of the foreground group; the workers
+    ignore it so that the parent decides (:class:`_StopOnInterrupt`).
+    """
+    _die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _one_thread_per_worker()
+
+
+def _new_pool(n_workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=n_workers, mp_context=_mp_context(), initializer=_init_worker, initargs=(os.getpid(),)
+    )
+
+
+def _kill_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Stop a pool at once: SIGKILL its workers (running tasks are lost), cancel the rest."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.join(2.0)
+
+
+STOP_MESSAGE = (
+    "uavcert: stopping: the running tasks finish and are kept, the others are not started; "
+    "Ctrl-C again to stop at once"
+)
+
+
+class _StopOnInterrupt:
+    """Ctrl-C while local tasks run: the first asks for a clean stop, the second stops at once.
+
+    Installed only in the main thread (where Python delivers signals). The first SIGINT
+    prints :data:`STOP_MESSAGE` and sets :attr:`requested`; the caller then starts no new
+    task, lets the running ones finish, yields their results, and raises
+    ``KeyboardInterrupt``. The second raises ``KeyboardInterrupt`` at once, wherever the
+    main thread is; the caller kills its workers.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+        self._installed = False
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print(f"\n{STOP_MESSAGE}", file=sys.stderr, flush=True)
+
+    def __enter__(self) -> _StopOnInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+            self._installed = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._installed:
+            signal.signal(signal.SIGINT, self._previous)
+            self._installed = False
+
+
 def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]:
     """A ``map``-like function that runs each call in a pool of worker processes.
 
     The pool is created per call and uses the ``fork`` start method where available, so
     the workers start with the parent's imports (pydrake, numba kernels) already loaded.
-    With one job or one worker it runs in this process.
+    With one job or one worker it runs in this process. The workers die with this process
+    (even by SIGKILL) and ignore Ctrl-C; a Ctrl-C here (or a task that raises) kills them
+    at once, since a partial map is of no use.
 
     Examples
     --------
@@ -60,10 +170,14 @@ def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], S
         jobs = list(items)
         if n_workers <= 1 or len(jobs) <= 1:
             return [fn(x) for x in jobs]
-        with concurrent.futures.ProcessPoolExecutor(
-            max_workers=min(n_workers, len(jobs)), mp_context=_mp_context(), initializer=_one_thread_per_worker
-        ) as pool:
-            return list(pool.map(fn, jobs))
+        pool = _new_pool(min(n_workers, len(jobs)))
+        try:
+            results = list(pool.map(fn, jobs))
+        except BaseException:  # Ctrl-C, or a task raised: the other workers stop now
+            _kill_workers(pool)
+            raise
+        pool.shutdown(wait=True)
+        return results
 
     return run
 
@@ -74,7 +188,7 @@ def execute(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
-) -> Iterator[tuple[int, Any, BaseException | None]]:
+) -> Generator[tuple[int, Any, BaseException | None], None, None]:
     """Run ``fn(item)`` for every item and yield ``(index, result, error)`` as each finishes.
 
     Parameters
@@ -96,6 +210,17 @@ def execute(
     tuple
         ``(index into items, result or None, exception or None)``, in completion order.
 
+    Raises
+    ------
+    KeyboardInterrupt
+        Local tasks, called from the main thread: the first Ctrl-C is a clean stop (no
+        new task starts, the running ones finish and are yielded, then this is raised if
+        any task was left out); a second Ctrl-C raises it at once and kills the workers.
+        The workers ignore Ctrl-C and die with this process, even when it is killed by
+        SIGKILL (``prctl(PR_SET_PDEATHSIG)`` on Linux, else a watchdog thread). Close the
+        generator (``contextlib.closing``) when not consuming it to the end: that kills
+        the workers of the unfinished tasks.
+
     Examples
     --------
     >>> sorted(r for _, r, _ in execute(abs, [-1, -2], workers=1))
@@ -106,24 +231,48 @@ def execute(
         yield from _execute_dask(fn, jobs, scheduler)
         return
     n_workers = workers or default_workers()
-    if n_workers <= 1 or len(jobs) <= 1:
-        for i, job in enumerate(jobs):
-            try:
-                yield i, fn(job), None
-            except Exception as exc:  # recorded by the caller, the others go on
-                yield i, None, exc
-        return
-    with concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(n_workers, len(jobs)), mp_context=_mp_context(), initializer=_one_thread_per_worker
-    ) as pool:
+    with _StopOnInterrupt() as stop:
+        if n_workers <= 1 or len(jobs) <= 1:
+            for i, job in enumerate(jobs):
+                if stop.requested:
+                    raise KeyboardInterrupt
+                try:
+                    result, error = fn(job), None
+                except Exception as exc:  # recorded by the caller, the others go on
+                    result, error = None, exc
+                yield i, result, error
+            return
+        yield from _execute_pool(fn, jobs, n_workers, stop)
+
+
+def _execute_pool(
+    fn: Callable[[Any], Any], jobs: list[Any], n_workers: int, stop: _StopOnInterrupt
+) -> Iterator[tuple[int, Any, BaseException | None]]:
+    pool = _new_pool(min(n_workers, len(jobs)))
+    try:
         futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
-        try:
-            for fut in concurrent.futures.as_completed(futures):
+        waiting = set(futures)
+        cancelled = False
+        while waiting:
+            # A short timeout, so that a first Ctrl-C is acted on while every worker is busy.
+            done, waiting = concurrent.futures.wait(waiting, timeout=0.2,
+                                                    return_when=concurrent.futures.FIRST_COMPLETED)
+            for fut in sorted(done, key=futures.__getitem__):
+                if fut.cancelled():
+                    continue
                 err = fut.exception()
                 yield futures[fut], (None if err is not None else fut.result()), err
-        finally:
-            for fut in futures:
-                fut.cancel()
+            if stop.requested and waiting:
+                # Not handed to a worker yet: never will be. The running ones (and the few
+                # already queued for the workers) finish, and their results are yielded.
+                cancelled = any([fut.cancel() for fut in waiting]) or cancelled
+                waiting = {f for f in waiting if not f.cancelled()}
+        if cancelled:
+            raise KeyboardInterrupt  # a clean stop: tasks were left out
+    except BaseException:  # a second Ctrl-C, a clean stop, or the caller gave up (GeneratorExit)
+        _kill_workers(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 _MALLOC_DONE = False

@@ -479,12 +479,13 @@ def run_campaign(
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
     new_file = not path.exists() or path.stat().st_size == 0
     errors = 0
-    with path.open("a", newline="", encoding="utf-8") as fh, bar:
+    results = execute(run_task, [t.payload for t in pending], workers=workers, scheduler=scheduler)
+    with path.open("a", newline="", encoding="utf-8") as fh, bar, contextlib.closing(results):
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         if new_file:
             writer.writeheader()
             fh.flush()
-        for i, row, exc in execute(run_task, [t.payload for t in pending], workers=workers, scheduler=scheduler):
+        for i, row, exc in results:
             if exc is not None or not isinstance(row, dict):  # the worker itself failed
                 row = _blank_row(pending[i].payload)
                 row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"[:1000]
