@@ -158,3 +158,54 @@ def test_second_ctrl_c_stops_at_once_and_kills_the_workers(tmp_path):
         kill_all(pids)
         if proc.poll() is None:
             proc.kill()
+
+
+CAMPAIGN_SCRIPT = textwrap.dedent(
+    """
+    import os, sys, time
+    import uavcert.campaign._tasks as tasks
+    from uavcert.cli import main
+
+    real = tasks._run_one
+
+    def slow(payload, row):
+        name = f"{payload['env_index']}{len(payload['controller'])}-{os.getpid()}"  # reactive 8, nearest 7
+        open(os.path.join(sys.argv[3], name), "w").close()
+        time.sleep(1.0)
+        real(payload, row)
+
+    tasks._run_one = slow
+    sys.exit(main(["campaign", sys.argv[1], "--out", sys.argv[2], "--workers", "2", "--no-progress", "--no-figures"]))
+    """
+)
+
+
+def test_a_campaign_stopped_by_ctrl_c_keeps_its_rows_and_resumes(tmp_path):
+    from uavcert.campaign import load_campaign, read_results, run_campaign
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('format = "uavcert.campaign/1"\nname = "stop"\n[environments]\ncount = 3\nobstacles = [1, 1]\n'
+                   '[[controllers]]\nkind = "reactive"\n[[controllers]]\nkind = "nearest"\n'
+                   '[verify]\nenabled = false\nsafe_set_samples = 16\n')
+    script = tmp_path / "campaign.py"
+    script.write_text(CAMPAIGN_SCRIPT)
+    folder, out = tmp_path / "started", tmp_path / "out"
+    folder.mkdir()
+    proc = subprocess.Popen([sys.executable, str(script), str(cfg), str(out), str(folder)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        wait_for_starts(proc, folder, 2)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1 and err.splitlines()[-1] == "interrupted" and STOP_MESSAGE in err
+    n_started = len(started(folder))
+    damaged: list = []
+    kept = read_results(out / "results.csv", damaged)
+    assert damaged == [] and len(kept) == n_started and 2 <= n_started <= 3  # each started task: one row
+    assert {r["status"] for r in kept} == {"simulated"}
+    resumed = run_campaign(load_campaign(cfg), out, workers=1, progress=False)
+    assert (resumed.ran, resumed.skipped, len(resumed.rows)) == (6 - n_started, n_started, 6)
+    assert len(read_results(out / "results.csv")) == 6 and len({r["key"] for r in resumed.rows}) == 6
