@@ -203,16 +203,20 @@ def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, 
     csv.writer(buf, lineterminator="").writerow(fields[4][:crash] + ["abc"] + fields[4][crash + 1:])
     not_a_number = buf.getvalue()
     lines = [header, good[0], open_quote, good[2], short, not_a_number, good[5], "garbage"]
-    path.write_bytes(("\r\n".join(lines) + "\r\n").encode())
+    latin1 = good[5].replace(",", ",caf\xe9", 1)  # a text field in Latin-1: not UTF-8
+    path.write_bytes(("\r\n".join(lines) + "\r\n").encode() + latin1.encode("latin-1") + b"\r\n")
+    not_utf8 = latin1.replace("\xe9", "\\xe9")
 
     damaged: list = []
     rows = read_results(path, damaged)
     # The row after the open quote survives: a multi-line reader took it into the quoted field.
     assert [r["key"] for r in rows] == [first.rows[i]["key"] for i in (0, 2, 5)]
-    assert [(d.line, d.text) for d in damaged] == [(3, open_quote), (5, short), (6, not_a_number), (8, "garbage")]
+    assert [(d.line, d.text) for d in damaged] == [(3, open_quote), (5, short), (6, not_a_number), (8, "garbage"),
+                                                   (9, not_utf8)]
     reasons = [d.reason for d in damaged]
     assert reasons[0] == "unterminated quote" and reasons[1] == "34 fields, expected 35"
     assert reasons[2] == "crash_rate = 'abc' is not a number" and reasons[3] == "1 fields, expected 35"
+    assert reasons[4] == "not UTF-8 (its bad bytes are shown as \\xNN)"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         assert len(read_results(path)) == 3
@@ -220,9 +224,9 @@ def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, 
     assert str(caught[0].message) == f"{path}: line 3: damaged row (unterminated quote)"
 
     again = run_campaign(c, tmp_path, workers=1, progress=False)
-    assert (again.ran, again.skipped) == (3, 3) and [d.line for d in again.damaged] == [3, 5, 6, 8]
+    assert (again.ran, again.skipped) == (3, 3) and [d.line for d in again.damaged] == [3, 5, 6, 8, 9]
     err = capsys.readouterr().err
-    assert err.count("moved to results.damaged.csv, its task runs again") == 4 and "line 6:" in err
+    assert err.count("moved to results.damaged.csv, its task runs again") == 5 and "line 6:" in err
     text = path.read_bytes().decode().split("\r\n")
     assert text[:4] == [header, good[0], good[2], good[5]]  # the good rows, kept exactly
     assert len(text) == 8 and text[-1] == ""
@@ -230,11 +234,11 @@ def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, 
     assert [r["crash_rate"] for r in again.rows] == [r["crash_rate"] for r in first.rows]
     side = rows_of(tmp_path / "results.damaged.csv")
     assert [(d["line"], d["text"]) for d in side] == [("3", open_quote), ("5", short), ("6", not_a_number),
-                                                      ("8", "garbage")]
+                                                      ("8", "garbage"), ("9", not_utf8)]
     assert side[0]["reason"] == "unterminated quote" and side[0]["moved_at"].endswith("Z")
     # Nothing left to move: a third run neither re-runs nor reports anything.
     third = run_campaign(c, tmp_path, workers=1, progress=False)
-    assert (third.ran, third.damaged) == (0, ()) and len(rows_of(tmp_path / "results.damaged.csv")) == 4
+    assert (third.ran, third.damaged) == (0, ()) and len(rows_of(tmp_path / "results.damaged.csv")) == 5
 
 
 def test_line_breaks_in_an_error_stay_on_one_line_of_the_file(tmp_path, monkeypatch):

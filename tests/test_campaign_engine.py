@@ -209,3 +209,30 @@ def test_a_campaign_stopped_by_ctrl_c_keeps_its_rows_and_resumes(tmp_path):
     resumed = run_campaign(load_campaign(cfg), out, workers=1, progress=False)
     assert (resumed.ran, resumed.skipped, len(resumed.rows)) == (6 - n_started, n_started, 6)
     assert len(read_results(out / "results.csv")) == 6 and len({r["key"] for r in resumed.rows}) == 6
+
+
+def _interrupt_self(times: int) -> int:
+    for _ in range(times):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # the handler runs in the main thread, at the next bytecode
+    return times
+
+
+def test_in_process_the_first_ctrl_c_stops_between_tasks_and_the_second_in_the_task(capsys):
+    from uavcert.campaign import execute
+
+    before = signal.getsignal(signal.SIGINT)
+    got = []
+    with pytest.raises(KeyboardInterrupt):
+        for i, result, error in execute(_interrupt_self, [1, 0, 0], workers=1):
+            got.append((i, result, error))
+    assert got == [(0, 1, None)]  # the task that got the Ctrl-C finished and was kept; no other started
+    assert capsys.readouterr().err.strip() == STOP_MESSAGE
+    got.clear()
+    with pytest.raises(KeyboardInterrupt):
+        for i, result, error in execute(_interrupt_self, [0, 2, 0], workers=1):
+            got.append((i, result, error))
+    assert got == [(0, 0, None)]  # the second Ctrl-C interrupted task 1 itself
+    # Finishing the last task after a Ctrl-C leaves nothing out: no KeyboardInterrupt.
+    assert [r for _, r, _ in execute(_interrupt_self, [0, 1], workers=1)] == [0, 1]
+    assert signal.getsignal(signal.SIGINT) is before  # the handler is put back

@@ -277,6 +277,14 @@ def _check_fields(fields: Sequence[str], header: Sequence[str]) -> tuple[dict[st
     return row, ""
 
 
+def _is_utf8(data: bytes) -> bool:
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return True
+
+
 def _scan_results(path: Path) -> _Scan:
     """Read ``results.csv`` one physical line at a time.
 
@@ -292,7 +300,8 @@ def _scan_results(path: Path) -> _Scan:
     ends_with_newline = lines[-1] == b""
     if ends_with_newline:
         lines.pop()
-    texts = [ln.decode("utf-8", errors="replace").removesuffix("\r") for ln in lines]
+    texts = [ln.decode("utf-8", errors="backslashreplace").removesuffix("\r") for ln in lines]
+    not_utf8 = {n for n, ln in enumerate(lines, start=1) if not _is_utf8(ln)}
     head_line = texts[0]
     columns_line = ",".join(COLUMNS)
     if len(texts) == 1 and not ends_with_newline and columns_line.startswith(head_line):
@@ -310,7 +319,9 @@ def _scan_results(path: Path) -> _Scan:
     for number, text in enumerate(texts[1:], start=2):
         if text.strip() == "":
             continue  # a blank line holds no row
-        if text.count('"') % 2:
+        if number in not_utf8:
+            row, why = None, "not UTF-8 (its bad bytes are shown as \\xNN)"
+        elif text.count('"') % 2:
             row, why = None, "unterminated quote"
         else:
             try:
