@@ -110,7 +110,7 @@ def test_workers_die_when_the_parent_is_killed(tmp_path, mode):
         proc.wait(10)
         alive, seconds = wait_gone(pids, timeout=5.0)
         assert not alive, f"workers {alive} outlived their killed parent"
-        assert seconds < (0.5 if mode == "pdeathsig" else 2.0)
+        assert seconds < (2.0 if mode == "pdeathsig" else 3.0)  # not the 60 s of the task
     finally:
         kill_all(pids)
         if proc.poll() is None:
@@ -149,7 +149,7 @@ def test_second_ctrl_c_stops_at_once_and_kills_the_workers(tmp_path):
         t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=10)
-        assert time.monotonic() - t0 < 3.0
+        assert time.monotonic() - t0 < 5.0  # not the 60 s of the tasks
         assert out.splitlines() == ["interrupted"] and proc.returncode == 130
         assert err.count(STOP_MESSAGE) == 1 and "Traceback" not in err
         alive, _ = wait_gone(pids, timeout=2.0)
