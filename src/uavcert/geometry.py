@@ -28,12 +28,15 @@ FloatArray = NDArray[np.float64]
 _REL_TOL = 1e-12
 
 
-def polygon_problem(vertices: object) -> str | None:
+def polygon_problem(vertices: object, *, coordinate_limit: float | None = None,
+                    max_vertices: int | None = None) -> str | None:
     """Say what is wrong with a polygon's vertex list, or return None if it is valid.
 
     Valid means: at least 3 finite (x, y) vertices, no vertex repeated, not all
     collinear, strictly convex (no three consecutive collinear vertices) and in
-    counter-clockwise order.
+    counter-clockwise order. With ``coordinate_limit``, every ``|x|, |y|`` must be at most
+    that [m]; with ``max_vertices``, at most that many vertices. The work is
+    ``O(m log m)`` for ``m`` vertices (one pass over the turns, repeats by sorting).
 
     Examples
     --------
@@ -41,9 +44,17 @@ def polygon_problem(vertices: object) -> str | None:
     True
     >>> polygon_problem([[0, 0], [0, 1], [1, 0]])
     'polygon is clockwise (vertices must be counter-clockwise)'
+    >>> polygon_problem([[0, 0], [1e9, 0], [0, 1]], coordinate_limit=1e6)
+    'vertex 1 exceeds the coordinate limit (|x|, |y| <= 1000000 m)'
     """
+    if max_vertices is not None and isinstance(vertices, (list, tuple)) and len(vertices) > max_vertices:
+        return f"too many vertices: {len(vertices)} (the limit is {max_vertices} per polygon)"
     try:
         v = np.asarray(vertices, dtype=float)
+    except OverflowError:  # a Python integer beyond the float range
+        if coordinate_limit is not None:
+            return f"a vertex exceeds the coordinate limit (|x|, |y| <= {coordinate_limit:.0f} m)"
+        return "vertices must be finite numbers (no NaN or inf)"
     except (TypeError, ValueError):
         return "must be a list of [x, y] pairs of numbers"
     if v.shape == (0,):  # an empty list: no vertices at all
@@ -51,24 +62,33 @@ def polygon_problem(vertices: object) -> str | None:
     if v.ndim != 2 or v.shape[1] != 2:
         return "must be a list of [x, y] pairs of numbers"
     m = v.shape[0]
+    if max_vertices is not None and m > max_vertices:
+        return f"too many vertices: {m} (the limit is {max_vertices} per polygon)"
     if m < 3:
         return f"a polygon needs at least 3 vertices, got {m}"
     if not np.all(np.isfinite(v)):
         return "vertices must be finite numbers (no NaN or inf)"
-    scale = max(float(np.max(np.abs(v))), 1.0)
-    for i in range(m):
-        for j in range(i + 1, m):
-            if np.max(np.abs(v[i] - v[j])) <= _REL_TOL * scale:
-                return f"vertex {j} repeats vertex {i}"
+    if coordinate_limit is not None:
+        big = np.max(np.abs(v), axis=1) > coordinate_limit
+        if np.any(big):
+            return f"vertex {int(np.argmax(big))} exceeds the coordinate limit (|x|, |y| <= {coordinate_limit:.0f} m)"
+    repeat = _repeated_vertex(v)
+    if repeat is not None:
+        return f"vertex {repeat[1]} repeats vertex {repeat[0]}"
     e = np.roll(v, -1, axis=0) - v
     turn = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-    # Turns scale with the polygon's size, not with its distance from the origin.
+    # Turns scale with the polygon's size, not with its distance from the origin: a turn
+    # counts as straight below 1e-9 of the square of the extent or of the two edges'
+    # lengths (so that many short edges are not straight), but never below rounding.
     extent = float(np.max(np.ptp(v, axis=0)))
-    tol = 1e-9 * extent * extent
-    if np.all(np.abs(turn) <= tol):
-        return "vertices are all collinear"
+    length = np.hypot(e[:, 0], e[:, 1])
+    nxt = np.roll(length, -1)
+    scale = max(float(np.max(np.abs(v))), 1.0)
+    tol = np.maximum(1e-9 * np.minimum(extent * extent, length * nxt), 8e-16 * scale * (length + nxt))
     w = v - v[0]  # shoelace about a vertex: no cancellation far from the origin
     area2 = float(np.sum(w[:, 0] * np.roll(w, -1, axis=0)[:, 1] - np.roll(w, -1, axis=0)[:, 0] * w[:, 1]))
+    if np.all(np.abs(turn) <= tol):
+        return "vertices are all collinear"
     if np.all(turn <= tol) and area2 < 0:
         return "polygon is clockwise (vertices must be counter-clockwise)"
     if np.any(turn < -tol) or area2 <= 0:
@@ -84,8 +104,32 @@ def polygon_problem(vertices: object) -> str | None:
     return None
 
 
-def box_problem(interval: object) -> str | None:
+def _repeated_vertex(v: FloatArray) -> tuple[int, int] | None:
+    """The first pair ``(i, j)``, ``i < j``, of (nearly) equal vertices, or None; ``O(m log m)``.
+
+    Two vertices repeat when they agree to ``1e-12`` of the largest coordinate. Consecutive
+    vertices (cyclically) are compared directly; any others are found as neighbours in the
+    lexicographic order (a near repeat that sorting separates is not convex either and is
+    reported as such by the turn tests).
+    """
+    m = v.shape[0]
+    scale = max(float(np.max(np.abs(v))), 1.0)
+    tol = _REL_TOL * scale
+    pairs: list[tuple[int, int]] = []
+    close = np.max(np.abs(np.roll(v, -1, axis=0) - v), axis=1) <= tol
+    pairs += [tuple(sorted((int(k), int((k + 1) % m)))) for k in np.flatnonzero(close)]  # type: ignore[misc]
+    order = np.lexsort((v[:, 1], v[:, 0]))
+    s = v[order]
+    near = np.max(np.abs(s[1:] - s[:-1]), axis=1) <= tol
+    pairs += [tuple(sorted((int(order[k]), int(order[k + 1])))) for k in np.flatnonzero(near)]  # type: ignore[misc]
+    return min(pairs, key=lambda p: (p[1], p[0])) if pairs else None
+
+
+def box_problem(interval: object, *, limit: float | None = None, min_width: float = 0.0) -> str | None:
     """Say what is wrong with an interval ``[lo, hi]``, or return None if it is valid.
+
+    With ``limit``, both ends must satisfy ``|end| <= limit``; ``hi - lo`` must be at
+    least ``min_width`` (and positive).
 
     Examples
     --------
@@ -93,18 +137,27 @@ def box_problem(interval: object) -> str | None:
     True
     >>> box_problem([1.0, 1.0])
     'interval [1.0, 1.0] is empty (need lo < hi)'
+    >>> box_problem([-1e308, 1e308], limit=1e6)
+    'interval ends must be within +-1000000 (got [-1e+308, 1e+308])'
     """
     if not isinstance(interval, (list, tuple)) or len(interval) != 2:
         return "must be an interval [lo, hi] of two numbers"
     if not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in interval):
         return "must be an interval [lo, hi] of two numbers"
-    lo, hi = float(interval[0]), float(interval[1])
+    try:
+        lo, hi = float(interval[0]), float(interval[1])
+    except OverflowError:  # a Python integer beyond the float range
+        return "interval ends must be finite numbers" + (f" within +-{limit:.0f}" if limit is not None else "")
     if not (np.isfinite(lo) and np.isfinite(hi)):
         return "interval ends must be finite numbers (no NaN or inf)"
+    if limit is not None and max(abs(lo), abs(hi)) > limit:
+        return f"interval ends must be within +-{limit:.0f} (got [{lo:g}, {hi:g}])"
     if lo > hi:
         return f"interval [{lo}, {hi}] is inverted (need lo < hi)"
     if lo == hi:
         return f"interval [{lo}, {hi}] is empty (need lo < hi)"
+    if hi - lo < min_width:
+        return f"interval [{lo}, {hi}] is narrower than {min_width:g}"
     return None
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -35,6 +36,8 @@ else:  # pragma: no cover
 
 __all__ = [
     "FORMAT",
+    "LIMITS",
+    "output_folder_name",
     "Aircraft",
     "Sensor",
     "ControllerParams",
@@ -52,6 +55,24 @@ __all__ = [
 ]
 
 FORMAT = "uavcert.scenario/1"
+
+LIMITS: dict[str, float] = {
+    "coordinate": 1e6,  # |x|, |y| of vertices and of the domain and initial boxes [m]
+    "heading": 1e3,  # |psi| of the boxes, |goal_heading| [rad]
+    "min_width": 1e-6,  # hi - lo of every box interval [m or rad]
+    "speed": 1e4,  # aircraft.speed [m/s]
+    "rays": 10_000,  # sensor.rays
+    "max_range": 1e6,  # sensor.max_range [m]
+    "gain": 1e6,  # |gain| of every controller gain and u_max
+    "position_uncertainty": 1e6,  # obstacles[i].position_uncertainty [m]
+    "obstacles": 1_000,  # number of obstacles
+    "vertices": 1_000,  # vertices of one polygon
+    "total_vertices": 100_000,  # vertices of all obstacles together
+    "name": 200,  # characters of the scenario's name
+    "file_bytes": 16 * 2**20,  # size of a scenario file
+}
+"""Bounds that every scenario must keep (docs/format-additions.md, "Limits"); chosen so that
+real scenarios never meet them and the work and memory of a run stay bounded."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -385,7 +406,9 @@ class _Reader:
         where: str,
         default: float | None = None,
         required: bool = False,
+        limit: float | None = None,
     ) -> float:
+        """The number ``d[key]``, finite and (with ``limit``) with ``|value| <= limit``."""
         path = _join(where, key)
         if key not in d:
             if required or default is None:
@@ -394,27 +417,35 @@ class _Reader:
         value = d[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, f"must be a number, got {_kind(value)}")
-        if not math.isfinite(value):
+        try:
+            f = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise self.fail(path, f"exceeds the limit {_show(limit)} (got {_show(value)})") from None
+        if not math.isfinite(f):
             raise self.fail(path, f"must be a finite number, got {value}")
-        return float(value)
+        if limit is not None and abs(f) > limit:
+            raise self.fail(path, f"exceeds the limit {_show(limit)} (got {_show(value)})")
+        return f
 
-    def integer(self, d: dict[str, Any], key: str, where: str, default: int) -> int:
+    def integer(self, d: dict[str, Any], key: str, where: str, default: int, limit: int) -> int:
+        """The whole number ``d[key]`` (an integral float counts), at most ``limit``."""
         path = _join(where, key)
         if key not in d:
             return default
         value = d[key]
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise self.fail(path, f"must be an integer, got {_kind(value)}")
-        return value
+            if not (isinstance(value, float) and value.is_integer()):
+                raise self.fail(path, f"must be an integer, got {_kind(value)}")
+        if value > limit:
+            raise self.fail(path, f"exceeds the limit {_show(limit)} (got {_show(value)})")
+        return int(value)
 
-    def interval(self, d: dict[str, Any], key: str, where: str) -> tuple[float, float]:
+    def interval(self, d: dict[str, Any], key: str, where: str, limit: float) -> tuple[float, float]:
         path = _join(where, key)
         if key not in d:
             raise self.fail(path, "missing interval [lo, hi]")
         value = d[key]
-        problem = box_problem(value)
+        problem = box_problem(value, limit=limit, min_width=LIMITS["min_width"])
         if problem is not None:
             raise self.fail(path, problem)
         return (float(value[0]), float(value[1]))
@@ -427,6 +458,15 @@ class _Reader:
 
 def _join(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
+
+
+def _show(value: float | int | None) -> str:
+    """A number for a one-line message: short, even for an integer of a thousand digits."""
+    if value is None:
+        return "none"
+    if isinstance(value, int) and abs(value) >= 10**16:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return f"{value:g}" if isinstance(value, float) or abs(value) >= 10**7 else str(value)
 
 
 def _kind(value: object) -> str:
@@ -466,6 +506,8 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
     name = d.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         raise r.fail("name", f"must be a non-empty string, got {_kind(name)}")
+    if len(name) > LIMITS["name"]:
+        raise r.fail("name", f"is {len(name)} characters long (the limit is {LIMITS['name']:.0f})")
     aircraft = _parse_aircraft(r, r.table(d, "aircraft", "", required=True))
     sensor = _parse_sensor(r, r.table(d, "sensor", "", required=True))
     controller = _parse_controller(r, r.table(d, "controller", "", required=True))
@@ -478,7 +520,7 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
 def _parse_aircraft(r: _Reader, a: dict[str, Any]) -> Aircraft:
     """The ``[aircraft]`` table: a positive ``speed``."""
     r.no_unknown(a, ("speed",), "aircraft")
-    speed = r.number(a, "speed", "aircraft", required=True)
+    speed = r.number(a, "speed", "aircraft", required=True, limit=LIMITS["speed"])
     if speed <= 0:
         raise r.fail("aircraft.speed", f"must be positive, got {speed}")
     return Aircraft(speed=speed)
@@ -487,13 +529,13 @@ def _parse_aircraft(r: _Reader, a: dict[str, Any]) -> Aircraft:
 def _parse_sensor(r: _Reader, s: dict[str, Any]) -> Sensor:
     """The ``[sensor]`` table: ``rays >= 1``, ``0 < fov_deg < 360``, a positive ``max_range``."""
     r.no_unknown(s, ("rays", "fov_deg", "max_range"), "sensor")
-    rays = r.integer(s, "rays", "sensor", 101)
+    rays = r.integer(s, "rays", "sensor", 101, limit=int(LIMITS["rays"]))
     if rays < 1:
         raise r.fail("sensor.rays", f"must be >= 1, got {rays}")
     fov = r.number(s, "fov_deg", "sensor", 100.0)
     if not 0 < fov < 360:
         raise r.fail("sensor.fov_deg", f"must be in (0, 360), got {fov}")
-    max_range = r.number(s, "max_range", "sensor", 25.0)
+    max_range = r.number(s, "max_range", "sensor", 25.0, limit=LIMITS["max_range"])
     if max_range <= 0:
         raise r.fail("sensor.max_range", f"must be positive, got {max_range}")
     return Sensor(rays=rays, fov_deg=fov, max_range=max_range)
@@ -505,7 +547,9 @@ def _parse_boxes(r: _Reader, d: dict[str, Any]) -> tuple[Box, Box]:
     for key in ("domain", "initial_set"):
         t = r.table(d, key, "", required=True)
         r.no_unknown(t, ("x", "y", "psi"), key)
-        boxes[key] = Box(x=r.interval(t, "x", key), y=r.interval(t, "y", key), psi=r.interval(t, "psi", key))
+        xy, psi = LIMITS["coordinate"], LIMITS["heading"]
+        boxes[key] = Box(x=r.interval(t, "x", key, xy), y=r.interval(t, "y", key, xy),
+                         psi=r.interval(t, "psi", key, psi))
     domain, initial = boxes["domain"], boxes["initial_set"]
     for k in ("x", "y", "psi"):
         lo, hi = getattr(initial, k)
@@ -522,7 +566,10 @@ def _parse_obstacles(r: _Reader, raw_obs: object, initial: Box) -> tuple[Obstacl
     """
     if not isinstance(raw_obs, list):
         raise r.fail("obstacles", f"must be an array of tables, got {_kind(raw_obs)}")
+    if len(raw_obs) > LIMITS["obstacles"]:
+        raise r.fail("obstacles", f"too many obstacles: {len(raw_obs)} (the limit is {LIMITS['obstacles']:.0f})")
     obstacles = []
+    total = 0
     for i, o in enumerate(raw_obs):
         where = f"obstacles[{i}]"
         if not isinstance(o, dict):
@@ -531,6 +578,13 @@ def _parse_obstacles(r: _Reader, raw_obs: object, initial: Box) -> tuple[Obstacl
         if "vertices" not in o:
             raise r.fail(f"{where}.vertices", "missing list of [x, y] vertices")
         verts = o["vertices"]
+        if isinstance(verts, list) and len(verts) > LIMITS["vertices"]:
+            raise r.fail(f"{where}.vertices",
+                         f"too many vertices: {len(verts)} (the limit is {LIMITS['vertices']:.0f} per polygon)")
+        total += len(verts) if isinstance(verts, list) else 0
+        if total > LIMITS["total_vertices"]:
+            raise r.fail(f"{where}.vertices",
+                         f"too many vertices in all ({total}; the limit is {LIMITS['total_vertices']:.0f})")
         if not isinstance(verts, list) or not all(
             isinstance(v, list)
             and len(v) == 2
@@ -538,10 +592,10 @@ def _parse_obstacles(r: _Reader, raw_obs: object, initial: Box) -> tuple[Obstacl
             for v in verts
         ):
             raise r.fail(f"{where}.vertices", "must be a list of [x, y] pairs of numbers")
-        problem = polygon_problem(verts)
+        problem = polygon_problem(verts, coordinate_limit=LIMITS["coordinate"], max_vertices=int(LIMITS["vertices"]))
         if problem is not None:
             raise r.fail(f"{where}.vertices", problem)
-        unc = r.number(o, "position_uncertainty", where, 0.0)
+        unc = r.number(o, "position_uncertainty", where, 0.0, limit=LIMITS["position_uncertainty"])
         if unc < 0:
             raise r.fail(f"{where}.position_uncertainty", f"must be >= 0 metres, got {unc}")
         obstacle = Obstacle(vertices=tuple((float(v[0]), float(v[1])) for v in verts), position_uncertainty=unc)
@@ -557,6 +611,8 @@ def _parse_obstacles(r: _Reader, raw_obs: object, initial: Box) -> tuple[Obstacl
 def _parse_controller(r: _Reader, c: dict[str, Any]) -> ControllerParams:
     """The ``[controller]`` table: the kind first, then exactly that kind's gains."""
     kind = c.get("kind", "reactive")
+    if not isinstance(kind, str):
+        raise r.fail("controller.kind", f"must be a string (one of {', '.join(CONTROLLER_KINDS)}), got {_kind(kind)}")
     if kind not in CONTROLLER_GAINS:
         raise r.fail("controller.kind", f"unknown controller {kind!r} (known: {', '.join(CONTROLLER_KINDS)})")
     specs = CONTROLLER_GAINS[kind]
@@ -567,16 +623,17 @@ def _parse_controller(r: _Reader, c: dict[str, Any]) -> ControllerParams:
             raise r.fail(f"controller.{key}", reason)
     gains: dict[str, float] = {}
     for g in specs:
-        val = r.number(c, g.name, "controller", default=None if g.required else g.default, required=g.required)
+        val = r.number(c, g.name, "controller", default=None if g.required else g.default, required=g.required,
+                       limit=LIMITS["gain"])
         if g.positive and val <= 0:
             raise r.fail(f"controller.{g.name}", f"must be positive, got {val}")
         if not g.positive and val < 0:
             raise r.fail(f"controller.{g.name}", f"must be >= 0, got {val}")
         gains[g.name] = val
-    goal = r.number(c, "goal_heading", "controller", 0.0)
+    goal = r.number(c, "goal_heading", "controller", 0.0, limit=LIMITS["heading"])
     u_max: float | None = None
     if "u_max" in c:
-        u_max = r.number(c, "u_max", "controller", required=True)
+        u_max = r.number(c, "u_max", "controller", required=True, limit=LIMITS["gain"])
         if u_max <= 0:
             raise r.fail("controller.u_max", f"must be positive, got {u_max}")
     return ControllerParams.from_gains(kind, gains, goal_heading=goal, u_max=u_max)
@@ -604,26 +661,73 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     """
     text_source = str(path_or_name)
     p = Path(path_or_name)
-    if not p.exists() and str(path_or_name) in builtin_names():
-        res = resources.files("uavcert").joinpath("scenarios", f"{path_or_name}.toml")
+    # An existing file wins; a folder never counts as a scenario; a built-in name otherwise.
+    if not p.is_file() and text_source in builtin_names():
+        res = resources.files("uavcert").joinpath("scenarios", f"{text_source}.toml")
         text = res.read_text(encoding="utf-8")
-        text_source = f"{path_or_name}.toml"
+        text_source = f"{text_source}.toml"
     else:
-        if not p.exists():
-            names = ", ".join(builtin_names())
-            raise ScenarioError(text_source, "", f"no such file or built-in scenario (built-ins: {names})")
-        if p.is_dir():
-            raise ScenarioError(text_source, "", "is a directory, not a scenario file")
-        try:
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(text_source, "", f"cannot read file ({exc.__class__.__name__})") from None
+        text = _read_file(p, text_source)
         text_source = p.name
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(text_source, "", f"not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(text_source, "", "not valid TOML (nested too deeply)") from None
     return scenario_from_dict(data, source=text_source)
+
+
+def _read_file(p: Path, shown: str) -> str:
+    """The text of the scenario file ``p``: a regular file of at most ``LIMITS["file_bytes"]``."""
+    if not p.exists():
+        names = ", ".join(builtin_names())
+        raise ScenarioError(shown, "", f"no such file or built-in scenario (built-ins: {names})")
+    if p.is_dir():
+        raise ScenarioError(shown, "", "is a directory, not a scenario file")
+    if not p.is_file():
+        raise ScenarioError(shown, "", "is not a regular file")
+    limit = int(LIMITS["file_bytes"])
+    try:
+        with p.open("rb") as f:
+            data = f.read(limit + 1)
+    except OSError as exc:
+        raise ScenarioError(shown, "", f"cannot read file ({exc.__class__.__name__})") from None
+    if len(data) > limit:
+        raise ScenarioError(shown, "", f"file is larger than the limit of {limit // 2**20} MiB")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(shown, "", "cannot read file (not UTF-8 text)") from None
+
+
+_FOLDER_CHARS = re.compile(r"[^A-Za-z0-9._-]")
+
+
+def output_folder_name(scenario: Scenario) -> str:
+    """The scenario's name made safe as one folder name (``uavcert verify``'s default ``out/<name>``).
+
+    Only ``A-Z a-z 0-9 . _ -`` are kept and leading dots are dropped, so the result never
+    leaves its parent folder (no ``/``, no ``..``, not absolute, not hidden).
+
+    Raises
+    ------
+    ScenarioError
+        Nothing is left of the name.
+
+    Examples
+    --------
+    >>> output_folder_name(load_scenario("corridor"))
+    'corridor'
+    >>> output_folder_name(load_scenario("forest3").replace(name="../../etc/x y"))
+    'etcxy'
+    """
+    safe = _FOLDER_CHARS.sub("", scenario.name).lstrip(".")
+    if not safe:
+        raise ScenarioError(scenario.source, "name",
+                            f"{scenario.name!r} has no characters usable in a folder name (A-Z a-z 0-9 . _ -); "
+                            "give --out")
+    return safe
 
 
 def _toml_value(v: Any) -> str:
