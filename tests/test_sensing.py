@@ -316,3 +316,34 @@ def test_batched_equals_loop(make_scenario, rng):
     batched = cast_rays(s, states)
     looped = np.stack([cast_rays(s, st)[0] for st in states])
     np.testing.assert_array_equal(batched, looped)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 59, 60, 1000])
+def test_chunked_equals_unchunked(make_scenario, rng, chunk):
+    s = random_scene(make_scenario, rng, 101, 100.0)
+    # Some states inside obstacles (all-zero rows) among free ones.
+    states = np.column_stack([rng.uniform(-15, 15, size=(60, 2)), rng.uniform(-4, 4, size=60)])
+    whole = cast_rays(s, states, chunk=len(states))
+    np.testing.assert_array_equal(cast_rays(s, states, chunk=chunk), whole)
+    np.testing.assert_array_equal(cast_rays(s, states), whole)
+
+
+def test_kernel_memory_is_bounded_by_chunks(make_scenario, rng, monkeypatch):
+    """The kernel never sees more than CHUNK_READINGS readings at once, and the result is unchanged."""
+    import uavcert.sensing as sensing
+
+    s = random_scene(make_scenario, rng, 101, 100.0)
+    states = np.column_stack([rng.uniform(-15, 15, size=(500, 2)), rng.uniform(-4, 4, size=500)])
+    whole = cast_rays(s, states, chunk=len(states))
+    kernel, seen = sensing._cast_kernel, []
+
+    def spy(st, *rest):
+        seen.append(rest[-1].size)
+        return kernel(st, *rest)
+
+    monkeypatch.setattr(sensing, "_cast_kernel", spy)
+    monkeypatch.setattr(sensing, "CHUNK_READINGS", 101 * 64)
+    np.testing.assert_array_equal(cast_rays(s, states), whole)
+    assert max(seen) <= 101 * 64 and sum(seen) == whole.size and len(seen) == 8
+    with pytest.raises(ValueError):
+        cast_rays(s, states, chunk=0)

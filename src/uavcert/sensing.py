@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from uavcert.scenario import Scenario
 
-__all__ = ["cast_rays", "pack_obstacles", "ray_directions", "invariant_axes"]
+__all__ = ["CHUNK_READINGS", "cast_rays", "pack_obstacles", "ray_directions", "invariant_axes"]
 
 FloatArray = NDArray[np.float64]
 
@@ -159,7 +159,11 @@ def _cast_kernel(  # pragma: no cover - compiled
                         out[i, k] = t
 
 
-def cast_rays(scenario: Scenario, states: FloatArray) -> FloatArray:
+CHUNK_READINGS = 1 << 20
+"""Readings (states x rays) the kernel fills per call of :func:`cast_rays` (8 MiB of output)."""
+
+
+def cast_rays(scenario: Scenario, states: FloatArray, *, chunk: int | None = None) -> FloatArray:
     """Range readings of the sensor at each state.
 
     Parameters
@@ -168,6 +172,10 @@ def cast_rays(scenario: Scenario, states: FloatArray) -> FloatArray:
         Supplies the sensor (rays, field of view, range) and the obstacles.
     states
         ``(n, 3)`` states ``(x [m], y [m], psi [rad])``; a single ``(3,)`` state is accepted.
+    chunk
+        States per kernel call (default: as many as make :data:`CHUNK_READINGS`
+        readings, at least 1). The kernel works on one block of states at a time; the
+        result does not depend on ``chunk`` (bit for bit).
 
     Returns
     -------
@@ -189,11 +197,18 @@ def cast_rays(scenario: Scenario, states: FloatArray) -> FloatArray:
     theta0 = float(theta[0])
     dtheta = float(theta[1] - theta[0]) if n_rays > 1 else 1.0
     normals, offsets, vertices, starts = pack_obstacles(scenario)
-    out = np.full((s.shape[0], n_rays), np.inf)
-    _cast_kernel(
-        s, theta0, dtheta, np.cos(theta), np.sin(theta),
-        normals, offsets, vertices, starts, float(scenario.sensor.max_range), out,
-    )
+    cos_t, sin_t = np.cos(theta), np.sin(theta)
+    step = max(1, CHUNK_READINGS // n_rays) if chunk is None else int(chunk)
+    if step < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
+    out = np.empty((s.shape[0], n_rays))
+    for a in range(0, s.shape[0], step):
+        part = out[a:a + step]  # a contiguous block of rows: the kernel fills it in place
+        part.fill(np.inf)
+        _cast_kernel(
+            s[a:a + step], theta0, dtheta, cos_t, sin_t,
+            normals, offsets, vertices, starts, float(scenario.sensor.max_range), part,
+        )
     return out
 
 
