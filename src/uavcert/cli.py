@@ -1,7 +1,9 @@
 """The ``uavcert`` command: a thin shell over the library.
 
 Exit codes (docs/format-additions.md): 0 success (for ``verify``: verified), 1 ran but no
-certificate or the run failed, 2 bad input or usage. Errors print as one line.
+certificate or the run failed, 2 bad input or usage. Errors print as one line. Every
+argument is checked before any work starts: counts against :data:`COUNT_LIMITS`, output
+paths (:func:`prepare_out_dir`, :func:`prepare_out_file`) and the solver's availability.
 """
 
 from __future__ import annotations
@@ -17,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from uavcert.errors import CertificateError, ScenarioError, UavcertError
+from uavcert.errors import CertificateError, ScenarioError, UavcertError, UsageError
 from uavcert.forests import random_forest
 from uavcert.options import PRESETS, VerifyOptions
-from uavcert.scenario import builtin_names, load_scenario, write_scenario
+from uavcert.scenario import LIMITS, builtin_names, load_scenario, output_folder_name, write_scenario
 from uavcert.simulate import (
     Outcome,
     SimulateOptions,
@@ -31,6 +33,24 @@ from uavcert.simulate import (
 from uavcert.solvers import SOLVERS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+COUNT_LIMITS = {
+    "samples": 10_000_000,  # --n, --samples, --true-loop, --safe-samples
+    "trajectories": 10_000,  # simulate --trajectories
+    "obstacles": int(LIMITS["obstacles"]),  # scenario random --obstacles
+    "seed": 2**32 - 1,  # every --seed
+    "degree": 20,  # --degree, --p-degree, --q-degree
+    "rounds": 100,  # --refine, --alternate
+    "workers": 1024,  # --workers
+    "psi_slices": 100,  # headings in --psi-slices
+}
+"""The largest value of each counted argument (docs/format-additions.md, "Limits")."""
+
+DT_RANGE = (1e-5, 1.0)
+"""simulate --dt must lie in this range [s]."""
+
+COLLAR_MAX = 1e6
+"""verify --collar must lie in [0, COLLAR_MAX] [m]."""
 
 
 def _default(cls: type, name: str) -> Any:
@@ -45,14 +65,33 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _positive_int(text: str) -> int:
+def _whole(text: str, lowest: int, limit: str) -> int:
+    """``text`` as a whole number in ``[lowest, COUNT_LIMITS[limit]]``."""
+    if len(text) > 30:  # int() of a million digits is slow; nothing allowed is this long
+        raise argparse.ArgumentTypeError(f"must be <= {COUNT_LIMITS[limit]}, got a {len(text)}-character number")
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    if value < lowest:
+        raise argparse.ArgumentTypeError(f"must be >= {lowest}, got {value}")
+    if value > COUNT_LIMITS[limit]:
+        raise argparse.ArgumentTypeError(f"must be <= {COUNT_LIMITS[limit]}, got {value}")
     return value
+
+
+def _count(limit: str, lowest: int = 1) -> Any:
+    """An argparse type: a whole number in ``[lowest, COUNT_LIMITS[limit]]``."""
+
+    def parse(text: str) -> int:
+        return _whole(text, lowest, limit)
+
+    parse.__name__ = f"{limit} count"
+    return parse
+
+
+def _positive_int(text: str) -> int:
+    return _whole(text, 1, "samples")
 
 
 def _headings(text: str) -> tuple[float, ...]:
@@ -63,27 +102,99 @@ def _headings(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated headings in rad, got {text!r}") from None
     if not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"headings must be finite numbers [rad], got {text!r}")
+    if len(values) > COUNT_LIMITS["psi_slices"]:
+        raise argparse.ArgumentTypeError(f"at most {COUNT_LIMITS['psi_slices']} headings, got {len(values)}")
     return values
 
 
 def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+    return _whole(text, 0, "samples")
 
 
-def _positive_float(text: str) -> float:
+def _dt(text: str) -> float:
+    """The RK4 step [s]: a number in :data:`DT_RANGE`."""
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not (value > 0 and np.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    if not DT_RANGE[0] <= value <= DT_RANGE[1]:
+        raise argparse.ArgumentTypeError(f"must be in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s, got {text}")
     return value
+
+
+def _collar(text: str) -> float:
+    """The collar [m]: a finite number in ``[0, COLLAR_MAX]``."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (np.isfinite(value) and 0 <= value <= COLLAR_MAX):
+        raise argparse.ArgumentTypeError(f"must be a number in [0, {COLLAR_MAX:g}] m, got {text}")
+    return value
+
+
+def _solver(text: str) -> str:
+    """A solver name of :data:`uavcert.solvers.SOLVERS` that is usable here (a licence, if it needs one).
+
+    Availability is asked of pydrake (``available()`` and ``enabled()``, no solve), only when
+    ``--solver`` is given.
+    """
+    if text not in SOLVERS:
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(SOLVERS)})")
+    from uavcert._sos import available_solvers
+
+    usable = available_solvers()
+    if text not in usable:
+        raise argparse.ArgumentTypeError(
+            f"solver {text!r} is not available here (not built in, or no licence); available: {', '.join(usable)}")
+    return text
+
+
+def _writable(folder: Path) -> bool:
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
+def prepare_out_dir(path: Path, option: str = "--out") -> Path:
+    """Make the output folder ``path`` (and its parents) now, before any work; UsageError if it cannot be.
+
+    Refused: an existing non-folder, a folder that cannot be created, a folder that is not
+    writable.
+    """
+    if path.exists() and not path.is_dir():
+        raise UsageError(option, str(path), "exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(option, str(path), f"cannot create the folder ({exc.strerror or type(exc).__name__})") from None
+    if not _writable(path):
+        raise UsageError(option, str(path), "folder is not writable")
+    return path
+
+
+def prepare_out_file(path: Path, option: str = "--out") -> Path:
+    """Check that the file ``path`` can be written (its folder is made now); UsageError if not."""
+    if path.is_dir():
+        raise UsageError(option, str(path), "is a folder, not a file")
+    if path.exists() and not path.is_file():
+        raise UsageError(option, str(path), "exists and is not a regular file")
+    parent = path.parent
+    if parent.exists() and not parent.is_dir():
+        raise UsageError(option, str(path), f"{parent} is not a folder")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(option, str(path), f"cannot create its folder ({exc.strerror or type(exc).__name__})") from None
+    if not _writable(parent) or (path.exists() and not os.access(path, os.W_OK)):
+        raise UsageError(option, str(path), "is not writable")
+    return path
+
+
+def _check_not_folder(path: Path, option: str) -> None:
+    """A file the command will write must not be an existing folder."""
+    if path.is_dir():
+        raise UsageError(option, str(path.parent), f"{path.name} in it is a folder")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -94,10 +205,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="simulate the true (ray-casting) closed loop")
     sim.add_argument("scenario", help="scenario TOML file or built-in name")
     sim.add_argument("--n", type=_positive_int, default=2000, help="Monte Carlo samples of the domain (default 2000)")
-    sim.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
+    sim.add_argument("--seed", type=_count("seed", 0), default=0, help="random seed (default 0)")
     sim.add_argument("--out", type=Path, default=None, help="folder for the figure simulate.png")
-    sim.add_argument("--dt", type=_positive_float, default=_default(SimulateOptions, "dt"), help="RK4 step [s]")
-    sim.add_argument("--trajectories", type=_nonneg_int, default=30, help="trajectories drawn in the figure")
+    sim.add_argument("--dt", type=_dt, default=_default(SimulateOptions, "dt"), help="RK4 step [s]")
+    sim.add_argument("--trajectories", type=_count("trajectories", 0), default=30,
+                     help="trajectories drawn in the figure")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     ver = sub.add_parser("verify", help="fit the closed loop, search SOS barriers, check, write a certificate")
@@ -111,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--psi-slices", type=_headings, default=(0.0,), metavar="PSI[,PSI...]",
                      help="headings [rad] of the level-set figures, comma-separated (default 0; write "
                           "--psi-slices=-0.4,0.4 when the list starts with a minus sign)")
-    ver.add_argument("--workers", type=_positive_int, default=None,
+    ver.add_argument("--workers", type=_count("workers"), default=None,
                      help="worker processes for the per-obstacle SOS programs (default: all cores)")
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
@@ -122,8 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc = sub.add_parser("scenario", help="make scenarios")
     sc_sub = sc.add_subparsers(dest="scenario_command", required=True, parser_class=_Parser)
     rnd = sc_sub.add_parser("random", help="write a random forest of convex obstacles")
-    rnd.add_argument("--obstacles", type=_nonneg_int, required=True, help="number of obstacles K")
-    rnd.add_argument("--seed", type=_nonneg_int, required=True, help="random seed")
+    rnd.add_argument("--obstacles", type=_count("obstacles", 0), required=True, help="number of obstacles K")
+    rnd.add_argument("--seed", type=_count("seed", 0), required=True, help="random seed")
     rnd.add_argument("--out", type=Path, default=None, help="TOML file to write (default: print)")
     _add_campaign_parsers(sub)
     return p
@@ -139,29 +251,31 @@ def _add_verify_settings(ver: argparse.ArgumentParser) -> None:
     """``uavcert verify``'s settings; the defaults shown come from the presets (:mod:`uavcert.options`)."""
     trusted, paper = VerifyOptions.trusted(), VerifyOptions.paper()
     sparse = trusted.sparse or paper.sparse
-    ver.add_argument("--degree", type=_positive_int, default=None,
+    ver.add_argument("--degree", type=_count("degree"), default=None,
                      help=f"barrier degree (even; default {_both('barrier_degree')})")
-    ver.add_argument("--p-degree", type=_nonneg_int, default=None,
+    ver.add_argument("--p-degree", type=_count("degree", 0), default=None,
                      help=f"numerator degree of the fit (default {trusted.fit.p_degree})")
-    ver.add_argument("--q-degree", type=_nonneg_int, default=None,
+    ver.add_argument("--q-degree", type=_count("degree", 0), default=None,
                      help=f"denominator degree of the fit (even; default trusted: {trusted.fit.q_degree}, paper: "
                           f"{paper.fit.q_degree}, trusted with the sparse bases: {sparse.q_degree if sparse else '-'})")
     ver.add_argument("--samples", type=_positive_int, default=None,
                      help=f"samples of the true field for the fit (default {trusted.fit.samples})")
-    ver.add_argument("--seed", type=_nonneg_int, default=None, help=f"random seed (default {_both('seed')})")
-    ver.add_argument("--collar", type=float, default=None,
+    ver.add_argument("--seed", type=_count("seed", 0), default=None, help=f"random seed (default {_both('seed')})")
+    ver.add_argument("--collar", type=_collar, default=None,
                      help=f"clearance around obstacles [m] (default {_both('collar')}; trusted with the sparse "
                           f"bases of --invariance auto: {sparse.collar if sparse else '-'})")
-    ver.add_argument("--refine", type=_nonneg_int, default=None,
+    ver.add_argument("--refine", type=_count("rounds", 0), default=None,
                      help=f"rounds of counterexample-guided refitting (0: none; default {_both('refine_rounds')})")
-    ver.add_argument("--alternate", type=_nonneg_int, default=None,
+    ver.add_argument("--alternate", type=_count("rounds", 0), default=None,
                      help="rounds of B / multiplier alternation that grow each certified set (0: the convex "
                           f"program; default {_both('alternation_rounds')})")
     ver.add_argument("--invariance", choices=("auto", "none"), default=None,
                      help="auto: leave x or y out of the model and the barriers' sparse bases where the true field "
                           f"does not depend on it (an infinite corridor); none: always all three (default "
                           f"{_both('invariance')})")
-    ver.add_argument("--solver", choices=SOLVERS, default=None, help="SDP solver (default clarabel)")
+    ver.add_argument("--solver", type=_solver, default=None, metavar="{" + ",".join(SOLVERS) + "}",
+                     help="SDP solver (default clarabel); one that is not usable here (MOSEK without a licence) "
+                          "is refused at once")
     ver.add_argument("--true-loop", type=_nonneg_int, default=None,
                      help=f"true-loop simulations from the certified set (default {_both('true_loop_samples')})")
     ver.add_argument("--safe-samples", type=_nonneg_int, default=None,
@@ -198,6 +312,9 @@ def _progress_bar(total: int, desc: str, disable: bool) -> Any:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     opts = SimulateOptions(dt=args.dt)
+    if args.out is not None:
+        prepare_out_dir(args.out)
+        _check_not_folder(args.out / "simulate.png", "--out")
     with _progress_bar(args.n, "simulating", args.no_progress) as bar:
         est = estimate_safe_fraction(scenario, n=args.n, seed=args.seed, options=opts, progress=bar.update)
     c = est.result.counts
@@ -248,7 +365,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"uavcert verify: error: --psi-slices: {exc} (scenario {args.scenario})", file=sys.stderr)
         return EXIT_USAGE
-    out = args.out if args.out is not None else Path("out") / scenario.name
+    out = prepare_out_dir(args.out if args.out is not None else Path("out") / output_folder_name(scenario))
+    _check_not_folder(out / "certificate.json", "--out")
     from uavcert.campaign import process_map
     from uavcert.pipeline import verify
 
@@ -342,6 +460,8 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
+    if args.out is not None:
+        prepare_out_file(args.out)
     try:
         forest = random_forest(args.obstacles, seed=args.seed)
     except ValueError as exc:
@@ -351,7 +471,11 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 
         sys.stdout.write(dump_scenario_toml(forest))
     else:
-        print(f"wrote {write_scenario(forest, args.out)}")
+        try:
+            path = write_scenario(forest, args.out)
+        except OSError as exc:
+            raise UsageError("--out", str(args.out), f"cannot write ({exc.strerror or type(exc).__name__})") from None
+        print(f"wrote {path}")
     return EXIT_OK
 
 
@@ -384,6 +508,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         _innermost(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return COMMANDS[args.command](args)
+    except UsageError as exc:
+        prog = _innermost(parser, args).prog
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except (ScenarioError, CertificateError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -7,7 +7,7 @@ carry the file, the field and the reason, and print as one line, for example
 
 from __future__ import annotations
 
-__all__ = ["UavcertError", "ScenarioError", "SolverError", "CertificateError"]
+__all__ = ["UavcertError", "ScenarioError", "SolverError", "CertificateError", "UsageError"]
 
 
 class UavcertError(Exception):
@@ -57,3 +57,21 @@ class CertificateError(UavcertError, ValueError):
         self.field = field
         self.reason = reason
         super().__init__(f"{path}: {field}: {reason}" if field else f"{path}: {reason}")
+
+
+class UsageError(UavcertError, ValueError):
+    """A command-line argument that cannot work (an ``--out`` that is a file, a solver that is missing).
+
+    Found before any work starts; ``uavcert`` prints it as one line and exits with code 2.
+
+    Examples
+    --------
+    >>> str(UsageError("--out", "/etc/passwd", "exists and is not a folder"))
+    '--out /etc/passwd: exists and is not a folder'
+    """
+
+    def __init__(self, option: str, value: str, reason: str) -> None:
+        self.option = option
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{option} {value}: {reason}")
