@@ -152,6 +152,10 @@ def _solver(text: str) -> str:
     return text
 
 
+def _why(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
 def _writable(folder: Path) -> bool:
     return os.access(folder, os.W_OK | os.X_OK)
 
@@ -167,7 +171,7 @@ def prepare_out_dir(path: Path, option: str = "--out") -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(option, str(path), f"cannot create the folder ({exc.strerror or type(exc).__name__})") from None
+        raise UsageError(option, str(path), f"cannot create the folder ({_why(exc)})") from None
     if not _writable(path):
         raise UsageError(option, str(path), "folder is not writable")
     return path
@@ -185,7 +189,7 @@ def prepare_out_file(path: Path, option: str = "--out") -> Path:
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(option, str(path), f"cannot create its folder ({exc.strerror or type(exc).__name__})") from None
+        raise UsageError(option, str(path), f"cannot create its folder ({_why(exc)})") from None
     if not _writable(parent) or (path.exists() and not os.access(path, os.W_OK)):
         raise UsageError(option, str(path), "is not writable")
     return path
@@ -474,7 +478,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         try:
             path = write_scenario(forest, args.out)
         except OSError as exc:
-            raise UsageError("--out", str(args.out), f"cannot write ({exc.strerror or type(exc).__name__})") from None
+            raise UsageError("--out", str(args.out), f"cannot write ({_why(exc)})") from None
         print(f"wrote {path}")
     return EXIT_OK
 

@@ -456,8 +456,17 @@ class _Reader:
                 raise self.fail(_join(where, key), f"unknown key (allowed: {', '.join(allowed)})")
 
 
-def _join(where: str, key: str) -> str:
+def _join(where: str, key: object) -> str:
+    """``where.key``, the key made printable and short (keys come from the file)."""
+    key = str(key) if isinstance(key, str) and key.isprintable() else repr(key)
+    key = key if len(key) <= 40 else key[:40] + "..."
     return f"{where}.{key}" if where else key
+
+
+def _brief(value: object) -> str:
+    """``repr(value)``, cut to a length that fits one line of an error message."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**16 else _show(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _show(value: float | int | None) -> str:
@@ -502,7 +511,7 @@ def scenario_from_dict(d: dict[str, Any], source: str = "<scenario>") -> Scenari
     if fmt is None:
         raise r.fail("format", f'missing (expected "{FORMAT}")')
     if fmt != FORMAT:
-        raise r.fail("format", f'unknown format {fmt!r} (expected "{FORMAT}")')
+        raise r.fail("format", f'unknown format {_brief(fmt)} (expected "{FORMAT}")')
     name = d.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         raise r.fail("name", f"must be a non-empty string, got {_kind(name)}")
@@ -531,7 +540,7 @@ def _parse_sensor(r: _Reader, s: dict[str, Any]) -> Sensor:
     r.no_unknown(s, ("rays", "fov_deg", "max_range"), "sensor")
     rays = r.integer(s, "rays", "sensor", 101, limit=int(LIMITS["rays"]))
     if rays < 1:
-        raise r.fail("sensor.rays", f"must be >= 1, got {rays}")
+        raise r.fail("sensor.rays", f"must be >= 1, got {_show(rays)}")
     fov = r.number(s, "fov_deg", "sensor", 100.0)
     if not 0 < fov < 360:
         raise r.fail("sensor.fov_deg", f"must be in (0, 360), got {fov}")
@@ -614,13 +623,13 @@ def _parse_controller(r: _Reader, c: dict[str, Any]) -> ControllerParams:
     if not isinstance(kind, str):
         raise r.fail("controller.kind", f"must be a string (one of {', '.join(CONTROLLER_KINDS)}), got {_kind(kind)}")
     if kind not in CONTROLLER_GAINS:
-        raise r.fail("controller.kind", f"unknown controller {kind!r} (known: {', '.join(CONTROLLER_KINDS)})")
+        raise r.fail("controller.kind", f"unknown controller {_brief(kind)} (known: {', '.join(CONTROLLER_KINDS)})")
     specs = CONTROLLER_GAINS[kind]
     allowed = ("kind", *(g.name for g in specs), "goal_heading", "u_max")
     for key in c:
         if key not in allowed:
             reason = f"unknown key for controller kind {kind!r} (allowed: {', '.join(allowed)})"
-            raise r.fail(f"controller.{key}", reason)
+            raise r.fail(_join("controller", key), reason)
     gains: dict[str, float] = {}
     for g in specs:
         val = r.number(c, g.name, "controller", default=None if g.required else g.default, required=g.required,
