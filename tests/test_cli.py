@@ -64,3 +64,47 @@ def test_bad_usage_and_bad_file_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cw.toml: obstacles[0].vertices: polygon is clockwise" in err
     assert "Traceback" not in err
+
+
+def _usage_error(capsys, argv):
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    return err[0]
+
+
+def test_counts_and_numbers_are_bounded_at_argument_time(capsys):
+    cases = [
+        (["simulate", "corridor", "--n", "10000001"], "argument --n: must be <= 10000000, got 10000001"),
+        (["simulate", "corridor", "--n", "9" * 5000], "argument --n: must be <= 10000000, got a 5000-character"),
+        (["simulate", "corridor", "--trajectories", "10001"], "argument --trajectories: must be <= 10000"),
+        (["simulate", "corridor", "--seed", str(2**32)], "argument --seed: must be <= 4294967295"),
+        (["simulate", "corridor", "--dt", "1e-9"], "argument --dt: must be in [1e-05, 1] s"),
+        (["simulate", "corridor", "--dt", "nan"], "argument --dt: must be a positive number"),
+        (["scenario", "random", "--obstacles", "1001", "--seed", "1"], "argument --obstacles: must be <= 1000"),
+        (["verify", "corridor", "--degree", "22"], "argument --degree: must be <= 20"),
+        (["verify", "corridor", "--q-degree", "21"], "argument --q-degree: must be <= 20"),
+        (["verify", "corridor", "--alternate", "101"], "argument --alternate: must be <= 100"),
+        (["verify", "corridor", "--workers", "1025"], "argument --workers: must be <= 1024"),
+        (["verify", "corridor", "--samples", "10000001"], "argument --samples: must be <= 10000000"),
+        (["verify", "corridor", "--collar", "nan"], "argument --collar: must be a number in [0, 1e+06] m"),
+        (["verify", "corridor", "--collar", "-1"], "argument --collar: must be a number in [0, 1e+06] m"),
+        (["verify", "corridor", "--psi-slices", ",".join(["0"] * 101)], "at most 100 headings, got 101"),
+        (["verify", "corridor", "--solver", "gurobi"], "argument --solver: invalid choice: 'gurobi'"),
+    ]
+    for argv, fragment in cases:
+        err = _usage_error(capsys, argv)
+        assert fragment in err and err.startswith(f"uavcert {argv[0]}"), (argv, err)
+
+
+def test_simulate_out_is_made_before_the_run(tmp_path, capsys):
+    out = tmp_path / "a" / "b"
+    assert main(["simulate", "corridor", "--n", "3", "--out", str(out), "--trajectories", "0", "--no-progress"]) == 0
+    assert (out / "simulate.png").is_file()
+    (tmp_path / "c" / "simulate.png").mkdir(parents=True)
+    assert main(["simulate", "corridor", "--n", "3", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
+    assert "simulate.png in it is a folder" in capsys.readouterr().err

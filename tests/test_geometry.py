@@ -310,3 +310,35 @@ def test_polygon_intersects_box_against_shapely(rng):
         if 0 < ref.distance(rect) < 1e-9:
             continue
         assert polygon_intersects_box(ConvexPolygon.from_vertices(v), x, y) == ref.intersects(rect)
+
+
+def test_polygon_problem_repeats_found_by_sorting_name_the_pair():
+    # Vertex 3 repeats vertex 0 without being its neighbour in the cycle.
+    assert polygon_problem([[0, 0], [2, 0], [2, 2], [0, 0], [0, 2]]) == "vertex 3 repeats vertex 0"
+    assert polygon_problem([[0, 0], [2, 0], [2, 2], [2, 0], [0, 2]]) == "vertex 3 repeats vertex 1"
+
+
+def test_polygon_problem_limits():
+    tri = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
+    assert polygon_problem(tri, coordinate_limit=1.0, max_vertices=3) is None
+    assert "vertex 1 exceeds the coordinate limit" in polygon_problem([[0, 0], [1.5, 0], [0, 1]], coordinate_limit=1.0)
+    # A Python integer beyond the float range is a coordinate fault, not a crash.
+    assert "exceeds the coordinate limit" in polygon_problem([[0, 0], [10**400, 0], [0, 1]], coordinate_limit=1e6)
+    assert "finite" in polygon_problem([[0, 0], [10**400, 0], [0, 1]])
+    assert polygon_problem(tri + [[-1.0, 0.5]], max_vertices=3) == "too many vertices: 4 (the limit is 3 per polygon)"
+
+
+def test_polygon_problem_many_short_edges_are_not_collinear():
+    # Each turn of a 5,000-gon is below 1e-9 of the extent squared, but far above rounding.
+    n = 5000
+    ring = [[math.cos(2 * math.pi * k / n), math.sin(2 * math.pi * k / n)] for k in range(n)]
+    assert polygon_problem(ring) is None
+    flat = ring[:10] + [[0.5 * (ring[9][0] + ring[10][0]), 0.5 * (ring[9][1] + ring[10][1])]] + ring[10:]
+    assert "collinear with its neighbours" in polygon_problem(flat)
+
+
+def test_box_problem_limits():
+    assert box_problem([-1e6, 1e6], limit=1e6) is None
+    assert "within +-1000000" in box_problem([-1e6 - 1, 0.0], limit=1e6)
+    assert "finite" in box_problem([0, 10**400], limit=1e6)
+    assert "narrower than 1e-06" in box_problem([0.0, 1e-9], min_width=1e-6)

@@ -487,3 +487,62 @@ def test_dict_copy_is_not_mutated(make_scenario_dict):
     before = copy.deepcopy(d)
     scenario_from_dict(d)
     assert d == before
+
+
+# ------------------------------------------------------------------ limits (docs/format-additions.md, "Limits")
+
+def _forest3_with(table: str | None, key: str, value: Any) -> dict[str, Any]:
+    d = load_scenario("forest3").to_dict()
+    if table is None:
+        d[key] = value
+    else:
+        d[table][key] = value
+    return d
+
+
+@pytest.mark.parametrize("table,key,at_limit,beyond,fragment", [
+    ("aircraft", "speed", 1e4, 1e4 * (1 + 1e-12), "exceeds the limit 10000"),
+    ("sensor", "rays", 10_000, 10_001, "exceeds the limit 10000"),
+    ("sensor", "max_range", 1e6, 2e6, "exceeds the limit 1e+06"),
+    ("controller", "c1", 1e6, -2e6, "exceeds the limit 1e+06"),
+    ("controller", "u_max", 1e6, 1e7, "exceeds the limit 1e+06"),
+    ("controller", "goal_heading", -1e3, 1001.0, "exceeds the limit 1000"),
+    ("domain", "x", [-1e6, 1e6], [-1e6, 1.5e6], "within +-1000000"),
+    ("domain", "psi", [-1e3, 1e3], [-1e4, 1.0], "within +-1000"),
+    ("domain", "y", [-12.0, 30.0], [0.0, 1e-7], "narrower than 1e-06"),
+    (None, "name", "n" * 200, "n" * 201, "201 characters long"),
+])
+def test_limits_at_and_beyond(table, key, at_limit, beyond, fragment):
+    scenario_from_dict(_forest3_with(table, key, at_limit))  # the limit itself is allowed
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(_forest3_with(table, key, beyond), source="f.toml")
+    field = key if table is None else f"{table}.{key}"
+    assert exc.value.field == field and fragment in exc.value.reason, str(exc.value)
+
+
+def test_position_uncertainty_and_vertex_limits():
+    d = load_scenario("forest3").to_dict()
+    d["obstacles"][0]["position_uncertainty"] = 2e6
+    with pytest.raises(ScenarioError, match=r"obstacles\[0\]\.position_uncertainty: exceeds the limit"):
+        scenario_from_dict(d)
+    d = load_scenario("forest3").to_dict()
+    ring = [[100 + math.cos(2 * math.pi * k / 1001), 100 + math.sin(2 * math.pi * k / 1001)] for k in range(1001)]
+    d["obstacles"][1]["vertices"] = ring
+    with pytest.raises(ScenarioError, match=r"obstacles\[1\]\.vertices: too many vertices: 1001"):
+        scenario_from_dict(d)
+    d["obstacles"] = [{"vertices": [[x + 3 * k, y] for x, y in ring[:-1:2]]} for k in range(201)]
+    with pytest.raises(ScenarioError, match=r"obstacles\[200\]\.vertices: too many vertices in all \(100500"):
+        scenario_from_dict(d)
+
+
+def test_files_that_are_not_small_regular_files(tmp_path):
+    with pytest.raises(ScenarioError, match="is not a regular file"):
+        load_scenario("/dev/null")
+    big = tmp_path / "big.toml"
+    big.write_bytes(b"#" * (16 * 2**20 + 1))
+    with pytest.raises(ScenarioError, match="big.toml: file is larger than the limit of 16 MiB"):
+        load_scenario(big)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 3000 + "]" * 3000)
+    with pytest.raises(ScenarioError, match="deep.toml: not valid TOML"):
+        load_scenario(deep)
