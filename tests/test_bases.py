@@ -265,7 +265,7 @@ def test_a_set_that_mixes_x_and_y_is_kept_not_dropped():
 def test_every_control_law_depends_on_the_position_only_through_the_readings():
     """What invariant_axes assumes: the same readings and heading give the same yaw rate anywhere."""
     from uavcert.controller import CONTROL_LAWS, yaw_rate
-    from uavcert.scenario import CONTROLLER_GAINS
+    from uavcert.gains import CONTROLLER_GAINS
 
     s = load_scenario("corridor")
     rng = np.random.default_rng(4)

@@ -40,6 +40,7 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.errors import UavcertError as UavcertError
     from uavcert.fit import fit_closed_loop as fit_closed_loop
     from uavcert.forests import random_forest as random_forest
+    from uavcert.gains import ControllerParams as ControllerParams
     from uavcert.model import FitOptions as FitOptions
     from uavcert.model import RationalModel as RationalModel
     from uavcert.options import VerifyOptions as VerifyOptions
@@ -49,7 +50,6 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time __getattr_
     from uavcert.recheck import check_certificate as check_certificate
     from uavcert.results import Verification as Verification
     from uavcert.results import VerifyStatus as VerifyStatus
-    from uavcert.scenario import ControllerParams as ControllerParams
     from uavcert.scenario import Scenario as Scenario
     from uavcert.scenario import builtin_names as builtin_names
     from uavcert.scenario import load_scenario as load_scenario
@@ -144,7 +144,7 @@ _EXPORTS = {
     "verify": "uavcert.pipeline",
     "Normalization": "uavcert.polynomial",
     "Polynomial": "uavcert.polynomial",
-    "ControllerParams": "uavcert.scenario",
+    "ControllerParams": "uavcert.gains",
     "Scenario": "uavcert.scenario",
     "builtin_names": "uavcert.scenario",
     "load_scenario": "uavcert.scenario",

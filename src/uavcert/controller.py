@@ -2,7 +2,7 @@
 
 Every law maps states ``(n, 3)`` and sensor ranges ``(n, rays)`` [m] (``inf`` = no hit,
 masked explicitly) to a yaw-rate command ``u`` ``(n,)`` [rad/s], with named gains (the
-kind's gains are listed in :data:`uavcert.scenario.CONTROLLER_GAINS`). ``theta_i`` is the
+kind's gains are listed in :data:`uavcert.gains.CONTROLLER_GAINS`). ``theta_i`` is the
 angle of ray i from the heading, positive to the left. Every law has the same goal term
 ``-c2 sin(psi - psi_G)`` and the same optional saturation (u clipped to ``[-u_max, u_max]``),
 so a comparison between kinds is a comparison of their obstacle terms. Every law turns
@@ -43,7 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.scenario import CONTROLLER_GAINS, ControllerParams, Sensor
+from uavcert.gains import CONTROLLER_GAINS, ControllerParams
+from uavcert.scenario import Sensor
 
 __all__ = [
     "ControlLaw",
@@ -244,7 +245,7 @@ CONTROL_LAWS: dict[str, ControlLaw] = {
         optical_flow_yaw_rate,
     ),
 }
-"""Every controller kind; the keys are those of :data:`uavcert.scenario.CONTROLLER_GAINS`."""
+"""Every controller kind; the keys are those of :data:`uavcert.gains.CONTROLLER_GAINS`."""
 
 assert set(CONTROL_LAWS) == set(CONTROLLER_GAINS), "every controller kind needs a law and a gain list"
 
