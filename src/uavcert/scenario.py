@@ -54,7 +54,7 @@ FORMAT = "uavcert.scenario/1"
 LIMITS: dict[str, float] = {
     "coordinate": 1e6,  # |x|, |y| of vertices and of the domain and initial boxes [m]
     "heading": 1e3,  # |psi| of the boxes, |goal_heading| [rad]
-    "min_width": 1e-6,  # hi - lo of every box interval [m or rad]
+    "min_width": 1e-6,  # hi - lo of every domain interval [m or rad]
     "speed": 1e4,  # aircraft.speed [m/s]
     "rays": 10_000,  # sensor.rays
     "max_range": 1e6,  # sensor.max_range [m]
@@ -283,12 +283,13 @@ class _Reader:
             raise self.fail(path, f"exceeds the limit {_show(limit)} (got {_show(value)})")
         return int(value)
 
-    def interval(self, d: dict[str, Any], key: str, where: str, limit: float) -> tuple[float, float]:
+    def interval(self, d: dict[str, Any], key: str, where: str, limit: float, min_width: float = 0.0
+                 ) -> tuple[float, float]:
         path = _join(where, key)
         if key not in d:
             raise self.fail(path, "missing interval [lo, hi]")
         value = d[key]
-        problem = box_problem(value, limit=limit, min_width=LIMITS["min_width"])
+        problem = box_problem(value, limit=limit, min_width=min_width)
         if problem is not None:
             raise self.fail(path, problem)
         return (float(value[0]), float(value[1]))
@@ -400,8 +401,11 @@ def _parse_boxes(r: _Reader, d: dict[str, Any]) -> tuple[Box, Box]:
         t = r.table(d, key, "", required=True)
         r.no_unknown(t, ("x", "y", "psi"), key)
         xy, psi = LIMITS["coordinate"], LIMITS["heading"]
-        boxes[key] = Box(x=r.interval(t, "x", key, xy), y=r.interval(t, "y", key, xy),
-                         psi=r.interval(t, "psi", key, psi))
+        # The domain box normalises every polynomial (z = (s - center) / half_width), so its
+        # widths are bounded below; the initial set may be as thin as a single heading.
+        w = LIMITS["min_width"] if key == "domain" else 0.0
+        boxes[key] = Box(x=r.interval(t, "x", key, xy, w), y=r.interval(t, "y", key, xy, w),
+                         psi=r.interval(t, "psi", key, psi, w))
     domain, initial = boxes["domain"], boxes["initial_set"]
     for k in ("x", "y", "psi"):
         lo, hi = getattr(initial, k)
