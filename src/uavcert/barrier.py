@@ -207,8 +207,11 @@ def _build(
         prog.AddLinearCost(sum((float(wt) * coef_map[m] for wt, m in zip(weights, monos, strict=True) if wt), 0.0))
 
     conds = [] if fixed_barrier is not None else [
-        _Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree),
-        _Condition("unsafe", 0, bar - problem.unsafe_margin, problem.unsafe, problem.degree),
+        _Condition("initial", i, -bar - problem.initial_margin, piece, problem.degree)
+        for i, piece in enumerate((problem.initial, *problem.extra_initial))
+    ] + [
+        _Condition("unsafe", i, bar - problem.unsafe_margin, piece, problem.degree)
+        for i, piece in enumerate((problem.unsafe, *problem.extra_unsafe))
     ]
     deriv, dd, w = _derivative_target(prog, problem, bar, x, free_l, multiplier_degree)
     for i in range(len(problem.domain)):
@@ -221,6 +224,13 @@ def _build(
         vars_ = x + w if cond.name == "derivative" and w else x
         in_target = {j: int(cond.target.Degree(x[j])) for j in problem.invariant_variables}
         bases = condition_bases(problem, cond.name, cond.piece, cond.sets, cond.degree, in_target)
+        if not cond.sets and cond.degree % 2 and bases.form == "dense":
+            # No set polynomials (all of R^k): an SOS polynomial has even degree, so a
+            # target of odd degree d needs a Gram basis of degree <= d // 2 only (its top
+            # odd part must vanish). The dense basis of degree (d + 1) / 2 would force the
+            # Gram's top block to 0, which no Gram >= gram_margin * I allows.
+            keep = bases.basis.sum(axis=1) <= cond.degree // 2
+            bases = dataclasses.replace(bases, basis=bases.basis[keep])
         _add_sos(prog, cond, bases, vars_, problem.gram_margin, slack)
     return prog, bar, conds, x, free_l
 

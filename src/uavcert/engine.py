@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from collections.abc import Sequence
+import numbers
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,13 +20,13 @@ from numpy.typing import NDArray
 from uavcert.barrier import search_barrier
 from uavcert.check import BarrierCheck, check_barrier
 from uavcert.exact import exact_check_barrier
-from uavcert.parse import parse_polynomial
+from uavcert.parse import parse_polynomial, variable_names
 from uavcert.polynomial import Polynomial
 from uavcert.problem import BarrierProblem, BarrierSolution, SearchStatus
 from uavcert.programs import sample_in
 from uavcert.sets import exact_problem_sets
 
-__all__ = ["BarrierResult", "BarrierStatus", "find_barrier"]
+__all__ = ["BarrierResult", "BarrierStatus", "find_barrier", "DEFAULT_FORMS"]
 
 FloatArray = NDArray[np.float64]
 
@@ -34,10 +36,34 @@ class BarrierStatus(enum.Enum):
     """Outcome of :func:`find_barrier`; the value is the message for the user."""
 
     VERIFIED = "verified: a barrier was found and every check after the solve passed, in floats and exactly"
-    FAILED_CHECK = "failed: the solver returned a barrier but the independent checks rejected it"
-    INFEASIBLE = "no barrier: the solver reports the SOS program infeasible"
-    NUMERICAL = "no barrier: the solver stopped on a numerical problem"
-    ERROR = "no barrier: the solver failed"
+    FAILED_CHECK = (
+        "not verified: the solver returned a barrier but the independent checks rejected it "
+        "(try another degree, a margin or a different solver)"
+    )
+    INFEASIBLE = (
+        "infeasible as posed: the solver proved every tried SOS program (this degree, these forms, "
+        "margins and multiplier degrees) infeasible; a higher degree, other multipliers or smaller "
+        "margins may still succeed, and this is no proof that no barrier exists"
+    )
+    NUMERICAL = (
+        "not verified: the solver stopped on a numerical problem (try solver='csdp', another degree, "
+        "a bounded domain or scaled variables)"
+    )
+    TIME_LIMIT = "not verified: time_limit ran out before a form was certified (the forms not yet tried are listed)"
+    ERROR = "not verified: the solver failed"
+
+
+DEFAULT_FORMS: tuple[float, ...] = (0.0, 0.1, 1.0, 0.01)
+"""The derivative forms ``dB/dt <= -rate * B`` that :func:`find_barrier` tries, in order.
+
+``rate = 0`` is ``dB/dt <= 0``; it cannot be certified where the field has an equilibrium
+in the domain (the derivative condition's Gram matrix would have to vanish there, and the
+exact check proves positive definiteness only). A rate ``> 0`` gives the slack
+``-rate * B > 0`` wherever ``B < 0``, e.g. at a stable equilibrium inside ``{B <= 0}``."""
+
+
+def _form_name(rate: float) -> str:
+    return "dB/dt <= 0" if rate == 0 else f"dB/dt <= -{rate:g} B" if rate > 0 else f"dB/dt <= {-rate:g} B"
 
 
 @dataclass(frozen=True)
@@ -49,40 +75,174 @@ class BarrierResult:
     status
         :class:`BarrierStatus`.
     barrier
-        The polynomial B (None when no candidate was found).
+        The polynomial B (None when no candidate was found). With ``parameters``, B is a
+        polynomial in the variables and then the parameters (its column order is
+        :attr:`variables`).
     solution
-        The raw search result (solver status, Gram matrices).
+        The raw search result (solver status, Gram matrices) of the attempt reported.
     checks
-        The independent checks.
+        The independent checks of that attempt.
+    form
+        The derivative condition that was certified (e.g. ``"dB/dt <= -0.1 B"``), or None.
+    attempts
+        ``(form, outcome)`` for every form tried, in order.
+    seconds
+        Wall-clock time of the whole call [s].
+    variables
+        The columns of :attr:`barrier`: the state variables, then the parameters.
     """
 
     status: BarrierStatus
     barrier: Polynomial | None
     solution: BarrierSolution
     checks: BarrierCheck
+    form: str | None = None
+    attempts: tuple[tuple[str, str], ...] = ()
+    seconds: float = 0.0
+    variables: tuple[str, ...] = ()
 
     @property
     def verified(self) -> bool:
         """True only when the status is VERIFIED."""
         return self.status is BarrierStatus.VERIFIED
 
+    @property
+    def message(self) -> str:
+        """One line: the status, the certified form or what was tried."""
+        tried = "; ".join(f"{f}: {o}" for f, o in self.attempts)
+        if self.verified:
+            return f"{self.status.value} (form {self.form}; {self.seconds:.2g} s)"
+        return f"{self.status.value} [tried {tried}]"
+
     def evaluate(self, points: FloatArray) -> FloatArray:
-        """B at ``(n, k)`` points (NaN if there is no barrier)."""
+        """B at ``(n, k)`` points (NaN if there is no barrier); with parameters, their values are the last columns."""
         p = np.asarray(points, dtype=float)
         if self.barrier is None:
             return np.full(p.reshape(-1, len(self.solution.problem.variables)).shape[0], np.nan)
         return self.barrier.evaluate(p)
 
 
+def _pieces(argument: str, sets: Any, names: tuple[str, ...]) -> list[tuple[Polynomial, ...]]:
+    """A set given as inequalities ``[g1, g2]`` (one piece) or a union ``[[g1], [g2, g3]]`` (pieces)."""
+    if isinstance(sets, (str, Polynomial)) or not isinstance(sets, Sequence):
+        if _is_expr(sets):
+            sets = [sets]
+        else:
+            raise TypeError(f"{argument}: expected a list of inequalities g >= 0 (or a list of such lists), "
+                            f"got {type(sets).__name__}")
+    items = list(sets)
+    if items and all(isinstance(e, (list, tuple)) for e in items):
+        if not all(items):
+            raise ValueError(f"{argument}: an empty piece would be all of R^k; give its inequalities")
+        return [tuple(_poly(f"{argument}[{i}][{j}]", g, names) for j, g in enumerate(pc))
+                for i, pc in enumerate(items)]
+    if any(isinstance(e, (list, tuple)) for e in items):
+        raise TypeError(f"{argument}: mixes inequalities and lists of inequalities; give one or the other")
+    if not items:
+        raise ValueError(f"{argument}: needs at least one inequality g >= 0")
+    return [tuple(_poly(f"{argument}[{j}]", g, names) for j, g in enumerate(items))]
+
+
+def _is_expr(e: Any) -> bool:
+    return isinstance(e, (str, Polynomial)) or type(e).__module__.split(".")[0] == "sympy"
+
+
+def _poly(argument: str, e: Any, names: tuple[str, ...]) -> Polynomial:
+    if not (_is_expr(e) or (isinstance(e, numbers.Real) and not isinstance(e, bool))):
+        raise TypeError(f"{argument}: expected a string, a sympy expression, a number or a Polynomial, "
+                        f"got {type(e).__name__}")
+    try:
+        return parse_polynomial(e, names)
+    except ValueError as exc:
+        raise ValueError(f"{argument}: {exc}") from None
+
+
+def _field(f: Any, state: tuple[str, ...], names: tuple[str, ...]) -> list[Polynomial]:
+    if callable(f) and not _is_expr(f):
+        import sympy
+
+        syms = sympy.symbols(state, seq=True)
+        try:
+            f = f(*syms)
+        except Exception as exc:
+            raise TypeError(f"f: calling it with sympy symbols {state} failed ({type(exc).__name__}: {exc})") from None
+    if _is_expr(f) or not isinstance(f, (Sequence, np.ndarray)) and not hasattr(f, "__iter__"):
+        raise TypeError(f"f: expected one expression per variable ({len(state)}), got {type(f).__name__}")
+    comps = list(f)
+    if len(comps) != len(state):
+        raise ValueError(f"f: {len(comps)} components for {len(state)} variables {state}")
+    return [_poly(f"f[{i}]", e, names) for i, e in enumerate(comps)]
+
+
+def _interval(j: int, lo: float, hi: float, k: int) -> Polynomial:
+    """``(z_j - lo)(hi - z_j) >= 0``."""
+    z = Polynomial.variable(j, k)
+    return (z - Polynomial.constant(lo, k)) * (Polynomial.constant(hi, k) - z)
+
+
+def _split(solution: BarrierSolution, i0: int, iu: int) -> BarrierSolution:
+    """The solution restricted to initial piece ``i0`` and unsafe piece ``iu``, as a one-piece problem."""
+    prob = solution.problem
+    inits = (prob.initial, *prob.extra_initial)
+    unsafes = (prob.unsafe, *prob.extra_unsafe)
+    sub = dataclasses.replace(prob, initial=inits[i0], unsafe=unsafes[iu], extra_initial=(), extra_unsafe=())
+    sos = []
+    for c in solution.sos:
+        if c.condition == "initial":
+            if c.piece == i0:
+                sos.append(dataclasses.replace(c, piece=0))
+        elif c.condition == "unsafe":
+            if c.piece == iu:
+                sos.append(dataclasses.replace(c, piece=0))
+        else:
+            sos.append(c)
+    return dataclasses.replace(solution, problem=sub, sos=tuple(sos))
+
+
+def _check(solution: BarrierSolution, init_pts: list[FloatArray], unsafe_pts: list[FloatArray],
+           dom_pts: FloatArray) -> tuple[BarrierCheck, bool]:
+    """Float and exact checks of every piece; ``(checks, exact proved)``."""
+    prob = solution.problem
+    n0, nu = 1 + len(prob.extra_initial), 1 + len(prob.extra_unsafe)
+    all_checks: BarrierCheck | None = None
+    exact_ok = solution.status is SearchStatus.FOUND
+    for i in range(max(n0, nu)):
+        i0, iu = min(i, n0 - 1), min(i, nu - 1)
+        part = _split(solution, i0, iu) if (n0, nu) != (1, 1) else solution
+        pts = {"initial": init_pts[i0], "unsafe": unsafe_pts[iu], "domain": dom_pts}
+        chk = check_barrier(part, pts)
+        tag = f"[initial piece {i0}, unsafe piece {iu}] " if (n0, nu) != (1, 1) else ""
+        if solution.status is SearchStatus.FOUND and chk.ok:
+            exact = exact_check_barrier(part, exact_problem_sets(part.problem))
+            if not exact.ok:
+                exact_ok = False
+                chk = dataclasses.replace(chk, ok=False, reasons=chk.reasons + tuple(
+                    f"exact proof failed: {r}" for r in exact.reasons))
+        else:
+            exact_ok = False
+        chk = dataclasses.replace(chk, reasons=tuple(tag + r for r in chk.reasons))
+        if all_checks is None:
+            all_checks = chk
+        else:
+            all_checks = BarrierCheck(all_checks.ok and chk.ok, all_checks.reasons + chk.reasons,
+                                      all_checks.grams + chk.grams, {**all_checks.samples, **{
+                                          f"{key}{tag}": v for key, v in chk.samples.items()}})
+    assert all_checks is not None
+    return all_checks, exact_ok
+
+
 def find_barrier(
-    f: Sequence[Any],
-    variables: Sequence[str],
+    f: Sequence[Any] | Callable[..., Sequence[Any]],
+    variables: Any,
     initial: Sequence[Any],
     unsafe: Sequence[Any],
     domain: Sequence[Any] | None = None,
     degree: int = 4,
     denominator: Any | None = None,
     *,
+    parameters: Mapping[Any, tuple[float, float]] | None = None,
+    forms: Sequence[float] | None = None,
+    time_limit: float | None = None,
     solver: str | None = None,
     sample_bounds: Sequence[tuple[float, float]] | None = None,
     samples: int = 5000,
@@ -93,28 +253,46 @@ def find_barrier(
 
     The certificate proves: no trajectory starting in ``initial`` reaches ``unsafe`` while
     it stays in ``domain``. Conditions (each an SOS program constraint with SOS
-    multipliers): ``B <= -initial_margin`` on ``initial``, ``B >= unsafe_margin`` on
-    ``unsafe``, and ``dB/dt <= -derivative_rate * B`` on ``domain``.
+    multipliers): ``B <= -initial_margin`` on every piece of ``initial``, ``B >=
+    unsafe_margin`` on every piece of ``unsafe``, and ``dB/dt <= -rate * B`` on ``domain``,
+    for each rate of ``forms`` in turn until one passes every check (the float check and
+    the exact rational proof of :mod:`uavcert.exact`); ``result.form`` says which.
 
     Parameters
     ----------
     f
         Components of the vector field (with ``denominator``: its numerator p), as sympy
         expressions, strings such as ``"x2"`` or ``"-x1 + x1^3/3 - x2"`` (read by a safe
-        parser, never ``eval``), or :class:`~uavcert.polynomial.Polynomial`.
+        parser, never ``eval``), numbers or :class:`~uavcert.polynomial.Polynomial`; or a
+        callable that takes one sympy symbol per variable and returns them.
     variables
-        Names of the state variables, in order.
-    initial, unsafe, domain
-        Lists of polynomial inequalities ``g(x) >= 0``; ``domain`` None means all of R^k.
+        The state variables, in order: names or sympy symbols (``sympy.symbols("x1 x2")``),
+        or one string ``"x1 x2"``.
+    initial, unsafe
+        Inequalities ``g(x) >= 0`` (one set), or a list of such lists (a union: one SOS
+        condition per piece).
+    domain
+        Inequalities ``g(x) >= 0``; None means all of R^k.
     degree
-        Degree of B (even).
+        Degree of B: even, >= 2.
     denominator
         Optional q with q > 0 on the domain (the caller must ensure it; it is not proved here).
+    parameters
+        ``{name: (lo, hi)}``: constant parameters (``a' = 0``) that may appear in every
+        polynomial; each becomes an extra indeterminate with ``(a - lo)(hi - a) >= 0`` added
+        to every set. The certificate then holds for every parameter in the box, and B
+        *depends on* the parameters (one barrier per parameter value, found jointly).
+    forms
+        Rates of the derivative forms to try (default :data:`DEFAULT_FORMS`); with
+        ``derivative_rate=`` in the options only that one.
+    time_limit
+        Seconds for the whole call: checked before each form (a solve that has started
+        runs to its end); when it fires the status is ``TIME_LIMIT``.
     solver
         ``"clarabel"`` (default), ``"scs"``, ``"csdp"`` or ``"mosek"``.
     sample_bounds
         Box ``[(lo, hi)] * k`` in which the sets are sampled for the sample checks
-        (default ``(-5, 5)`` per variable).
+        (default ``(-5, 5)`` per variable; the parameters' own box for them).
     samples, seed
         Size and seed of those samples.
     **problem_options
@@ -124,49 +302,126 @@ def find_barrier(
     Returns
     -------
     BarrierResult
+
+    Raises
+    ------
+    TypeError, ValueError
+        One line naming the argument: an unknown option, a bad degree, a non-polynomial
+        term (``sin(x)``), an unknown name.
     """
-    names = tuple(variables)
-    allowed = {f.name for f in dataclasses.fields(BarrierProblem)} - {
-        "variables", "field", "denominator", "initial", "unsafe", "domain", "degree"
-    }
+    t_start = time.perf_counter()
+    state = variable_names(variables)
+    par = dict(parameters or {})
+    par_names = variable_names(list(par), "parameters")
+    names = state + par_names
+    if len(set(names)) != len(names):
+        raise ValueError(f"variables/parameters: names must be distinct, got {names}")
+    bad_keys = {"variables", "field", "denominator", "initial", "unsafe", "domain", "degree",
+                "extra_initial", "extra_unsafe"}
+    allowed = {fl.name for fl in dataclasses.fields(BarrierProblem)} - bad_keys
     unknown = set(problem_options) - allowed
     if unknown:
         raise TypeError(f"find_barrier() got unknown option(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
-
-    def polys(items: Sequence[Any]) -> tuple[Polynomial, ...]:
-        return tuple(parse_polynomial(e, names) for e in items)
+    if isinstance(degree, bool) or not isinstance(degree, numbers.Integral) or degree < 2 or degree % 2:
+        raise ValueError(f"degree: must be an even integer >= 2 (a barrier's SOS conditions need even degree), "
+                         f"got {degree!r}")
+    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real)
+                                   or not time_limit > 0):
+        raise ValueError(f"time_limit: must be a number of seconds > 0, got {time_limit!r}")
+    k = len(names)
+    boxes = []
+    for name, rng_ in zip(par_names, par.values(), strict=True):
+        try:
+            lo, hi = (float(v) for v in rng_)
+        except (TypeError, ValueError):
+            raise ValueError(f"parameters[{name!r}]: expected (lo, hi), got {rng_!r}") from None
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ValueError(f"parameters[{name!r}]: need finite lo <= hi, got {rng_!r}")
+        boxes.append((lo, hi))
+    par_sets = tuple(_interval(len(state) + i, lo, hi, k) for i, (lo, hi) in enumerate(boxes))
+    field = _field(f, state, names) + [Polynomial.zero(k) for _ in par_names]
+    inits = [pc + par_sets for pc in _pieces("initial", initial, names)]
+    unsafes = [pc + par_sets for pc in _pieces("unsafe", unsafe, names)]
+    if domain is None:
+        dom: tuple[Polynomial, ...] = par_sets
+    else:
+        if isinstance(domain, (str, Polynomial)) or _is_expr(domain):
+            domain = [domain]
+        dom = tuple(_poly(f"domain[{j}]", g, names) for j, g in enumerate(domain)) + par_sets
+    if forms is None:
+        rates = (float(problem_options.pop("derivative_rate")),) if "derivative_rate" in problem_options \
+            else DEFAULT_FORMS
+    else:
+        rates = tuple(float(r) for r in forms)
+        if not rates:
+            raise ValueError("forms: needs at least one rate")
+        problem_options.pop("derivative_rate", None)
 
     problem = BarrierProblem(
         variables=names,
-        field=polys(f),
-        denominator=parse_polynomial(denominator, names) if denominator is not None else None,
-        initial=polys(initial),
-        unsafe=polys(unsafe),
-        domain=(polys(domain) if domain is not None else (),),
-        degree=degree,
+        field=tuple(field),
+        denominator=_poly("denominator", denominator, names) if denominator is not None else None,
+        initial=inits[0],
+        unsafe=unsafes[0],
+        domain=(dom,),
+        extra_initial=tuple(inits[1:]),
+        extra_unsafe=tuple(unsafes[1:]),
+        degree=int(degree),
+        derivative_rate=rates[0],
         **problem_options,
     )
-    solution = search_barrier(problem, solver=solver)
-    bounds = np.array(sample_bounds if sample_bounds is not None else [(-5.0, 5.0)] * len(names), dtype=float)
-    rng = np.random.default_rng(seed)
-    pts = {
-        "initial": sample_in(problem.initial, bounds, samples, rng),
-        "unsafe": sample_in(problem.unsafe, bounds, samples, rng),
-        "domain": sample_in(problem.domain[0], bounds, samples, rng),
-    }
-    checks = check_barrier(solution, pts)
-    exact_ok = False
-    if solution.status is SearchStatus.FOUND and checks.ok:
-        exact = exact_check_barrier(solution, exact_problem_sets(problem))
-        exact_ok = exact.ok
-        if not exact.ok:
-            checks = dataclasses.replace(checks, ok=False, reasons=checks.reasons + tuple(
-                f"exact proof failed: {r}" for r in exact.reasons))
-    if solution.status is SearchStatus.FOUND:
-        status = BarrierStatus.VERIFIED if checks.ok and exact_ok else BarrierStatus.FAILED_CHECK
+    if sample_bounds is not None:
+        sb = [tuple(b) for b in sample_bounds]
+        if len(sb) == len(state):
+            sb += boxes
+        if len(sb) != k:
+            raise ValueError(f"sample_bounds: {len(sb)} intervals for {k} variables and parameters {names}")
     else:
-        status = {
-            SearchStatus.INFEASIBLE: BarrierStatus.INFEASIBLE,
-            SearchStatus.NUMERICAL: BarrierStatus.NUMERICAL,
-        }.get(solution.status, BarrierStatus.ERROR)
-    return BarrierResult(status=status, barrier=solution.barrier, solution=solution, checks=checks)
+        sb = [(-5.0, 5.0)] * len(state) + boxes
+    bounds = np.array(sb, dtype=float)
+    rng = np.random.default_rng(seed)
+    init_pts = [sample_in(pc, bounds, samples, rng) for pc in inits]
+    unsafe_pts = [sample_in(pc, bounds, samples, rng) for pc in unsafes]
+    dom_pts = sample_in(dom, bounds, samples, rng)
+
+    attempts: list[tuple[str, str]] = []
+    reported: tuple[BarrierSolution, BarrierCheck] | None = None
+    outcomes: list[BarrierStatus] = []
+    timed_out = False
+    for n_done, rate in enumerate(rates):
+        if time_limit is not None and n_done and time.perf_counter() - t_start > time_limit:
+            timed_out = True
+            attempts.extend((_form_name(r), "not tried (time_limit)") for r in rates[n_done:])
+            break
+        prob = dataclasses.replace(problem, derivative_rate=rate)
+        solution = search_barrier(prob, solver=solver)
+        checks, exact_ok = _check(solution, init_pts, unsafe_pts, dom_pts)
+        if solution.status is SearchStatus.FOUND:
+            outcome = BarrierStatus.VERIFIED if checks.ok and exact_ok else BarrierStatus.FAILED_CHECK
+        else:
+            outcome = {
+                SearchStatus.INFEASIBLE: BarrierStatus.INFEASIBLE,
+                SearchStatus.NUMERICAL: BarrierStatus.NUMERICAL,
+            }.get(solution.status, BarrierStatus.ERROR)
+        outcomes.append(outcome)
+        word = {BarrierStatus.FAILED_CHECK: "candidate rejected by the checks"}.get(outcome, outcome.name.lower())
+        attempts.append((_form_name(rate), f"{word} ({solution.solver_status}, {solution.seconds:.2g} s)"))
+        if outcome is BarrierStatus.VERIFIED:
+            return BarrierResult(outcome, solution.barrier, solution, checks, _form_name(rate), tuple(attempts),
+                                 time.perf_counter() - t_start, names)
+        if reported is None or (outcome is BarrierStatus.FAILED_CHECK and reported[0].status
+                                is not SearchStatus.FOUND):
+            reported = (solution, checks)
+    if timed_out:
+        status = BarrierStatus.TIME_LIMIT
+    elif BarrierStatus.FAILED_CHECK in outcomes:
+        status = BarrierStatus.FAILED_CHECK
+    elif outcomes and all(o is BarrierStatus.INFEASIBLE for o in outcomes):
+        status = BarrierStatus.INFEASIBLE
+    elif BarrierStatus.NUMERICAL in outcomes:
+        status = BarrierStatus.NUMERICAL
+    else:
+        status = BarrierStatus.ERROR
+    assert reported is not None
+    sol, chk = reported
+    return BarrierResult(status, sol.barrier, sol, chk, None, tuple(attempts), time.perf_counter() - t_start, names)

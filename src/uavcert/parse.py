@@ -13,7 +13,7 @@ from typing import Any
 
 from uavcert.polynomial import Polynomial
 
-__all__ = ["parse_polynomial"]
+__all__ = ["parse_polynomial", "variable_names"]
 
 
 _TOKEN = re.compile(
@@ -137,31 +137,99 @@ class _Parser:
         return float(p.coefficients.sum()) if p.coefficients.size else 0.0
 
 
+def variable_names(variables: Any, argument: str = "variables") -> tuple[str, ...]:
+    """Names of ``variables``: strings, sympy symbols, or one string of names (``"x y"`` or ``"x, y"``).
+
+    Raises
+    ------
+    TypeError
+        Anything else (the argument is named in the message).
+
+    Examples
+    --------
+    >>> variable_names("x1, x2"), variable_names(["a", "b"])
+    (('x1', 'x2'), ('a', 'b'))
+    """
+    if isinstance(variables, str):
+        items: list[Any] = [v for v in re.split(r"[\s,]+", variables.strip()) if v]
+    elif _is_sympy(variables) and getattr(variables, "is_Symbol", False):
+        items = [variables]
+    else:
+        try:
+            items = list(variables)
+        except TypeError:
+            raise TypeError(
+                f"{argument}: expected names or sympy symbols, got {type(variables).__name__}"
+            ) from None
+    out = []
+    for v in items:
+        if isinstance(v, str):
+            out.append(v)
+        elif _is_sympy(v) and getattr(v, "is_Symbol", False):
+            out.append(str(v))
+        else:
+            raise TypeError(f"{argument}: expected names or sympy symbols, got {v!r} ({type(v).__name__})")
+    return tuple(out)
+
+
+def _is_sympy(obj: Any) -> bool:
+    return type(obj).__module__.split(".")[0] == "sympy"
+
+
+def _non_polynomial_term(expr: Any, variables: tuple[str, ...]) -> Any | None:
+    """The first sub-expression of ``expr`` that is not polynomial in ``variables`` (None if all are)."""
+    import sympy
+
+    names = set(variables)
+    for sub in sympy.preorder_traversal(expr):
+        if not (sub.free_symbols and {str(s) for s in sub.free_symbols} & names):
+            continue
+        if isinstance(sub, sympy.Function) or isinstance(sub, sympy.Piecewise):
+            return sub
+        if isinstance(sub, sympy.Pow):
+            e = sub.exp
+            if not (e.is_Integer and int(e) >= 0) and sub.base.free_symbols:
+                return sub
+    return None
+
+
 def _from_sympy(expr: Any, variables: tuple[str, ...]) -> Polynomial:
     import sympy
 
     k = len(variables)
+    shown = str(expr) if len(str(expr)) <= 80 else str(expr)[:77] + "..."
     by_name: dict[str, Any] = {}
     for s in expr.free_symbols:
         name = str(s)
         if name not in variables:
             raise ValueError(
-                f"cannot read polynomial {expr}: unknown name {name!r} (variables: {', '.join(variables)})"
+                f"cannot read polynomial {shown}: unknown name {name!r} (variables: {', '.join(variables)})"
             )
         if name in by_name and by_name[name] != s:
-            raise ValueError(f"cannot read polynomial {expr}: two different symbols named {name!r}")
+            raise ValueError(f"cannot read polynomial {shown}: two different symbols named {name!r}")
         by_name[name] = s
+    bad = _non_polynomial_term(expr, variables)
+    if bad is not None:
+        raise ValueError(
+            f"cannot read polynomial {shown}: the term {bad} is not polynomial in "
+            f"{', '.join(variables)} (sin, cos, exp, roots and division by a variable are not supported; "
+            "recast sin/cos with two new states s, c and the constraint s^2 + c^2 = 1)"
+        )
     gens = [by_name.get(n, sympy.Symbol(n)) for n in variables]
     try:
         poly = sympy.Poly(expr, *gens)
     except sympy.PolynomialError as exc:
-        raise ValueError(f"cannot read polynomial {expr}: not a polynomial in {variables} ({exc})") from None
+        raise ValueError(
+            f"cannot read polynomial {shown}: not a polynomial in {', '.join(variables)} ({exc})"
+        ) from None
     terms: dict[tuple[int, ...], float] = {}
     for mono, coef in poly.terms():
         try:
             c = float(coef)
         except (TypeError, ValueError):
-            raise ValueError(f"cannot read polynomial {expr}: coefficient {coef} is not a number") from None
+            raise ValueError(f"cannot read polynomial {shown}: coefficient {coef} is not a number") from None
+        if not math.isfinite(c):
+            raise ValueError(f"cannot read polynomial {shown}: coefficient {coef} is not finite")
         if c != 0.0:
             terms[tuple(int(e) for e in mono)] = c
     return Polynomial.from_terms(terms, k) if terms else Polynomial.zero(k)
@@ -191,7 +259,7 @@ def parse_polynomial(expr: Any, variables: tuple[str, ...]) -> Polynomial:
     ...
     ValueError: cannot read polynomial '1/x': division is only by a nonzero constant
     """
-    names = tuple(variables)
+    names = variable_names(variables)
     k = len(names)
     if isinstance(expr, Polynomial):
         if expr.n_vars != k:
@@ -205,7 +273,9 @@ def parse_polynomial(expr: Any, variables: tuple[str, ...]) -> Polynomial:
             raise parser.error("nested too deeply") from None
     if isinstance(expr, numbers.Real) and not isinstance(expr, bool):
         return Polynomial.constant(float(expr), k).simplified()
-    if type(expr).__module__.split(".")[0] == "sympy":
+    if _is_sympy(expr):
+        if getattr(expr, "is_Relational", False) or not hasattr(expr, "free_symbols"):
+            raise ValueError(f"cannot read polynomial {expr}: expected an expression, got {type(expr).__name__}")
         return _from_sympy(expr, names)
     raise ValueError(
         f"cannot read polynomial {expr!r}: expected a Polynomial, a number, a string or a "

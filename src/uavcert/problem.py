@@ -150,6 +150,14 @@ class BarrierProblem:
         condition of degree at most 2 in them (target and sets) gets multipliers in the
         other variables and a Gram basis of degree at most 1 in them; any other keeps the
         dense form.
+    extra_initial, extra_unsafe
+        Further pieces of a union X0 (or Xu): X0 is ``initial`` united with each piece,
+        each an intersection ``g >= 0`` like ``initial``. Each piece ``i`` adds the
+        condition ``("initial", i + 1)`` (``("unsafe", i + 1)``) to the program, the same
+        condition on another set. The checkers of :mod:`uavcert.check` and
+        :mod:`uavcert.exact` know one piece each: :func:`uavcert.engine.find_barrier`
+        checks one piece at a time (a problem with that piece as ``initial`` and no extra
+        pieces). Default ``()``: no union.
 
     Examples
     --------
@@ -177,6 +185,8 @@ class BarrierProblem:
     volume_objective: bool = False
     derivative_multiplier: Polynomial | None = None
     invariant_variables: tuple[int, ...] = ()
+    extra_initial: tuple[tuple[Polynomial, ...], ...] = ()
+    extra_unsafe: tuple[tuple[Polynomial, ...], ...] = ()
 
     def __post_init__(self) -> None:
         if isinstance(self.variables, str):
@@ -218,6 +228,11 @@ class BarrierProblem:
         set_(self, "initial", _check_polys("initial", self.initial, k))
         set_(self, "unsafe", _check_polys("unsafe", self.unsafe, k))
         set_(self, "domain", pieces)
+        for fname in ("extra_initial", "extra_unsafe"):
+            extra = getattr(self, fname)
+            if isinstance(extra, (str, Polynomial)):
+                raise ValueError(f"{fname}: expected a tuple of pieces, each a tuple of Polynomials")
+            set_(self, fname, tuple(_check_polys(f"{fname}[{i}]", pc, k) for i, pc in enumerate(extra)))
         set_(self, "degree", int(self.degree))
         if self.multiplier_degree is not None:
             set_(self, "multiplier_degree", int(self.multiplier_degree))
