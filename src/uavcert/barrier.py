@@ -224,13 +224,6 @@ def _build(
         vars_ = x + w if cond.name == "derivative" and w else x
         in_target = {j: int(cond.target.Degree(x[j])) for j in problem.invariant_variables}
         bases = condition_bases(problem, cond.name, cond.piece, cond.sets, cond.degree, in_target)
-        if not cond.sets and cond.degree % 2 and bases.form == "dense":
-            # No set polynomials (all of R^k): an SOS polynomial has even degree, so a
-            # target of odd degree d needs a Gram basis of degree <= d // 2 only (its top
-            # odd part must vanish). The dense basis of degree (d + 1) / 2 would force the
-            # Gram's top block to 0, which no Gram >= gram_margin * I allows.
-            keep = bases.basis.sum(axis=1) <= cond.degree // 2
-            bases = dataclasses.replace(bases, basis=bases.basis[keep])
         _add_sos(prog, cond, bases, vars_, problem.gram_margin, slack)
     return prog, bar, conds, x, free_l
 

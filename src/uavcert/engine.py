@@ -161,7 +161,7 @@ def _field(f: Any, state: tuple[str, ...], names: tuple[str, ...]) -> list[Polyn
     if callable(f) and not _is_expr(f):
         import sympy
 
-        syms = sympy.symbols(state, seq=True)
+        syms = [sympy.Symbol(n) for n in state]
         try:
             f = f(*syms)
         except Exception as exc:
