@@ -152,3 +152,23 @@ def test_non_polynomial_field_is_refused_naming_the_term():
         find_barrier([y, sympy.exp(y)], [x, y], initial=DISC0, unsafe=HALF_PLANE, degree=2)
     with pytest.raises(ValueError, match="unknown name 'cos'"):
         find_barrier(["y", "-cos(x)"], ["x", "y"], initial=DISC0, unsafe=HALF_PLANE, degree=2)
+
+
+def test_radial_form_certifies_van_der_pol_inside_its_unstable_cycle():
+    """Reversed Van der Pol (FOSSIL's benchmark): the annulus 2.5 <= |x| <= 3 is unsafe.
+
+    Trajectories just outside the unstable limit cycle reach it, so no pure decay form works
+    (B would have to cross 0 upwards, or decay on a periodic orbit); dB/dt <= (|x|^2 - 1) B does.
+    """
+    kw = dict(initial=["0.25 - x^2 - y^2"], unsafe=[["x^2 + y^2 - 6.25", "9 - x^2 - y^2"]],
+              domain=["9 - x^2", "9 - y^2"], degree=4, sample_bounds=[(-3, 3), (-3, 3)])
+    field = ["y", "-0.5*(1 - x^2)*y - x"]
+    assert find_barrier(field, "x y", forms=(0.0, 0.1, 1.0, 0.01), **kw).status is BarrierStatus.INFEASIBLE
+    res = find_barrier(field, "x y", **kw)
+    assert res.status is BarrierStatus.VERIFIED, res.message
+    assert res.form == "dB/dt <= (|x|^2 - 1) B"
+    ring = _disc(0, 0, 3, n=2000)
+    ring = ring[np.hypot(ring[:, 0], ring[:, 1]) >= 2.5]
+    assert _signs_ok(res, _disc(0, 0, 0.5), ring)
+    with pytest.raises(ValueError, match="forms"):
+        find_barrier(field, "x y", forms=("fast",), **kw)

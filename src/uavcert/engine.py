@@ -53,17 +53,35 @@ class BarrierStatus(enum.Enum):
     ERROR = "not verified: the solver failed"
 
 
-DEFAULT_FORMS: tuple[float, ...] = (0.0, 0.1, 1.0, 0.01)
-"""The derivative forms ``dB/dt <= -rate * B`` that :func:`find_barrier` tries, in order.
+Form = float | tuple[float, str]
+"""A derivative form: a rate ``r`` (``dB/dt <= -r B``) or ``(r, "radial")``: ``dB/dt <= (|x|^2 - r) B``."""
 
-``rate = 0`` is ``dB/dt <= 0``; it cannot be certified where the field has an equilibrium
-in the domain (the derivative condition's Gram matrix would have to vanish there, and the
-exact check proves positive definiteness only). A rate ``> 0`` gives the slack
-``-rate * B > 0`` wherever ``B < 0``, e.g. at a stable equilibrium inside ``{B <= 0}``."""
+DEFAULT_FORMS: tuple[Form, ...] = (0.0, 0.1, 1.0, 0.01, (1.0, "radial"))
+"""The derivative forms that :func:`find_barrier` tries, in order.
+
+``0`` is ``dB/dt <= 0``; it cannot be certified where the field has an equilibrium in the
+domain (the derivative condition's Gram matrix would have to vanish there, and the exact
+check proves positive definiteness only). A rate ``> 0`` gives the slack ``-rate * B > 0``
+wherever ``B < 0``, e.g. at a stable equilibrium inside ``{B <= 0}``. The last,
+``(1, "radial")``, is ``dB/dt <= (|x|^2 - 1) B`` (``x`` the state variables): decay near
+the origin, growth allowed far from it, as around an unstable limit cycle (a fixed
+multiplier ``L = |x|^2`` of Prajna's ``L(x) B`` form; ``{B <= 0}`` is invariant by
+Gronwall for any ``L``)."""
 
 
-def _form_name(rate: float) -> str:
+def _form_name(form: Form) -> str:
+    if isinstance(form, tuple):
+        return f"dB/dt <= (|x|^2 - {form[0]:g}) B"
+    rate = form
     return "dB/dt <= 0" if rate == 0 else f"dB/dt <= -{rate:g} B" if rate > 0 else f"dB/dt <= {-rate:g} B"
+
+
+def _form(form: Any) -> Form:
+    if isinstance(form, tuple) and len(form) == 2 and form[1] == "radial":
+        return (float(form[0]), "radial")
+    if isinstance(form, bool) or not isinstance(form, numbers.Real):
+        raise ValueError(f"forms: each is a rate or (rate, 'radial'), got {form!r}")
+    return float(form)
 
 
 @dataclass(frozen=True)
@@ -241,7 +259,7 @@ def find_barrier(
     denominator: Any | None = None,
     *,
     parameters: Mapping[Any, tuple[float, float]] | None = None,
-    forms: Sequence[float] | None = None,
+    forms: Sequence[Form] | None = None,
     time_limit: float | None = None,
     solver: str | None = None,
     sample_bounds: Sequence[tuple[float, float]] | None = None,
@@ -283,8 +301,9 @@ def find_barrier(
         to every set. The certificate then holds for every parameter in the box, and B
         *depends on* the parameters (one barrier per parameter value, found jointly).
     forms
-        Rates of the derivative forms to try (default :data:`DEFAULT_FORMS`); with
-        ``derivative_rate=`` in the options only that one.
+        The derivative forms to try, in order (default :data:`DEFAULT_FORMS`): rates ``r``
+        (``dB/dt <= -r B``) or ``(r, "radial")`` (``dB/dt <= (|x|^2 - r) B``); with
+        ``derivative_rate=`` in the options only that rate.
     time_limit
         Seconds for the whole call: checked before each form (a solve that has started
         runs to its end); when it fires the status is ``TIME_LIMIT``.
@@ -349,13 +368,20 @@ def find_barrier(
             domain = [domain]
         dom = tuple(_poly(f"domain[{j}]", g, names) for j, g in enumerate(domain)) + par_sets
     if forms is None:
-        rates = (float(problem_options.pop("derivative_rate")),) if "derivative_rate" in problem_options \
-            else DEFAULT_FORMS
+        rates: tuple[Form, ...] = (float(problem_options.pop("derivative_rate")),) \
+            if "derivative_rate" in problem_options else DEFAULT_FORMS
     else:
-        rates = tuple(float(r) for r in forms)
+        if isinstance(forms, (str, numbers.Real)):
+            raise ValueError(f"forms: expected a list of rates, got {forms!r}")
+        rates = tuple(_form(r) for r in forms)
         if not rates:
             raise ValueError("forms: needs at least one rate")
         problem_options.pop("derivative_rate", None)
+    if "derivative_multiplier" in problem_options:
+        raise TypeError("find_barrier() takes no derivative_multiplier; use forms=[(rate, 'radial')]")
+    radial = Polynomial.zero(k)
+    for j in range(len(state)):
+        radial = radial + Polynomial.variable(j, k) * Polynomial.variable(j, k)
 
     problem = BarrierProblem(
         variables=names,
@@ -367,7 +393,7 @@ def find_barrier(
         extra_initial=tuple(inits[1:]),
         extra_unsafe=tuple(unsafes[1:]),
         degree=int(degree),
-        derivative_rate=rates[0],
+        derivative_rate=0.0,
         **problem_options,
     )
     if sample_bounds is not None:
@@ -393,7 +419,10 @@ def find_barrier(
             timed_out = True
             attempts.extend((_form_name(r), "not tried (time_limit)") for r in rates[n_done:])
             break
-        prob = dataclasses.replace(problem, derivative_rate=rate)
+        if isinstance(rate, tuple):
+            prob = dataclasses.replace(problem, derivative_rate=rate[0], derivative_multiplier=radial)
+        else:
+            prob = dataclasses.replace(problem, derivative_rate=rate)
         solution = search_barrier(prob, solver=solver)
         checks, exact_ok = _check(solution, init_pts, unsafe_pts, dom_pts)
         if solution.status is SearchStatus.FOUND:

@@ -401,7 +401,7 @@ class SearchStatus(enum.Enum):
     """Outcome of :func:`uavcert.barrier.search_barrier`; each value is the message for the user."""
 
     FOUND = "the solver returned a candidate barrier (not yet checked)"
-    INFEASIBLE = "the solver reports the SOS program infeasible: no barrier of this form and degree"
+    INFEASIBLE = "the solver reports the SOS program infeasible as posed (this degree, form and margins)"
     NUMERICAL = "the solver stopped on a numerical problem (often infeasibility in disguise)"
     ERROR = "the solver failed"
     OBSTRUCTED = "not searched: no barrier exists, the fitted model's own trajectories from the initial set collide"
