@@ -12,4 +12,4 @@ fi
 echo "== ruff";          .venv/bin/ruff check src tests benchmarks
 echo "== mypy";          .venv/bin/mypy
 echo "== import-linter"; .venv/bin/lint-imports
-echo "== pytest";        .venv/bin/python -m pytest -q --doctest-modules src/uavcert tests "$@"
+echo "== pytest";        .venv/bin/python -m pytest -q --doctest-modules --doctest-glob=README.md src/uavcert tests README.md "$@"
