@@ -172,3 +172,17 @@ def test_radial_form_certifies_van_der_pol_inside_its_unstable_cycle():
     assert _signs_ok(res, _disc(0, 0, 0.5), ring)
     with pytest.raises(ValueError, match="forms"):
         find_barrier(field, "x y", forms=("fast",), **kw)
+
+
+def test_parse_polynomial_takes_sympy_symbols_as_variables():
+    """The traceback of issue 17: sympy symbols as ``variables`` now work, and errors stay one line."""
+    sympy = pytest.importorskip("sympy")
+    from uavcert.parse import parse_polynomial
+
+    x1, x2 = sympy.symbols("x1 x2")
+    p = parse_polynomial(x1**2 - 3 * x2, (x1, x2))
+    assert sorted(p.terms().items()) == [((0, 1), -3.0), ((2, 0), 1.0)]
+    with pytest.raises(ValueError, match="unknown name 'z'.*variables: x1, x2"):
+        parse_polynomial(sympy.Symbol("z") + x1, (x1, x2))
+    with pytest.raises(ValueError, match=r"the term 1/x1 is not polynomial|the term x1\*\*\(-1\)"):
+        parse_polynomial(1 / x1, (x1, x2))
