@@ -186,3 +186,22 @@ def test_parse_polynomial_takes_sympy_symbols_as_variables():
         parse_polynomial(sympy.Symbol("z") + x1, (x1, x2))
     with pytest.raises(ValueError, match=r"the term 1/x1 is not polynomial|the term x1\*\*\(-1\)"):
         parse_polynomial(1 / x1, (x1, x2))
+
+
+def test_recast_trig_certifies_the_damped_pendulum_and_holds_along_real_trajectories():
+    """x' = y, y' = -sin(x) - y with sin_x, cos_x as new states on the unit circle."""
+    sympy = pytest.importorskip("sympy")
+    x, y = sympy.symbols("x y")
+    kw = dict(initial=[sympy.Rational(1, 16) - x**2 - y**2], unsafe=[y - 2], domain=[4 - x**2, 9 - y**2],
+              degree=2, sample_bounds=[(-2, 2), (-3, 3)])
+    with pytest.raises(ValueError, match=r"sin\(x\)"):
+        find_barrier([y, -sympy.sin(x) - y], [x, y], **kw)
+    res = find_barrier([y, -sympy.sin(x) - y], [x, y], recast_trig=True, **kw)
+    assert res.status is BarrierStatus.VERIFIED, res.message
+    assert res.variables == ("x", "y", "sin_x", "cos_x")
+    # Euler steps of the real pendulum from the initial disc: B(x, y, sin x, cos x) stays <= 0.
+    z = _disc(0, 0, 0.25, n=50)
+    for _ in range(2000):
+        lifted = np.column_stack([z, np.sin(z[:, 0]), np.cos(z[:, 0])])
+        assert np.all(res.evaluate(lifted) <= 1e-9)
+        z = z + 0.005 * np.column_stack([z[:, 1], -np.sin(z[:, 0]) - z[:, 1]])

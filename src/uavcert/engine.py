@@ -249,6 +249,92 @@ def _check(solution: BarrierSolution, init_pts: list[FloatArray], unsafe_pts: li
     return all_checks, exact_ok
 
 
+def _recast_trig(f: Any, state: tuple[str, ...], sets: list[Any]) -> tuple[Any, tuple[str, ...], list[Any],
+                                                                          list[tuple[int, str, str]]]:
+    """Replace ``sin(v)``, ``cos(v)`` of state variables ``v`` by new states ``sin_v``, ``cos_v``.
+
+    Returns the new field (with ``sin_v' = cos_v * f_v``, ``cos_v' = -sin_v * f_v``), the
+    extended state names, the sets with the same substitution, and ``(j, sin_v, cos_v)`` per
+    recast variable. Only sympy expressions are searched; ``sin(2 x)`` and the like stay.
+    """
+    import sympy
+
+    comps = list(f)
+    syms = {n: sympy.Symbol(n) for n in state}
+    found: list[int] = []
+    for e in comps + [g for g in _flat(sets)]:
+        if not hasattr(e, "atoms"):
+            continue
+        for a in e.atoms(sympy.sin, sympy.cos):
+            arg = a.args[0]
+            if isinstance(arg, sympy.Symbol) and str(arg) in syms:
+                j = state.index(str(arg))
+                if j not in found:
+                    found.append(j)
+    if not found:
+        return f, state, sets, []
+    found.sort()
+    subs: dict[Any, Any] = {}
+    new: list[tuple[int, str, str]] = []
+    for j in found:
+        sn, cn = f"sin_{state[j]}", f"cos_{state[j]}"
+        if sn in state or cn in state:
+            raise ValueError(f"recast_trig: the names {sn}, {cn} are taken")
+        new.append((j, sn, cn))
+        for e in list(comps) + list(_flat(sets)):
+            if hasattr(e, "atoms"):
+                for a in e.atoms(sympy.sin, sympy.cos):
+                    if a.args[0] == sympy.Symbol(state[j]) or str(a.args[0]) == state[j]:
+                        subs[a] = sympy.Symbol(sn) if isinstance(a, sympy.sin) else sympy.Symbol(cn)
+
+    def sub(e: Any) -> Any:
+        return e.xreplace(subs) if hasattr(e, "xreplace") else e
+
+    comps = [sub(e) for e in comps]
+    for j, sn, cn in new:
+        fv = comps[j]
+        comps.append(sympy.Symbol(cn) * fv)
+        comps.append(-sympy.Symbol(sn) * fv)
+    return comps, state + tuple(n for _, sn, cn in new for n in (sn, cn)), _map(sets, sub), new
+
+
+def _flat(x: Any) -> list[Any]:
+    if isinstance(x, (list, tuple)):
+        return [e for item in x for e in _flat(item)]
+    return [x]
+
+
+def _map(x: Any, fn: Callable[[Any], Any]) -> Any:
+    if isinstance(x, (list, tuple)):
+        return [_map(item, fn) for item in x]
+    return fn(x)
+
+
+def _sample(pieces: Sequence[Polynomial], bounds: FloatArray, n: int, rng: np.random.Generator,
+            trig: list[tuple[int, int, int]], skip: set[int]) -> FloatArray:
+    """As :func:`uavcert.programs.sample_in`, with each recast pair ``(j, s, c)`` set to ``sin, cos`` of column j.
+
+    Set polynomials whose ``id`` is in ``skip`` (the circle constraints) are not tested:
+    they hold by construction, up to rounding.
+    """
+    if not trig:
+        return sample_in(pieces, bounds, n, rng)
+    k = bounds.shape[0]
+    keep = np.zeros((0, k))
+    tested = [g for g in pieces if id(g) not in skip]
+    for _ in range(50):
+        cand = rng.uniform(bounds[:, 0], bounds[:, 1], size=(20 * n, k))
+        for j, si, ci in trig:
+            cand[:, si], cand[:, ci] = np.sin(cand[:, j]), np.cos(cand[:, j])
+        ok = np.ones(len(cand), dtype=bool)
+        for g in tested:
+            ok &= g.evaluate(cand) >= 0
+        keep = np.concatenate([keep, cand[ok]])
+        if len(keep) >= n:
+            break
+    return keep[:n]
+
+
 def find_barrier(
     f: Sequence[Any] | Callable[..., Sequence[Any]],
     variables: Any,
@@ -261,6 +347,7 @@ def find_barrier(
     parameters: Mapping[Any, tuple[float, float]] | None = None,
     forms: Sequence[Form] | None = None,
     time_limit: float | None = None,
+    recast_trig: bool = False,
     solver: str | None = None,
     sample_bounds: Sequence[tuple[float, float]] | None = None,
     samples: int = 5000,
@@ -307,6 +394,13 @@ def find_barrier(
     time_limit
         Seconds for the whole call: checked before each form (a solve that has started
         runs to its end); when it fires the status is ``TIME_LIMIT``.
+    recast_trig
+        Recast ``sin(v)`` and ``cos(v)`` of a state variable ``v`` (sympy expressions only)
+        as two new states ``sin_v``, ``cos_v`` with ``sin_v' = cos_v v'``, ``cos_v' = -sin_v v'``
+        and ``sin_v^2 + cos_v^2 = 1`` added to every set (two inequalities). The certificate
+        is then for the lifted system, whose trajectories include the real ones, so it is
+        sound for them; B is a polynomial in the lifted variables (:attr:`BarrierResult.variables`).
+        False (default): such terms are refused.
     solver
         ``"clarabel"`` (default), ``"scs"``, ``"csdp"`` or ``"mosek"``.
     sample_bounds
@@ -330,6 +424,15 @@ def find_barrier(
     """
     t_start = time.perf_counter()
     state = variable_names(variables)
+    n_orig = len(state)
+    trig_names: list[tuple[int, str, str]] = []
+    if recast_trig:
+        if callable(f) and not _is_expr(f):
+            import sympy
+
+            f = f(*[sympy.Symbol(n) for n in state])
+        f, state, sets_, trig_names = _recast_trig(f, state, [initial, unsafe, domain])
+        initial, unsafe, domain = sets_[0], sets_[1], sets_[2]
     par = dict(parameters or {})
     par_names = variable_names(list(par), "parameters")
     names = state + par_names
@@ -358,6 +461,16 @@ def find_barrier(
             raise ValueError(f"parameters[{name!r}]: need finite lo <= hi, got {rng_!r}")
         boxes.append((lo, hi))
     par_sets = tuple(_interval(len(state) + i, lo, hi, k) for i, (lo, hi) in enumerate(boxes))
+    circle: list[Polynomial] = []
+    trig_cols: list[tuple[int, int, int]] = []
+    for j, sn, cn in trig_names:
+        si, ci = names.index(sn), names.index(cn)
+        trig_cols.append((j, si, ci))
+        r2 = Polynomial.variable(si, k) * Polynomial.variable(si, k) + Polynomial.variable(ci, k) * \
+            Polynomial.variable(ci, k)
+        circle += [Polynomial.constant(1.0, k) - r2, r2 - Polynomial.constant(1.0, k)]
+    par_sets = tuple(circle) + par_sets
+    skip = {id(g) for g in circle}
     field = _field(f, state, names) + [Polynomial.zero(k) for _ in par_names]
     inits = [pc + par_sets for pc in _pieces("initial", initial, names)]
     unsafes = [pc + par_sets for pc in _pieces("unsafe", unsafe, names)]
@@ -396,19 +509,22 @@ def find_barrier(
         derivative_rate=0.0,
         **problem_options,
     )
+    lifted = [(-1.0, 1.0)] * (len(state) - n_orig)
     if sample_bounds is not None:
         sb = [tuple(b) for b in sample_bounds]
-        if len(sb) == len(state):
+        if len(sb) == n_orig:
+            sb += lifted + boxes
+        elif len(sb) == len(state):
             sb += boxes
         if len(sb) != k:
             raise ValueError(f"sample_bounds: {len(sb)} intervals for {k} variables and parameters {names}")
     else:
-        sb = [(-5.0, 5.0)] * len(state) + boxes
+        sb = [(-5.0, 5.0)] * n_orig + lifted + boxes
     bounds = np.array(sb, dtype=float)
     rng = np.random.default_rng(seed)
-    init_pts = [sample_in(pc, bounds, samples, rng) for pc in inits]
-    unsafe_pts = [sample_in(pc, bounds, samples, rng) for pc in unsafes]
-    dom_pts = sample_in(dom, bounds, samples, rng)
+    init_pts = [_sample(pc, bounds, samples, rng, trig_cols, skip) for pc in inits]
+    unsafe_pts = [_sample(pc, bounds, samples, rng, trig_cols, skip) for pc in unsafes]
+    dom_pts = _sample(dom, bounds, samples, rng, trig_cols, skip)
 
     attempts: list[tuple[str, str]] = []
     reported: tuple[BarrierSolution, BarrierCheck] | None = None

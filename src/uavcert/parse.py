@@ -213,7 +213,7 @@ def _from_sympy(expr: Any, variables: tuple[str, ...]) -> Polynomial:
         raise ValueError(
             f"cannot read polynomial {shown}: the term {bad} is not polynomial in "
             f"{', '.join(variables)} (sin, cos, exp, roots and division by a variable are not supported; "
-            "recast sin/cos with two new states s, c and the constraint s^2 + c^2 = 1)"
+            "find_barrier(..., recast_trig=True) recasts sin(v), cos(v) of a variable as two new states)"
         )
     gens = [by_name.get(n, sympy.Symbol(n)) for n in variables]
     try:
