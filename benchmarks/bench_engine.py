@@ -110,6 +110,20 @@ SYSTEMS = [
            [_disc(0, 0, 0.5)], [["x - 2"]], None, [(-5, 5), (-5, 5)]),
 ]
 
+
+def _pendulum() -> System:
+    # The damped pendulum x' = y, y' = -sin(x) - y (e.g. Khalil, Nonlinear Systems, Ex. 1.2.1
+    # with unit constants), certified with sin(x), cos(x) recast as states on the unit circle.
+    import sympy
+
+    x, y = sympy.symbols("x y")
+    return System("damped pendulum (sin recast)", "textbook (Khalil)", [y, -sympy.sin(x) - y], ["x", "y"],
+                  [_disc(0, 0, 0.25)], [["y - 2"]], ["4 - x^2", "9 - y^2"], [(-2, 2), (-3, 3)],
+                  options={"recast_trig": True})
+
+
+SYSTEMS.append(_pendulum())
+
 # FOSSIL 2.0 "Barr2" (x' = exp(-x) + y - 1, y' = -sin(x)^2): not polynomial; the engine
 # must refuse it with a message naming the term.
 NON_POLYNOMIAL = ("FOSSIL Barr2", "Zhao et al. HSCC 2020 / FOSSIL 2.0")
@@ -142,24 +156,43 @@ def soundness(sys_: System, res: BarrierResult, rng: np.random.Generator) -> tup
     par = sys_.options.get("parameters", {})
     names = list(sys_.variables) + list(par)
     bounds = np.array(list(sys_.bounds) + list(par.values()), dtype=float)
-    x0 = _sample(sys_.initial, names, bounds, 400, rng)
-    xu = _sample(sys_.unsafe, names, bounds, 400, rng)
-    if np.any(res.evaluate(x0) > 0):
-        return False, "B > 0 on a sample of X0"
-    if len(xu) and np.any(res.evaluate(xu) <= 0):
-        return False, "B <= 0 on a sample of Xu"
     dom = [sys_.domain] if sys_.domain is not None else [[]]
     in_dom = _inside(dom, names)
     in_unsafe = _inside(sys_.unsafe, names)
-    field = [parse_polynomial(e, tuple(names)) for e in sys_.f] + [parse_polynomial("0", tuple(names))] * len(par)
+    k = len(names)
+    lift: Callable[[np.ndarray], np.ndarray] = lambda z: z  # noqa: E731
+    if sys_.options.get("recast_trig"):
+        import sympy
+
+        syms = sympy.symbols(names)
+        real = sympy.lambdify(syms, list(sys_.f), "numpy")
+        trig = [(names.index(v[4:]), np.sin if v.startswith("sin_") else np.cos) for v in res.variables[k:]]
+
+        def lift(z: np.ndarray) -> np.ndarray:
+            z = np.atleast_2d(z)
+            return np.column_stack([z] + [fn(z[:, j]) for j, fn in trig])
+
+        def rhs(_t: float, z: np.ndarray) -> np.ndarray:
+            return np.array(real(*z), dtype=float)
+    else:
+        field = [parse_polynomial(e, tuple(names)) for e in sys_.f] + [parse_polynomial("0", tuple(names))] * len(par)
+
+        def rhs(_t: float, z: np.ndarray) -> np.ndarray:
+            return np.array([p.evaluate(z.reshape(1, k))[0] for p in field])
+
+    def b_at(z: np.ndarray) -> np.ndarray:
+        return res.evaluate(lift(z))
+
+    x0 = _sample(sys_.initial, names, bounds, 400, rng)
+    xu = _sample(sys_.unsafe, names, bounds, 400, rng)
+    if np.any(b_at(x0) > 0):
+        return False, "B > 0 on a sample of X0"
+    if len(xu) and np.any(b_at(xu) <= 0):
+        return False, "B <= 0 on a sample of Xu"
     # Starts: X0 samples and samples of {B <= 0} in the domain.
     box = rng.uniform(bounds[:, 0], bounds[:, 1], size=(4000, len(names)))
-    cert = box[(res.evaluate(box) <= 0) & np.array([in_dom(z) for z in box])]
+    cert = box[(b_at(box) <= 0) & np.array([in_dom(z) for z in box])]
     starts = np.concatenate([x0[:15], cert[:15]])
-    k = len(names)
-
-    def rhs(_t: float, z: np.ndarray) -> np.ndarray:
-        return np.array([p.evaluate(z.reshape(1, k))[0] for p in field])
 
     for z0 in starts:
         sol = solve_ivp(rhs, (0.0, sys_.horizon), z0, method="LSODA", max_step=0.05, rtol=1e-8, atol=1e-10)
