@@ -207,8 +207,11 @@ def _build(
         prog.AddLinearCost(sum((float(wt) * coef_map[m] for wt, m in zip(weights, monos, strict=True) if wt), 0.0))
 
     conds = [] if fixed_barrier is not None else [
-        _Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree),
-        _Condition("unsafe", 0, bar - problem.unsafe_margin, problem.unsafe, problem.degree),
+        _Condition("initial", i, -bar - problem.initial_margin, piece, problem.degree)
+        for i, piece in enumerate((problem.initial, *problem.extra_initial))
+    ] + [
+        _Condition("unsafe", i, bar - problem.unsafe_margin, piece, problem.degree)
+        for i, piece in enumerate((problem.unsafe, *problem.extra_unsafe))
     ]
     deriv, dd, w = _derivative_target(prog, problem, bar, x, free_l, multiplier_degree)
     for i in range(len(problem.domain)):
