@@ -434,44 +434,15 @@ def find_barrier(
         f, state, sets_, trig_names = _recast_trig(f, state, [initial, unsafe, domain])
         initial, unsafe, domain = sets_[0], sets_[1], sets_[2]
     par = dict(parameters or {})
-    par_names = variable_names(list(par), "parameters")
-    names = state + par_names
+    names = state + variable_names(list(par), "parameters")
     if len(set(names)) != len(names):
         raise ValueError(f"variables/parameters: names must be distinct, got {names}")
-    bad_keys = {"variables", "field", "denominator", "initial", "unsafe", "domain", "degree",
-                "extra_initial", "extra_unsafe"}
-    allowed = {fl.name for fl in dataclasses.fields(BarrierProblem)} - bad_keys
-    unknown = set(problem_options) - allowed
-    if unknown:
-        raise TypeError(f"find_barrier() got unknown option(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
-    if isinstance(degree, bool) or not isinstance(degree, numbers.Integral) or degree < 2 or degree % 2:
-        raise ValueError(f"degree: must be an even integer >= 2 (a barrier's SOS conditions need even degree), "
-                         f"got {degree!r}")
-    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real)
-                                   or not time_limit > 0):
-        raise ValueError(f"time_limit: must be a number of seconds > 0, got {time_limit!r}")
+    _check_arguments(problem_options, degree, time_limit)
     k = len(names)
-    boxes = []
-    for name, rng_ in zip(par_names, par.values(), strict=True):
-        try:
-            lo, hi = (float(v) for v in rng_)
-        except (TypeError, ValueError):
-            raise ValueError(f"parameters[{name!r}]: expected (lo, hi), got {rng_!r}") from None
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-            raise ValueError(f"parameters[{name!r}]: need finite lo <= hi, got {rng_!r}")
-        boxes.append((lo, hi))
-    par_sets = tuple(_interval(len(state) + i, lo, hi, k) for i, (lo, hi) in enumerate(boxes))
-    circle: list[Polynomial] = []
-    trig_cols: list[tuple[int, int, int]] = []
-    for j, sn, cn in trig_names:
-        si, ci = names.index(sn), names.index(cn)
-        trig_cols.append((j, si, ci))
-        r2 = Polynomial.variable(si, k) * Polynomial.variable(si, k) + Polynomial.variable(ci, k) * \
-            Polynomial.variable(ci, k)
-        circle += [Polynomial.constant(1.0, k) - r2, r2 - Polynomial.constant(1.0, k)]
-    par_sets = tuple(circle) + par_sets
-    skip = {id(g) for g in circle}
-    field = _field(f, state, names) + [Polynomial.zero(k) for _ in par_names]
+    boxes = _parameter_boxes(par, names[len(state):])
+    circle, trig_cols = _circle_sets(trig_names, names)
+    par_sets = tuple(circle) + tuple(_interval(len(state) + i, lo, hi, k) for i, (lo, hi) in enumerate(boxes))
+    field = _field(f, state, names) + [Polynomial.zero(k) for _ in par]
     inits = [pc + par_sets for pc in _pieces("initial", initial, names)]
     unsafes = [pc + par_sets for pc in _pieces("unsafe", unsafe, names)]
     if domain is None:
@@ -480,22 +451,7 @@ def find_barrier(
         if isinstance(domain, (str, Polynomial)) or _is_expr(domain):
             domain = [domain]
         dom = tuple(_poly(f"domain[{j}]", g, names) for j, g in enumerate(domain)) + par_sets
-    if forms is None:
-        rates: tuple[Form, ...] = (float(problem_options.pop("derivative_rate")),) \
-            if "derivative_rate" in problem_options else DEFAULT_FORMS
-    else:
-        if isinstance(forms, (str, numbers.Real)):
-            raise ValueError(f"forms: expected a list of rates, got {forms!r}")
-        rates = tuple(_form(r) for r in forms)
-        if not rates:
-            raise ValueError("forms: needs at least one rate")
-        problem_options.pop("derivative_rate", None)
-    if "derivative_multiplier" in problem_options:
-        raise TypeError("find_barrier() takes no derivative_multiplier; use forms=[(rate, 'radial')]")
-    radial = Polynomial.zero(k)
-    for j in range(len(state)):
-        radial = radial + Polynomial.variable(j, k) * Polynomial.variable(j, k)
-
+    rates = _rates(forms, problem_options)
     problem = BarrierProblem(
         variables=names,
         field=tuple(field),
@@ -509,23 +465,113 @@ def find_barrier(
         derivative_rate=0.0,
         **problem_options,
     )
-    lifted = [(-1.0, 1.0)] * (len(state) - n_orig)
-    if sample_bounds is not None:
-        sb = [tuple(b) for b in sample_bounds]
-        if len(sb) == n_orig:
-            sb += lifted + boxes
-        elif len(sb) == len(state):
-            sb += boxes
-        if len(sb) != k:
-            raise ValueError(f"sample_bounds: {len(sb)} intervals for {k} variables and parameters {names}")
-    else:
-        sb = [(-5.0, 5.0)] * n_orig + lifted + boxes
-    bounds = np.array(sb, dtype=float)
+    bounds = _sample_bounds(sample_bounds, n_orig, len(state), boxes, names)
     rng = np.random.default_rng(seed)
-    init_pts = [_sample(pc, bounds, samples, rng, trig_cols, skip) for pc in inits]
-    unsafe_pts = [_sample(pc, bounds, samples, rng, trig_cols, skip) for pc in unsafes]
-    dom_pts = _sample(dom, bounds, samples, rng, trig_cols, skip)
+    skip = {id(g) for g in circle}
+    points = ([_sample(pc, bounds, samples, rng, trig_cols, skip) for pc in inits],
+              [_sample(pc, bounds, samples, rng, trig_cols, skip) for pc in unsafes],
+              _sample(dom, bounds, samples, rng, trig_cols, skip))
+    radial = Polynomial.zero(k)
+    for j in range(len(state)):
+        radial = radial + Polynomial.variable(j, k) * Polynomial.variable(j, k)
+    return _try_forms(problem, rates, radial, points, solver, time_limit, t_start)
 
+
+def _check_arguments(problem_options: Mapping[str, Any], degree: Any, time_limit: Any) -> None:
+    """One-line errors for unknown options, a bad degree or a bad time limit."""
+    bad_keys = {"variables", "field", "denominator", "initial", "unsafe", "domain", "degree",
+                "extra_initial", "extra_unsafe"}
+    allowed = {fl.name for fl in dataclasses.fields(BarrierProblem)} - bad_keys
+    unknown = set(problem_options) - allowed
+    if unknown:
+        raise TypeError(f"find_barrier() got unknown option(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    if "derivative_multiplier" in problem_options:
+        raise TypeError("find_barrier() takes no derivative_multiplier; use forms=[(rate, 'radial')]")
+    if isinstance(degree, bool) or not isinstance(degree, numbers.Integral) or degree < 2 or degree % 2:
+        raise ValueError(f"degree: must be an even integer >= 2 (a barrier's SOS conditions need even degree), "
+                         f"got {degree!r}")
+    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real)
+                                   or not float(time_limit) > 0):
+        raise ValueError(f"time_limit: must be a number of seconds > 0, got {time_limit!r}")
+
+
+def _parameter_boxes(par: Mapping[Any, Any], names: Sequence[str]) -> list[tuple[float, float]]:
+    """The ``(lo, hi)`` box of every parameter, checked."""
+    boxes = []
+    for name, rng_ in zip(names, par.values(), strict=True):
+        try:
+            lo, hi = (float(v) for v in rng_)
+        except (TypeError, ValueError):
+            raise ValueError(f"parameters[{name!r}]: expected (lo, hi), got {rng_!r}") from None
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ValueError(f"parameters[{name!r}]: need finite lo <= hi, got {rng_!r}")
+        boxes.append((lo, hi))
+    return boxes
+
+
+def _circle_sets(
+    trig_names: Sequence[tuple[int, str, str]], names: Sequence[str]
+) -> tuple[list[Polynomial], list[tuple[int, int, int]]]:
+    """``sin_v^2 + cos_v^2 = 1`` as two inequalities per recast variable, and the columns ``(v, sin_v, cos_v)``."""
+    k = len(names)
+    circle: list[Polynomial] = []
+    cols: list[tuple[int, int, int]] = []
+    for j, sn, cn in trig_names:
+        si, ci = names.index(sn), names.index(cn)
+        cols.append((j, si, ci))
+        r2 = Polynomial.variable(si, k) * Polynomial.variable(si, k) + Polynomial.variable(ci, k) * \
+            Polynomial.variable(ci, k)
+        circle += [Polynomial.constant(1.0, k) - r2, r2 - Polynomial.constant(1.0, k)]
+    return circle, cols
+
+
+def _rates(forms: Sequence[Form] | None, problem_options: dict[str, Any]) -> tuple[Form, ...]:
+    """The derivative forms to try, in order (``derivative_rate`` in the options: only that one)."""
+    if forms is None:
+        if "derivative_rate" in problem_options:
+            return (float(problem_options.pop("derivative_rate")),)
+        return DEFAULT_FORMS
+    if isinstance(forms, (str, numbers.Real)):
+        raise ValueError(f"forms: expected a list of rates, got {forms!r}")
+    rates = tuple(_form(r) for r in forms)
+    if not rates:
+        raise ValueError("forms: needs at least one rate")
+    problem_options.pop("derivative_rate", None)
+    return rates
+
+
+def _sample_bounds(
+    sample_bounds: Sequence[tuple[float, float]] | None, n_orig: int, n_state: int,
+    boxes: Sequence[tuple[float, float]], names: Sequence[str],
+) -> NDArray[np.float64]:
+    """The sampling box of every variable: the caller's (default +-5), [-1, 1] for recast ones, the parameter boxes."""
+    lifted = [(-1.0, 1.0)] * (n_state - n_orig)
+    if sample_bounds is None:
+        return np.array([(-5.0, 5.0)] * n_orig + lifted + list(boxes), dtype=float)
+    sb = [tuple(b) for b in sample_bounds]
+    if len(sb) == n_orig:
+        sb += lifted + list(boxes)
+    elif len(sb) == n_state:
+        sb += list(boxes)
+    if len(sb) != len(names):
+        raise ValueError(f"sample_bounds: {len(sb)} intervals for {len(names)} variables and parameters {names}")
+    return np.array(sb, dtype=float)
+
+
+def _outcome(solution: BarrierSolution, checks: BarrierCheck, exact_ok: bool) -> BarrierStatus:
+    if solution.status is SearchStatus.FOUND:
+        return BarrierStatus.VERIFIED if checks.ok and exact_ok else BarrierStatus.FAILED_CHECK
+    return {SearchStatus.INFEASIBLE: BarrierStatus.INFEASIBLE,
+            SearchStatus.NUMERICAL: BarrierStatus.NUMERICAL}.get(solution.status, BarrierStatus.ERROR)
+
+
+def _try_forms(
+    problem: BarrierProblem, rates: Sequence[Form], radial: Polynomial,
+    points: tuple[list[FloatArray], list[FloatArray], FloatArray], solver: str | None, time_limit: float | None,
+    t_start: float,
+) -> BarrierResult:
+    """Search and check each derivative form in turn; the first that passes every check, else the most telling."""
+    init_pts, unsafe_pts, dom_pts = points
     attempts: list[tuple[str, str]] = []
     reported: tuple[BarrierSolution, BarrierCheck] | None = None
     outcomes: list[BarrierStatus] = []
@@ -541,19 +587,13 @@ def find_barrier(
             prob = dataclasses.replace(problem, derivative_rate=rate)
         solution = search_barrier(prob, solver=solver)
         checks, exact_ok = _check(solution, init_pts, unsafe_pts, dom_pts)
-        if solution.status is SearchStatus.FOUND:
-            outcome = BarrierStatus.VERIFIED if checks.ok and exact_ok else BarrierStatus.FAILED_CHECK
-        else:
-            outcome = {
-                SearchStatus.INFEASIBLE: BarrierStatus.INFEASIBLE,
-                SearchStatus.NUMERICAL: BarrierStatus.NUMERICAL,
-            }.get(solution.status, BarrierStatus.ERROR)
+        outcome = _outcome(solution, checks, exact_ok)
         outcomes.append(outcome)
         word = {BarrierStatus.FAILED_CHECK: "candidate rejected by the checks"}.get(outcome, outcome.name.lower())
         attempts.append((_form_name(rate), f"{word} ({solution.solver_status}, {solution.seconds:.2g} s)"))
         if outcome is BarrierStatus.VERIFIED:
             return BarrierResult(outcome, solution.barrier, solution, checks, _form_name(rate), tuple(attempts),
-                                 time.perf_counter() - t_start, names)
+                                 time.perf_counter() - t_start, problem.variables)
         if reported is None or (outcome is BarrierStatus.FAILED_CHECK and reported[0].status
                                 is not SearchStatus.FOUND):
             reported = (solution, checks)
@@ -569,4 +609,5 @@ def find_barrier(
         status = BarrierStatus.ERROR
     assert reported is not None
     sol, chk = reported
-    return BarrierResult(status, sol.barrier, sol, chk, None, tuple(attempts), time.perf_counter() - t_start, names)
+    return BarrierResult(status, sol.barrier, sol, chk, None, tuple(attempts), time.perf_counter() - t_start,
+                         problem.variables)
