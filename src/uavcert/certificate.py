@@ -35,8 +35,8 @@ from uavcert.programs import barrier_sets
 from uavcert.rational import ARITHMETIC, DENOMINATOR_BITS, gram_to_json
 from uavcert.results import BarrierId, ObstacleResult, Verification
 
-__all__ = ["FORMAT", "PROOF_OPTIONS", "SET_OPTIONS", "certificate_dict", "exact_label", "read_certificate",
-           "write_certificate"]
+__all__ = ["FORMAT", "PROOF_OPTIONS", "SET_OPTIONS", "STATUSES", "certificate_dict", "exact_label",
+           "read_certificate", "validate_tree", "write_certificate"]
 
 FORMAT = "uavcert.certificate/1"
 
@@ -294,22 +294,102 @@ def write_certificate(v: Verification, path: str | Path) -> Path:
     return out
 
 
+MAX_FILE_BYTES = 64 * 2**20
+"""Largest certificate file :func:`read_certificate` reads [bytes] (the corridor's is about 1.5 MB)."""
+MAX_DEPTH = 32
+"""Deepest nesting of lists and objects in a certificate file (a genuine one nests 8 deep)."""
+MAX_MAGNITUDE = 1e30
+"""Largest absolute value of any number in a certificate file."""
+MAX_INT_DIGITS = 24
+"""Longest integer literal in a certificate file [digits]."""
+MAX_STRING = 100_000
+"""Longest string in a certificate file [characters] (exact rationals, notes)."""
+STATUSES = ("verified", "failed")
+"""The values of ``status`` that format ``uavcert.certificate/1`` allows."""
+
+
+class _Literal:
+    """A JSON literal that is no finite number (``NaN``, ``Infinity``, an over-long integer), kept to be named."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
+def _parse_int(text: str) -> int | _Literal:
+    return _Literal(text) if len(text.lstrip("-")) > MAX_INT_DIGITS else int(text)
+
+
+def _bad_leaf(v: Any) -> str | None:
+    """Why a leaf of a certificate is unacceptable, or None."""
+    if isinstance(v, _Literal):
+        if v.text.lstrip("-").isdigit():
+            return f"integer literal longer than {MAX_INT_DIGITS} digits"
+        return f"not a finite number: {v.text}"
+    if isinstance(v, float) and not (math.isfinite(v) and abs(v) <= MAX_MAGNITUDE):
+        return f"number out of range (|x| <= {MAX_MAGNITUDE:g}): {v!r}"
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > MAX_MAGNITUDE:
+        return f"number out of range (|x| <= {MAX_MAGNITUDE:g}): {v}"
+    if isinstance(v, str) and len(v) > MAX_STRING:
+        return f"string longer than {MAX_STRING} characters"
+    return None
+
+
+def _field(path: tuple[str | int, ...]) -> str:
+    return "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in path).lstrip(".")
+
+
+def validate_tree(data: Any, name: str) -> None:
+    """Every leaf a finite number of bounded size, a bounded string, a bool or null; nesting bounded.
+
+    Raises CertificateError naming the first offending field (iterative: no recursion).
+    """
+    stack: list[tuple[tuple[str | int, ...], Any]] = [((), data)]
+    while stack:
+        path, v = stack.pop()
+        if len(path) > MAX_DEPTH:
+            raise CertificateError(name, _field(path[:MAX_DEPTH]), f"nested deeper than {MAX_DEPTH} levels")
+        if isinstance(v, dict):
+            stack.extend(((*path, str(k)), x) for k, x in v.items())
+        elif isinstance(v, list):
+            stack.extend(((*path, i), x) for i, x in enumerate(v))
+        else:
+            why = _bad_leaf(v)
+            if why is not None:
+                raise CertificateError(name, _field(path), why)
+
+
 def read_certificate(path: str | Path) -> dict[str, Any]:
-    """Read a certificate file; raise CertificateError if it is not one."""
+    """Read a certificate file; raise CertificateError if it is not one.
+
+    Bounded: a file over :data:`MAX_FILE_BYTES`, nested deeper than :data:`MAX_DEPTH`, with
+    a number that is not finite or exceeds :data:`MAX_MAGNITUDE` (``NaN`` / ``Infinity``
+    literals, ``1e400``, over-long integers) or an over-long string is rejected with the
+    field named; so is a ``status`` outside :data:`STATUSES`.
+    """
     p = Path(path)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise CertificateError(p.name, "", f"file larger than {MAX_FILE_BYTES} bytes ({size})")
+        data = json.loads(p.read_text(encoding="utf-8"), parse_int=_parse_int, parse_constant=_Literal)
     except FileNotFoundError:
         raise CertificateError(str(path), "", "no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except RecursionError:
+        raise CertificateError(p.name, "", f"nested too deep (more than {MAX_DEPTH} levels allowed)") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # json.JSONDecodeError is a ValueError
         raise CertificateError(str(path), "", f"not a readable JSON file ({exc})") from None
     if not isinstance(data, dict):
         raise CertificateError(p.name, "", "not a JSON object")
+    validate_tree(data, p.name)
     if data.get("format") != FORMAT:
         raise CertificateError(p.name, "format", f"expected {FORMAT!r}, got {data.get('format')!r}")
     for key in ("scenario", "normalization", "barriers", "model", "status"):
         if key not in data:
             raise CertificateError(p.name, key, "missing")
+    if data["status"] not in STATUSES:
+        raise CertificateError(p.name, "status", f"must be one of {', '.join(STATUSES)}; got {data['status']!r}")
+    for key, kind in (("scenario", dict), ("normalization", dict), ("barriers", list), ("model", dict),
+                      ("proof", dict), ("checks", dict), ("guards", list)):
+        if key in data and not isinstance(data[key], kind):
+            raise CertificateError(p.name, key, f"must be a JSON {'object' if kind is dict else 'array'}")
     return data
-
-

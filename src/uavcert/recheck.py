@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -25,6 +26,7 @@ from uavcert.certificate import PROOF_OPTIONS, SET_OPTIONS, exact_label, read_ce
 from uavcert.check import BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
 from uavcert.exact import ExactBarrierCheck, ExactCheck, exact_check_barrier, exact_check_positive
+from uavcert.geometry import distance_to_polygon
 from uavcert.model import RationalModel
 from uavcert.options import VerifyOptions
 from uavcert.polynomial import Normalization, Polynomial
@@ -33,6 +35,7 @@ from uavcert.programs import barrier_problem, barrier_sets, sample_barrier_sets
 from uavcert.rational import ARITHMETIC, gram_from_json
 from uavcert.results import FACES, BarrierId, certified_mask
 from uavcert.scenario import Scenario, scenario_from_dict
+from uavcert.simulate import closed_loop_field, in_any_obstacle
 
 __all__ = ["FileCheck", "check_certificate"]
 
@@ -67,6 +70,11 @@ class FileCheck:
     conditions
         One line on what was re-proved, read from ``proof.options`` (degree, where the
         derivative condition holds, collar, band, guards).
+    derived
+        One line per quantity re-derived rather than read: the kinematics, the psi' band
+        test (statistical), the certified fraction.
+    band_seed
+        Seed of the fresh samples of the band test (robust files; rerun with it to reproduce).
     """
 
     ok: bool
@@ -80,10 +88,13 @@ class FileCheck:
     exact_mode: str = "projected"
     guards: dict[str, BarrierCheck] = field(default_factory=dict)
     conditions: str = ""
+    derived: tuple[str, ...] = ()
+    band_seed: int | None = None
 
     def summary_lines(self) -> list[str]:
         """The conditions' shape, one line per obstacle and one for q: float and exact verdicts, with times."""
         lines = [self.conditions] if self.conditions else []
+        lines += list(self.derived)
         if self.exact_q is not None:
             ex = "proved exactly" if self.exact_q.ok else f"NOT proved exactly ({self.exact_q.reason})"
             lines.append(f"q > 0: {ex} ({self.exact_q.seconds:.2f} s)")
@@ -104,24 +115,60 @@ class FileCheck:
         return lines
 
 
+_CONDITIONS = ("initial", "unsafe", "derivative", "lower")
+
+MAX_TERMS = 20_000
+"""Most terms of one polynomial in a file (a degree-8 polynomial in 6 variables has 3,003)."""
+MAX_DEGREE = 24
+"""Highest total degree of a polynomial or a basis monomial in a file."""
+MAX_GRAM = 300
+"""Most rows of one Gram matrix in a file (a genuine degree-4 corridor proof has at most 47)."""
+MAX_RATIONAL = 2_000
+"""Longest exact rational ``"p/q"`` of a stored exact Gram matrix [characters]."""
+
+
+def _exponents(rows: Any, name: str, where: str, n_vars: int, limit: int) -> np.ndarray:
+    """A ``(k, n_vars)`` array of exponents in ``[0, MAX_DEGREE]`` with total degree ``<= MAX_DEGREE``."""
+    if not isinstance(rows, list) or len(rows) > limit:
+        raise CertificateError(name, where, f"must be a list of at most {limit} monomials")
+    if not all(isinstance(r, list) and len(r) == n_vars and all(type(e) is int for e in r) for r in rows):
+        raise CertificateError(name, where, f"each monomial must be {n_vars} integer exponents")
+    e = np.array(rows, dtype=np.int64).reshape(-1, n_vars)
+    if e.size and (e.min() < 0 or e.sum(axis=1).max() > MAX_DEGREE):
+        raise CertificateError(name, where, f"exponents must be >= 0 with total degree <= {MAX_DEGREE}")
+    return e
+
+
+def _numbers(values: Any, name: str, where: str, count: int) -> np.ndarray:
+    """``count`` finite JSON numbers (the reader already bounded their size)."""
+    if not isinstance(values, list) or len(values) != count:
+        raise CertificateError(name, where, f"must be a list of {count} numbers")
+    if not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in values):
+        raise CertificateError(name, where, "must be finite numbers")
+    out = np.array(values, dtype=float)
+    if not np.all(np.isfinite(out)):
+        raise CertificateError(name, where, "must be finite numbers")
+    return out
+
+
 def _poly(d: Any, where: str, name: str, n_vars: int = 3) -> Polynomial:
-    try:
-        p = Polynomial.from_dict(d)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CertificateError(name, where, f"not a polynomial ({exc})") from None
-    if p.monomials.shape[0] and p.monomials.shape[1] != n_vars:
-        raise CertificateError(name, where, f"monomials must have {n_vars} exponents, got {p.monomials.shape[1]}")
-    if p.monomials.shape[0] == 0:
-        p = Polynomial.zero(n_vars)
-    if not np.all(np.isfinite(p.coefficients)):
-        raise CertificateError(name, where, "coefficients must be finite numbers")
-    return p
+    """A polynomial entry ``{"monomials", "coefficients"}``, bounded by MAX_TERMS and MAX_DEGREE."""
+    if not isinstance(d, dict):
+        raise CertificateError(name, where, "not a polynomial (an object with monomials and coefficients)")
+    mons = _exponents(d.get("monomials"), name, f"{where}.monomials", n_vars, MAX_TERMS)
+    coef = _numbers(d.get("coefficients"), name, f"{where}.coefficients", mons.shape[0])
+    return Polynomial(mons, coef) if mons.shape[0] else Polynomial.zero(n_vars)
 
 
-def _square(rows: Any) -> np.ndarray:
+def _square(rows: Any, name: str = "", where: str = "") -> np.ndarray:
     """A stored Gram matrix; ``[]`` is the 0 x 0 one of a multiplier left out (an empty basis)."""
-    g = np.array(rows, dtype=float)
-    return g.reshape(0, 0) if g.size == 0 else g
+    if not isinstance(rows, list) or len(rows) > MAX_GRAM:
+        raise CertificateError(name, where, f"must be a square matrix of at most {MAX_GRAM} rows")
+    n = len(rows)
+    flat = [x for r in rows if isinstance(r, list) and len(r) == n for x in r]
+    if len(flat) != n * n:
+        raise CertificateError(name, where, "must be a square matrix (a list of equally long rows)")
+    return _numbers(flat, name, where, n * n).reshape(n, n)
 
 
 def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCertificate, ...]:
@@ -129,21 +176,29 @@ def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCe
     if not isinstance(sos, list):
         raise CertificateError(name, where, "sos must be a list")
     out = []
-    try:
-        for j, c in enumerate(sos):
-            n = n_deriv if c["condition"] == "derivative" else 3
-            at = f"{where}.sos[{j}]"
-            out.append(SosCertificate(
-                condition=c["condition"],
-                piece=int(c["piece"]),
-                multipliers=tuple(_poly(m, f"{at}.multipliers[{k}]", name, n) for k, m in enumerate(c["multipliers"])),
-                multiplier_grams=tuple(_square(g) for g in c["multiplier_grams"]),
-                multiplier_bases=tuple(np.array(b, dtype=np.int64).reshape(-1, n) for b in c["multiplier_bases"]),
-                gram=_square(c["gram"]),
-                basis=np.array(c["basis"], dtype=np.int64).reshape(-1, n),
-            ))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CertificateError(name, where, f"malformed ({exc})") from None
+    for j, c in enumerate(sos):
+        at = f"{where}.sos[{j}]"
+        if not isinstance(c, dict) or c.get("condition") not in _CONDITIONS or type(c.get("piece")) is not int:
+            raise CertificateError(name, at, "malformed (needs a known condition and an integer piece)")
+        n = n_deriv if c["condition"] == "derivative" else 3
+        mults, grams, bases = (c.get(k) for k in ("multipliers", "multiplier_grams", "multiplier_bases"))
+        if not (isinstance(mults, list) and isinstance(grams, list) and isinstance(bases, list)
+                and len(mults) == len(grams) == len(bases) <= MAX_GRAM):
+            raise CertificateError(name, at, "multipliers, multiplier_grams, multiplier_bases: lists of one length")
+        out.append(SosCertificate(
+            condition=c["condition"],
+            piece=c["piece"],
+            multipliers=tuple(_poly(m, f"{at}.multipliers[{k}]", name, n) for k, m in enumerate(mults)),
+            multiplier_grams=tuple(_square(g, name, f"{at}.multiplier_grams[{k}]") for k, g in enumerate(grams)),
+            multiplier_bases=tuple(_exponents(b, name, f"{at}.multiplier_bases[{k}]", n, MAX_GRAM)
+                                   for k, b in enumerate(bases)),
+            gram=_square(c.get("gram"), name, f"{at}.gram"),
+            basis=_exponents(c.get("basis"), name, f"{at}.basis", n, MAX_GRAM),
+        ))
+        cert = out[-1]
+        if cert.gram.shape[0] != cert.basis.shape[0] or any(
+                g.shape[0] != b.shape[0] for g, b in zip(cert.multiplier_grams, cert.multiplier_bases, strict=True)):
+            raise CertificateError(name, at, "a Gram matrix and its basis differ in size")
     return tuple(out)
 
 
@@ -154,10 +209,8 @@ def _file_scenario(data: dict[str, Any], name: str, reasons: list[str]) -> tuple
     except ScenarioError as exc:
         raise CertificateError(name, "scenario", str(exc)) from None
     nz_d = data["normalization"]
-    try:
-        nz = Normalization(center=np.array(nz_d["center"], float), half_width=np.array(nz_d["half_width"], float))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CertificateError(name, "normalization", str(exc)) from None
+    nz = Normalization(center=_numbers(nz_d.get("center"), name, "normalization.center", 3),
+                       half_width=_numbers(nz_d.get("half_width"), name, "normalization.half_width", 3))
     if not (np.allclose(nz.center, scenario.domain.center, rtol=0, atol=0)
             and np.allclose(nz.half_width, scenario.domain.half_width, rtol=0, atol=0)):
         reasons.append("normalization does not match the scenario's domain box")
@@ -174,7 +227,10 @@ def _file_model(
     p = tuple(_poly(pj, f"model.p[{j}]", name) for j, pj in enumerate(model_d["p"]))
     q = _poly(model_d.get("q"), "model.q", name)
     try:
-        disturbance = tuple(float(d) for d in model_d.get("disturbance", []))
+        dist_d = model_d.get("disturbance", [])
+        if not isinstance(dist_d, list) or any(isinstance(d, bool) or not isinstance(d, (int, float)) for d in dist_d):
+            raise ValueError("must be a list of numbers")
+        disturbance = tuple(float(d) for d in dist_d)
         if disturbance and (len(disturbance) != 3 or not all(math.isfinite(d) and d >= 0 for d in disturbance)):
             raise ValueError("need 3 finite bounds >= 0")
     except (TypeError, ValueError) as exc:
@@ -183,11 +239,15 @@ def _file_model(
     if not isinstance(proof, dict):
         raise CertificateError(name, "proof", "missing: nothing to re-check (Gram matrices are needed)")
     po = proof.get("options", {})
+    if not isinstance(po, dict):
+        raise CertificateError(name, "proof.options", "must be an object")
     try:
         so = {k: po.get(k, d) for k, d in SET_OPTIONS.items()}
         vopts = VerifyOptions.paper(**{k: po[k] for k in PROOF_OPTIONS}, **so)
-        q_gram = np.array(proof["q"]["gram"], dtype=float)
-        q_basis = np.array(proof["q"]["basis"], dtype=np.int64)
+        q_gram = _square(proof["q"]["gram"], name, "proof.q.gram")
+        q_basis = _exponents(proof["q"]["basis"], name, "proof.q.basis", 3, MAX_GRAM)
+        if q_gram.shape[0] != q_basis.shape[0]:
+            raise ValueError("proof.q: the Gram matrix and its basis differ in size")
     except (KeyError, TypeError, ValueError) as exc:
         raise CertificateError(name, "proof", f"incomplete ({exc})") from None
     if any(disturbance) and not vopts.robust:
@@ -208,12 +268,14 @@ class _Recheck:
     samples: int
     stored: bool
     reasons: list[str]
+    stage: list[str] = field(default_factory=lambda: ["barriers"])
     floats: dict[BarrierId, BarrierCheck] = field(default_factory=dict)
     exact: dict[BarrierId, ExactBarrierCheck] = field(default_factory=dict)
 
     def barrier(self, bid: BarrierId, barrier: Polynomial, entry: dict[str, Any], where: str) -> bool:
         """Float and exact checks of one barrier against its conditions rebuilt from the scenario; True if both pass."""
         name, nz = self.name, self.model.normalization
+        self.stage[0] = where
         problem = barrier_problem(self.scenario, self.model, bid, self.options)
         if "derivative_multiplier" in entry:
             mult = _poly(entry["derivative_multiplier"], f"{where}.derivative_multiplier", name)
@@ -280,21 +342,289 @@ class _Recheck:
         return out
 
 
-def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> FileCheck:
+# ----------------------------------------------------------------------------- what the checker re-derives
+
+KINEMATICS_RTOL = 1e-9
+"""Relative tolerance of the re-derived kinematics numerators p[0], p[1] and their bounds (docs/method.md)."""
+MAX_TRIG_DEGREE = 12
+"""Highest degree of the sin / cos interpolants a file may use."""
+BAND_SAMPLES = 4000
+"""Fresh samples of the free domain on which the psi' band is re-tested."""
+BAND_ALPHA = 1e-3
+"""Level of the band test: a true claim is rejected with probability at most this."""
+BAND_MAX_EPS = 0.01
+"""A band claimed for less than 1 - this fraction of the domain covers too little to certify anything."""
+VOLUME_FILE_SAMPLES = 5000
+"""Fewest Monte Carlo points assumed behind a file's certified fraction (the interval allows for its error)."""
+_TRIG_GRID = 200_001
+
+
+def trig_interpolant(func: str, center: float, half_width: float, degree: int) -> tuple[Polynomial, float]:
+    """Chebyshev interpolant of sin or cos of ``psi = center + half_width z`` on [-1, 1] and a rigorous error bound.
+
+    The same construction as :func:`uavcert.fit.trig_interpolant` (which imports the solver,
+    so it is repeated here): the largest error on a grid of spacing h plus ``h / 2`` times a
+    Lipschitz bound of the error (``half_width`` plus the sum of ``|P'|``'s coefficients).
+    """
+    f = {"sin": np.sin, "cos": np.cos}[func]
+    coef: Any = np.polynomial.chebyshev.chebinterpolate(lambda z: f(center + half_width * z), degree)  # type: ignore[type-var]
+    power: np.ndarray = np.array(np.polynomial.chebyshev.cheb2poly(coef), dtype=np.float64)
+    grid = np.linspace(-1.0, 1.0, _TRIG_GRID)
+    h = grid[1] - grid[0]
+    err = float(np.max(np.abs(f(center + half_width * grid) - np.polynomial.polynomial.polyval(grid, power))))
+    lipschitz = half_width + float(np.sum(np.abs(np.arange(1, len(power)) * power[1:])))
+    terms: dict[tuple[int, ...], float] = {(0, 0, d): float(c) for d, c in enumerate(power) if c != 0.0}
+    return Polynomial.from_terms(terms, 3), err + 0.5 * h * lipschitz + 1e-15
+
+
+def _l1(p: Polynomial) -> float:
+    return float(np.sum(np.abs(p.coefficients)))
+
+
+def rederive_kinematics(
+    scenario: Scenario, model: RationalModel, q_lower: float
+) -> tuple[list[str], list[str]]:
+    """Re-derive x', y' of a robust model from the scenario's speed and the stored q; (failures, notes).
+
+    ``p[0]`` must be ``q * S * (-v / h_x)`` and ``p[1]`` ``q * C * (v / h_y)``, with S, C the
+    Chebyshev interpolants of sin and cos (their degrees read off ``deg p - deg q``), up to
+    a mismatch ``e`` of at most :data:`KINEMATICS_RTOL` times ``|q|_1 |S|_1 v / h`` in l1 norm;
+    and ``model.disturbance[j]`` must cover ``v err / h_j + |e|_1 / q_lower`` (the
+    interpolation bound plus what the mismatch can add to ``p_j / q`` on [-1, 1]^3).
+    """
+    failures: list[str] = []
+    notes: list[str] = []
+    nz, v = model.normalization, scenario.aircraft.speed
+    c_psi, h_psi = float(nz.center[2]), float(nz.half_width[2])
+    if len(model.disturbance) != 3:
+        return ["robust certificate without model.disturbance (3 bounds): the kinematics are not covered"], notes
+    for j, (func, sign) in enumerate((("sin", -1.0), ("cos", 1.0))):
+        rate = ("x'", "y'")[j]
+        degree = model.p[j].degree - model.q.degree
+        if not 0 <= degree <= MAX_TRIG_DEGREE or model.q.degree < 0:
+            failures.append(f"model.p[{j}] is not q times a {func} interpolant of degree 0..{MAX_TRIG_DEGREE} "
+                            f"(degree of p[{j}] minus degree of q is {degree})")
+            continue
+        interp, err = trig_interpolant(func, c_psi, h_psi, degree)
+        scale = sign * v / float(nz.half_width[j])
+        expected = model.q * interp * scale
+        mismatch = _l1(model.p[j] - expected)
+        size = _l1(model.q) * _l1(interp) * abs(scale)
+        if not mismatch <= KINEMATICS_RTOL * size:
+            failures.append(f"model.p[{j}] is not the exact kinematics {rate} = {'-' if sign < 0 else ''}v {func}(psi) "
+                            f"of the scenario (speed {v:g} m/s): l1 mismatch {mismatch:.3g}, allowed "
+                            f"{KINEMATICS_RTOL * size:.3g}")
+            continue
+        need = abs(scale) * err + (mismatch / q_lower if q_lower > 0 else math.inf)
+        have = model.disturbance[j]
+        if not have >= need * (1 - KINEMATICS_RTOL):
+            failures.append(f"model.disturbance[{j}] = {have:.6g} is below the re-derived bound {need:.6g} of the "
+                            f"{func} interpolant (degree {degree})")
+            continue
+        notes.append(f"{rate}: re-derived as {func} interpolant (degree {degree}) times q, bound {need:.3g} <= "
+                     f"disturbance[{j}]")
+    return failures, notes
+
+
+def _stated_claim(model_d: dict[str, Any]) -> tuple[int, float]:
+    """The held-out sample size and confidence that ``model.how.psi_rate_band_how`` states (defaults 20000, 0.95)."""
+    how = model_d.get("how")
+    text = how.get("psi_rate_band_how") if isinstance(how, dict) else None
+    n, conf = 20000, 0.95
+    if isinstance(text, str):
+        m = re.search(r"over (\d{1,9}) held-out", text)
+        c = re.search(r"confidence (0\.\d{1,9})", text)
+        n = int(m.group(1)) if m else n
+        conf = float(c.group(1)) if c else conf
+    return n, conf
+
+
+def binomial_threshold(m: int, eps: float, alpha: float) -> int:
+    """Smallest k with ``P(Binomial(m, eps) > k) <= alpha``.
+
+    >>> binomial_threshold(4000, 3.0 / 6000, 1e-3)
+    8
+    """
+    if eps <= 0:
+        return 0
+    if eps >= 1:
+        return m
+    log_p, log_q = math.log(eps), math.log1p(-eps)
+    cdf = 0.0
+    for k in range(m + 1):
+        cdf += math.exp(math.lgamma(m + 1) - math.lgamma(k + 1) - math.lgamma(m - k + 1) + k * log_p + (m - k) * log_q)
+        if 1.0 - cdf <= alpha:
+            return k
+    return m
+
+
+def _free_states(scenario: Scenario, m: int, rng: np.random.Generator, collar: float) -> np.ndarray:
+    """Up to ``m`` states uniform on the free domain farther than ``collar`` from every obstacle.
+
+    Drawn as :func:`uavcert.fit.sample_field` draws them (that module imports the solver).
+    """
+    kept: list[np.ndarray] = []
+    count = 0
+    for _ in range(200):
+        draw = scenario.domain.sample(rng, max(2 * (m - count), 256))
+        free = draw[~in_any_obstacle(scenario, draw)]
+        if collar > 0:
+            for poly in scenario.polygons:
+                free = free[~(distance_to_polygon(free[:, :2], poly) < collar)]
+        kept.append(free[: m - count])
+        count += kept[-1].shape[0]
+        if count >= m:
+            break
+    return np.concatenate(kept) if kept else np.zeros((0, 3))
+
+
+_VARIANTS = 8  # uavcert.fit.UNCERTAIN_VARIANTS
+
+
+def band_test(
+    scenario: Scenario, model: RationalModel, model_d: dict[str, Any], collar: float, seed: int,
+    m: int = BAND_SAMPLES,
+) -> tuple[list[str], str]:
+    """Re-test the psi' band on ``m`` fresh samples of the free domain outside the collar; (failures, note).
+
+    The file claims: with confidence ``conf``, the error ``|psi'_true - psi'_model|`` exceeds
+    the band on at most a fraction ``eps = ln(1 / (1 - conf)) / n`` of that domain (n its
+    held-out samples). The count X of fresh samples beyond the band is then at most
+    Binomial(m, eps); the band fails when X exceeds :func:`binomial_threshold` at level
+    :data:`BAND_ALPHA`. Statistical: see docs/method.md.
+    """
+    n, conf = _stated_claim(model_d)
+    eps = math.log(1.0 / (1.0 - conf)) / n
+    band = model.disturbance[2] * float(model.normalization.half_width[2])
+    if eps > BAND_MAX_EPS:
+        return [f"the psi' band is claimed for only a fraction {1 - eps:.4f} of the domain "
+                f"(needs >= {1 - BAND_MAX_EPS:g})"], ""
+    rng = np.random.default_rng(seed)
+    uncertain = any(o.position_uncertainty for o in scenario.obstacles)
+    envs = [scenario]
+    if uncertain:
+        envs = []
+        for _ in range(_VARIANTS):
+            obstacles = []
+            for o in scenario.obstacles:
+                r = o.position_uncertainty
+                d = rng.uniform(-r, r, size=2) if r else np.zeros(2)
+                obstacles.append({"vertices": [[x + d[0], y + d[1]] for x, y in o.vertices]})
+            envs.append(scenario.replace(obstacles=obstacles))
+    exceed, drawn = 0, 0
+    for i, env in enumerate(envs):
+        share = m // len(envs) + (1 if i < m % len(envs) else 0)
+        states = _free_states(env, share, rng, collar)
+        if states.shape[0] == 0:
+            continue
+        err = np.abs(model.field(states)[:, 2] - closed_loop_field(env, states)[:, 2])
+        exceed += int(np.sum(~(err <= band)))  # NaN counts as beyond the band
+        drawn += states.shape[0]
+    if drawn < m // 2:
+        return [f"the free domain outside the {collar:g} m collar could not be sampled ({drawn} of {m} states)"], ""
+    k = binomial_threshold(drawn, eps, BAND_ALPHA)
+    note = (f"psi' band +-{band:.4g} rad/s re-tested on {drawn} fresh states (seed {seed}): {exceed} beyond it, "
+            f"at most {k} allowed (claim: fraction >= {1 - eps:.6f} within it; Binomial test at level {BAND_ALPHA:g})")
+    if exceed > k:
+        return [f"psi' band refuted: {exceed} of {drawn} fresh states of the free domain have a larger error than "
+                f"+-{band:.4g} rad/s ({exceed / drawn:.1%}; the claim allows at most {k})"], note
+    return [], note
+
+
+def _number(d: Any, key: str, name: str, where: str) -> float | None:
+    """A number field that may be absent, null or ``"nan"`` (None then); anything else is an error."""
+    v = d.get(key) if isinstance(d, dict) else None
+    if v is None or v == "nan":
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise CertificateError(name, f"{where}.{key}", f"must be a number, got {type(v).__name__}")
+    return float(v)
+
+
+def summary_failures(data: dict[str, Any], name: str, robust: bool, n_obstacles: int) -> list[str]:
+    """What the file's own status and records rule out, whatever its proofs say."""
+    out = []
+    status = data["status"]
+    if status != "verified":
+        out.append(f"the file's status is {status!r}: a certificate that verify did not call verified is not one")
+    if n_obstacles == 0:
+        out.append("the scenario has no obstacles: nothing to certify")
+    checks = data.get("checks", {})
+    if not isinstance(checks, dict):
+        raise CertificateError(name, "checks", "must be an object")
+    loop = checks.get("true_loop")
+    collisions = _number(loop, "collisions", name, "checks.true_loop")
+    if collisions is not None and (collisions < 0 or collisions != int(collisions)):
+        raise CertificateError(name, "checks.true_loop.collisions", "must be a count >= 0")
+    if robust and collisions:
+        out.append(f"checks.true_loop records {int(collisions)} colliding true-loop runs from the certified set: "
+                   "the band assumption is refuted")
+    init = checks.get("initial_set")
+    if robust and isinstance(init, dict) and init.get("collision") is not None:
+        out.append("checks.initial_set records a colliding start of the initial set: no certificate of the true "
+                   "loop exists")
+    return out
+
+
+def fraction_failure(data: dict[str, Any], name: str, estimate: float, n: int) -> tuple[list[str], str]:
+    """The stated ``checks.certified_fraction`` against the re-estimate from ``n`` points; (failures, note)."""
+    stated = _number(data.get("checks"), "certified_fraction", name, "checks")
+    sd = math.sqrt(max(estimate * (1 - estimate), 1e-4))
+    tol = 0.01 + 5 * sd * (1 / math.sqrt(n) + 1 / math.sqrt(VOLUME_FILE_SAMPLES))
+    note = f"certified fraction re-estimated: {estimate:.4f} ({n} points)"
+    if stated is None:
+        return [], note + "; the file states none"
+    note += f"; the file states {stated:.4f} (allowed within +-{tol:.3f})"
+    if not abs(stated - estimate) <= tol:
+        return [f"checks.certified_fraction = {stated:.4g} is not the certified set's: re-estimated {estimate:.4f} "
+                f"from {n} points (allowed +-{tol:.3f})"], note
+    return [], note
+
+
+def check_certificate(
+    path: str | Path, samples: int = 20000, seed: int = 0, band_seed: int | None = None
+) -> FileCheck:
     """Re-run the independent checks of a certificate file from the file alone.
 
     The scenario in the file is validated again, the SOS conditions are rebuilt from it
     and the stored options, and every stored Gram matrix is checked against them: in
     floating point (:mod:`uavcert.check`, with sample checks) and exactly
     (:mod:`uavcert.exact`; the stored exact Gram matrices as they are, or, in a file
-    without them, the float ones rounded and projected).
+    without them, the float ones rounded and projected). What the proof assumes is
+    re-derived too, never read: for a robust file the exact kinematics
+    (:func:`rederive_kinematics`) and, statistically, the psi' band (:func:`band_test`, on
+    fresh samples drawn with ``band_seed``; None draws a fresh seed, recorded in the
+    result); the file's status, its recorded true-loop collisions and its certified
+    fraction (re-estimated on ``samples`` points) are checked against what they must be.
+
+    Raises
+    ------
+    CertificateError
+        The file is malformed or a value is out of bounds (one line naming the field).
     """
-    t0 = time.perf_counter()
     name = Path(path).name
+    stage = ["(file)"]
+    try:
+        with np.errstate(all="ignore"):
+            return _check(path, name, samples, seed, band_seed, stage)
+    except CertificateError:
+        raise
+    except (ArithmeticError, ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError,
+            MemoryError) as exc:
+        raise CertificateError(name, stage[0], f"cannot be checked ({type(exc).__name__}: {str(exc)[:200]})") from None
+
+
+def _check(path: str | Path, name: str, samples: int, seed: int, band_seed: int | None, stage: list[str]) -> FileCheck:
+    """The body of :func:`check_certificate`; ``stage[0]`` names the field being checked."""
+    t0 = time.perf_counter()
     data = read_certificate(path)
     reasons: list[str] = []
+    stage[0] = "scenario"
     scenario, nz = _file_scenario(data, name, reasons)
+    stage[0] = "model"
     model, vopts, proof = _file_model(data, name, nz, reasons)
+    reasons += summary_failures(data, name, vopts.robust, len(scenario.obstacles))
+    stage[0] = "proof.q"
     rng = np.random.default_rng(seed)
     q_chk, q_rep = check_positive("q", model.q, model.q_gram, model.q_basis, rng.uniform(-1, 1, size=(samples, 3)))
     if not q_rep["ok"]:
@@ -304,11 +634,34 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
     exact_q = exact_check_positive(model.q, model.q_gram, model.q_basis, exact_gram=q_exact_gram)
     if not exact_q.ok:
         reasons.append(f"q > 0 not proved exactly: {exact_q.reason}")
-    run = _Recheck(name, scenario, model, vopts, rng, samples, stored, reasons)
+    derived: list[str] = []
+    if band_seed is None:
+        band_seed = int(np.random.SeedSequence().entropy % 2**63)  # type: ignore[operator]
+    if vopts.robust:
+        stage[0] = "model.p"
+        fails, notes = rederive_kinematics(scenario, model, float(q_rep["lower_bound"]) if q_rep["ok"] else 0.0)
+        reasons += fails
+        derived += notes
+        if len(model.disturbance) == 3 and scenario.obstacles:
+            stage[0] = "model.disturbance"
+            fails, note = band_test(scenario, model, data["model"], vopts.collar, band_seed)
+            reasons += fails
+            derived += [note] if note else []
+    else:
+        derived.append("paper method: the certificate is about the fitted model p/q, which is not compared with "
+                       "the true loop (no kinematics or band to re-derive)")
+    stage[0] = "barriers"
+    run = _Recheck(name, scenario, model, vopts, rng, samples, stored, reasons, stage)
     every = run.obstacles(data, proof) + run.guards(data, proof)
-    init = scenario.initial_set.sample(rng, samples)
-    if all(b is not None for b in every) and not np.all(certified_mask(every, nz, init)):
-        reasons.append("some sampled initial states are outside the certified set")
+    stage[0] = "checks.certified_fraction"
+    if every and all(b is not None for b in every):
+        init = scenario.initial_set.sample(rng, samples)
+        if not np.all(certified_mask(every, nz, init)):
+            reasons.append("some sampled initial states are outside the certified set")
+        estimate = float(np.mean(certified_mask(every, nz, scenario.domain.sample(rng, samples))))
+        fails, note = fraction_failure(data, name, estimate, samples)
+        reasons += fails
+        derived.append(note)
     return FileCheck(
         ok=not reasons,
         reasons=tuple(reasons),
@@ -321,6 +674,8 @@ def check_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> 
         exact_mode="stored" if stored else "projected",
         guards={str(b.face): c for b, c in run.floats.items() if b.is_guard},
         conditions=_conditions_text(vopts, model.disturbance),
+        derived=tuple(derived),
+        band_seed=band_seed if vopts.robust else None,
     )
 
 
@@ -354,6 +709,10 @@ def _has_exact(proof: dict[str, Any]) -> bool:
 def _exact_gram(rows: Any, name: str, where: str) -> list[list[Fraction]] | None:
     if rows is None:
         return None
+    if not isinstance(rows, list) or len(rows) > MAX_GRAM:
+        raise CertificateError(name, where, f"must be the upper-triangle rows of at most {MAX_GRAM} x {MAX_GRAM}")
+    if any(isinstance(r, list) and any(isinstance(v, str) and len(v) > MAX_RATIONAL for v in r) for r in rows):
+        raise CertificateError(name, where, f"an exact rational longer than {MAX_RATIONAL} characters")
     try:
         return gram_from_json(rows)
     except ValueError as exc:
@@ -364,7 +723,7 @@ def _exact_grams(sos: list[dict[str, Any]], name: str, at: str) -> dict[str, lis
     """Stored exact Gram matrices by check name; absent (null) ones are left out, so they fail."""
     out: dict[str, list[list[Fraction]]] = {}
     for j, c in enumerate(sos):
-        cert = SosCertificate(condition=c["condition"], piece=int(c["piece"]), multipliers=(), multiplier_grams=(),
+        cert = SosCertificate(condition=c["condition"], piece=c["piece"], multipliers=(), multiplier_grams=(),
                               multiplier_bases=(), gram=np.zeros((0, 0)), basis=np.zeros((0, 3), dtype=np.int64))
         label = exact_label(cert)
         where = f"{at}.sos[{j}]"
