@@ -145,6 +145,12 @@ def test_recorded_collisions_fail_a_trusted_file(corridor_trusted, tmp_path):
     assert not res.ok
     assert res.reasons == ("checks.true_loop records 37 colliding true-loop runs from the certified set: "
                            "the band assumption is refuted",)
+    data["checks"]["true_loop"]["collisions"] = 0
+    assert data["checks"]["initial_set"]["collision"] is None
+    data["checks"]["initial_set"]["collision"] = {"start": [0.0, -8.0, 0.0], "obstacle": 0, "time": 1.0}
+    res = _check(_write(tmp_path, data))
+    assert not res.ok
+    assert len(res.reasons) == 1 and "colliding start of the initial set" in res.reasons[0]
 
 
 def test_status_is_checked(corridor_paper, tmp_path):
@@ -195,9 +201,14 @@ def test_oversized_gram_and_degree_are_refused(corridor_paper, tmp_path):
     _, path = corridor_paper
     data = _load(path)
     big = copy.deepcopy(data)
-    big["proof"]["barriers"][0]["sos"][0]["gram"] = [[0.0] * 400 for _ in range(400)]
-    with pytest.raises(CertificateError, match=r"proof.barriers\[0\].sos\[0\].gram: .*at most 300 rows"):
+    big["proof"]["barriers"][0]["sos"][0]["gram"] = [[0.0] * 200 for _ in range(200)]
+    with pytest.raises(CertificateError, match=r"proof.barriers\[0\].sos\[0\].gram: .*at most 150 rows"):
         _check(_write(tmp_path, big))
+    many = copy.deepcopy(data)  # 40 matrices of 120 rows each: each allowed, together too much exact work
+    many["proof"]["barriers"][0]["sos"] = [{**many["proof"]["barriers"][0]["sos"][0], "gram": [[0.0] * 120] * 120}
+                                           for _ in range(40)]
+    with pytest.raises(CertificateError, match=r"proof: Gram matrices too large in total"):
+        _check(_write(tmp_path, many))
     deg = copy.deepcopy(data)
     deg["barriers"][0]["monomials"][0] = [1000, 0, 0]
     with pytest.raises(CertificateError, match=r"barriers\[0\].monomials: .*total degree <= 24"):
@@ -212,11 +223,13 @@ _LEAF = st.one_of(
 
 
 def _leaves(obj: Any, path: tuple = ()) -> list[tuple]:
+    """Every path of the tree: leaves and inner nodes (so that whole objects and lists get replaced too)."""
+    here = [path] if path else []
     if isinstance(obj, dict):
-        return [p for k, v in obj.items() for p in _leaves(v, (*path, k))]
-    if isinstance(obj, list) and obj:
-        return [p for i, v in enumerate(obj) for p in _leaves(v, (*path, i))]
-    return [path]
+        return here + [p for k, v in obj.items() for p in _leaves(v, (*path, k))]
+    if isinstance(obj, list):
+        return here + [p for i, v in enumerate(obj) for p in _leaves(v, (*path, i))]
+    return here
 
 
 @pytest.fixture(scope="module")
@@ -228,8 +241,8 @@ def paper_data(corridor_paper):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.data())
 def test_random_leaf_mutations_never_crash(paper_data, tmp_path, data):
-    """Property: replacing up to three random leaves of a genuine certificate by arbitrary JSON values gives a
-    FileCheck or a CertificateError from check_certificate, never another exception."""
+    """Property: replacing up to three random leaves or inner nodes of a genuine certificate by arbitrary JSON
+    values gives a FileCheck or a CertificateError from check_certificate, never another exception."""
     genuine, leaves = paper_data
     mutated = copy.deepcopy(genuine)
     for _ in range(data.draw(st.integers(1, 3))):

@@ -121,8 +121,10 @@ MAX_TERMS = 20_000
 """Most terms of one polynomial in a file (a degree-8 polynomial in 6 variables has 3,003)."""
 MAX_DEGREE = 24
 """Highest total degree of a polynomial or a basis monomial in a file."""
-MAX_GRAM = 300
-"""Most rows of one Gram matrix in a file (a genuine degree-4 corridor proof has at most 47)."""
+MAX_GRAM = 150
+"""Most rows of one Gram matrix in a file (a genuine degree-4 corridor proof has at most 54)."""
+MAX_GRAM_WORK = 5e7
+"""Largest sum of ``rows^3`` over a file's Gram matrices (the corridor's: 7e5); bounds the exact checks' time."""
 MAX_RATIONAL = 2_000
 """Longest exact rational ``"p/q"`` of a stored exact Gram matrix [characters]."""
 
@@ -169,6 +171,26 @@ def _square(rows: Any, name: str = "", where: str = "") -> np.ndarray:
     if len(flat) != n * n:
         raise CertificateError(name, where, "must be a square matrix (a list of equally long rows)")
     return _numbers(flat, name, where, n * n).reshape(n, n)
+
+
+def _gram_work(proof: dict[str, Any], name: str) -> None:
+    """Refuse a file whose Gram matrices would take the exact checks too long (before any is read)."""
+    def rows(g: Any) -> int:
+        return len(g) if isinstance(g, list) else 0
+
+    q = proof.get("q")
+    work = rows(q.get("gram")) ** 3 if isinstance(q, dict) else 0
+    for key in ("barriers", "guards"):
+        entries = proof.get(key, [])
+        for b in entries if isinstance(entries, list) else []:
+            sos = b.get("sos", []) if isinstance(b, dict) else []
+            for c in sos if isinstance(sos, list) else []:
+                if isinstance(c, dict):
+                    grams = c.get("multiplier_grams")
+                    work += rows(c.get("gram")) ** 3 + sum(rows(g) ** 3 for g in (grams if isinstance(grams, list) else []))
+    if work > MAX_GRAM_WORK:
+        raise CertificateError(name, "proof", f"Gram matrices too large in total (sum of rows^3 = {work:.3g}, "
+                                              f"at most {MAX_GRAM_WORK:g})")
 
 
 def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCertificate, ...]:
@@ -238,6 +260,7 @@ def _file_model(
     proof = data.get("proof")
     if not isinstance(proof, dict):
         raise CertificateError(name, "proof", "missing: nothing to re-check (Gram matrices are needed)")
+    _gram_work(proof, name)
     po = proof.get("options", {})
     if not isinstance(po, dict):
         raise CertificateError(name, "proof.options", "must be an object")
@@ -560,7 +583,9 @@ def summary_failures(data: dict[str, Any], name: str, robust: bool, n_obstacles:
         out.append(f"checks.true_loop records {int(collisions)} colliding true-loop runs from the certified set: "
                    "the band assumption is refuted")
     init = checks.get("initial_set")
-    if robust and isinstance(init, dict) and init.get("collision") is not None:
+    search = init.get("bisection") if isinstance(init, dict) else None
+    if robust and isinstance(init, dict) and (
+            init.get("collision") is not None or (isinstance(search, dict) and search.get("collision") is not None)):
         out.append("checks.initial_set records a colliding start of the initial set: no certificate of the true "
                    "loop exists")
     return out
