@@ -187,7 +187,8 @@ def _gram_work(proof: dict[str, Any], name: str) -> None:
             for c in sos if isinstance(sos, list) else []:
                 if isinstance(c, dict):
                     grams = c.get("multiplier_grams")
-                    work += rows(c.get("gram")) ** 3 + sum(rows(g) ** 3 for g in (grams if isinstance(grams, list) else []))
+                    grams = grams if isinstance(grams, list) else []
+                    work += rows(c.get("gram")) ** 3 + sum(rows(g) ** 3 for g in grams)
     if work > MAX_GRAM_WORK:
         raise CertificateError(name, "proof", f"Gram matrices too large in total (sum of rows^3 = {work:.3g}, "
                                               f"at most {MAX_GRAM_WORK:g})")
