@@ -6,7 +6,17 @@ every stored Gram matrix against them: in floating point (:mod:`uavcert.check`, 
 sample checks) and exactly (:mod:`uavcert.exact`: every identity must hold exactly with
 the stored rational Gram matrices, and each must be positive definite by an exact
 LDL^T; a file without them is checked by rounding and projecting its float matrices).
-Nothing here imports a solver.
+
+It trusts no summary in the file. What the proof assumes is re-derived from the embedded
+scenario: the exact kinematics of a robust model (:func:`rederive_kinematics`) and, by a
+statistical test on fresh samples of the true loop, its psi' band (:func:`band_test`).
+The status, the recorded true-loop collisions and the certified fraction are checked
+against what they must be (:func:`summary_failures`, :func:`fraction_failure`). What is
+read is bounded (:data:`MAX_TERMS`, :data:`MAX_DEGREE`, :data:`MAX_GRAM`,
+:data:`MAX_GRAM_WORK`, and the reader's limits in :mod:`uavcert.certificate`); a file
+beyond them, or one that breaks the arithmetic, is a one-line
+:class:`~uavcert.errors.CertificateError`. docs/method.md ("What uavcert check
+re-derives") gives the numbers. Nothing here imports a solver.
 """
 
 from __future__ import annotations
@@ -37,7 +47,16 @@ from uavcert.results import FACES, BarrierId, certified_mask
 from uavcert.scenario import Scenario, scenario_from_dict
 from uavcert.simulate import closed_loop_field, in_any_obstacle
 
-__all__ = ["FileCheck", "check_certificate"]
+__all__ = [
+    "FileCheck",
+    "band_test",
+    "binomial_threshold",
+    "check_certificate",
+    "fraction_failure",
+    "rederive_kinematics",
+    "summary_failures",
+    "trig_interpolant",
+]
 
 
 @dataclass(frozen=True)
@@ -47,7 +66,9 @@ class FileCheck:
     Attributes
     ----------
     ok
-        Every obstacle has a barrier, every SOS identity and q > 0 were proved again.
+        Every obstacle has a barrier, every SOS identity and q > 0 were proved again, the
+        re-derived assumptions (kinematics, band) and the file's records (status,
+        collisions, certified fraction) hold.
     reasons
         Why not.
     obstacles
@@ -547,7 +568,8 @@ def band_test(
     if drawn < m // 2:
         return [f"the free domain outside the {collar:g} m collar could not be sampled ({drawn} of {m} states)"], ""
     k = binomial_threshold(drawn, eps, BAND_ALPHA)
-    note = (f"psi' band +-{band:.4g} rad/s re-tested on {drawn} fresh states (seed {seed}): {exceed} beyond it, "
+    note = (f"psi' band +-{band:.4g} rad/s re-tested (statistical) on {drawn} fresh states (seed {seed}): "
+            f"{exceed} beyond it, "
             f"at most {k} allowed (claim: fraction >= {1 - eps:.6f} within it; Binomial test at level {BAND_ALPHA:g})")
     if exceed > k:
         return [f"psi' band refuted: {exceed} of {drawn} fresh states of the free domain have a larger error than "
