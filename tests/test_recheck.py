@@ -116,6 +116,19 @@ def test_changed_gain_refutes_the_band(corridor_trusted, tmp_path):
     assert stated == pytest.approx(share, abs=0.05)
 
 
+def test_a_weakened_band_claim_fails(corridor_trusted, tmp_path):
+    """The claim's sample size is read from model.how: one edited to claim next to nothing is refused."""
+    _, path = corridor_trusted
+    data = _load(path)
+    how = data["model"]["how"]
+    assert "over 6000 held-out" in how["psi_rate_band_how"]
+    how["psi_rate_band_how"] = how["psi_rate_band_how"].replace("over 6000 held-out", "over 10 held-out")
+    res = _check(_write(tmp_path, data))
+    assert not res.ok
+    (reason,) = res.reasons
+    assert f"fraction {1 - math.log(20) / 10:.4f} of the domain" in reason
+
+
 def test_binomial_threshold_against_scipy():
     from scipy.stats import binom
 
