@@ -14,10 +14,12 @@ test that needs other settings runs its own verification.
 from __future__ import annotations
 
 import copy
+import os
 from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from uavcert import load_scenario
 from uavcert.campaign import process_map
@@ -26,6 +28,12 @@ from uavcert.model import FitOptions
 from uavcert.options import VerifyOptions
 from uavcert.pipeline import verify
 from uavcert.scenario import Scenario, scenario_from_dict
+
+# Property tests draw the same examples on every run (a test lane must not flake); set
+# UAVCERT_HYPOTHESIS=explore to draw fresh ones when hunting for new failures.
+settings.register_profile("lane", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("explore" if os.environ.get("UAVCERT_HYPOTHESIS") == "explore" else "lane")
 
 # A 2 m x 2 m square 4 m straight ahead of the origin (the forest3 square).
 SQUARE = [[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]]

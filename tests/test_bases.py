@@ -317,7 +317,7 @@ def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse)
         y_deg = b.monomials[b.coefficients != 0][:, 1]
         assert y_deg.max() <= 1 and np.all(b.monomials[b.coefficients != 0][y_deg == 1].sum(axis=1) == 1)
     # The convex programs' derivative identities are free of y; the alternation's (with L) are not.
-    res = check_certificate(path)
+    res = check_certificate(path, band_seed=0)  # a fixed band seed: the band test is statistical
     assert res.ok, res.reasons
     data = json.loads(path.read_text())
     assert data["model"]["how"]["invariant_variables"] == [1]
@@ -362,7 +362,7 @@ def test_cli_says_when_it_uses_the_sparse_bases(tmp_path, capsys):
     kept = [(c, k) for c in entries if c["condition"] == "derivative"
             for k, b in enumerate(c["multiplier_bases"]) if b != []]
     assert dropped and kept
-    assert main(["check", str(path)]) == 0
+    assert main(["check", str(path), "--seed", "0"]) == 0
     capsys.readouterr()
     for label, (c, k) in (("planted", dropped[0]), ("removed", kept[0])):
         bad = json.loads(path.read_text())

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from uavcert.errors import SolverError
-from uavcert.fit import fit_closed_loop, fit_rational, sample_field
+from uavcert.fit import fit_closed_loop, fit_rational
 from uavcert.model import FitOptions, RationalModel
 from uavcert.polynomial import vandermonde
+from uavcert.samples import sample_field
 from uavcert.scenario import load_scenario
 from uavcert.simulate import closed_loop_field, in_any_obstacle
 

@@ -203,7 +203,7 @@ def test_trusted_corridor_certificate_survives_10000_true_loop_runs(tmp_path):
                mapper=process_map())
     assert v.verified, v.reasons
     assert v.true_loop.n == 10_000 and v.true_loop.collisions == 0
-    assert check_certificate(write_certificate(v, tmp_path / "certificate.json")).ok
+    assert check_certificate(write_certificate(v, tmp_path / "certificate.json"), band_seed=0).ok
 
 
 @pytest.mark.slow

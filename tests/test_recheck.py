@@ -21,7 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from uavcert.errors import CertificateError
-from uavcert.recheck import BAND_ALPHA, binomial_threshold, check_certificate, trig_interpolant
+from uavcert.recheck import BAND_ALPHA, binomial_threshold, check_certificate
+from uavcert.samples import trig_interpolant
 
 SAMPLES = 2000  # re-check sample size: enough for the fraction test, about 1 s per trusted file
 SEED = 20261217  # the band test's fresh seed (fixed here so that the suite is deterministic)
@@ -96,7 +97,7 @@ def test_lowered_kinematics_band_fails(corridor_trusted, tmp_path):
 
 def test_changed_gain_refutes_the_band(corridor_trusted, tmp_path):
     """Gain c1 1 -> 3: most states leave the psi' band; only the statistical band test can see it."""
-    from uavcert.fit import sample_field
+    from uavcert.samples import sample_field
     from uavcert.scenario import scenario_from_dict
 
     v, path = corridor_trusted
@@ -261,9 +262,12 @@ def test_random_leaf_mutations_never_crash(paper_data, tmp_path, data):
     for _ in range(data.draw(st.integers(1, 3))):
         path = leaves[data.draw(st.integers(0, len(leaves) - 1))]
         target = mutated
-        for key in path[:-1]:
-            target = target[key]
-        target[path[-1]] = data.draw(_LEAF)
+        try:  # an earlier mutation may have replaced a node on this path
+            for key in path[:-1]:
+                target = target[key]
+            target[path[-1]] = data.draw(_LEAF)
+        except (KeyError, IndexError, TypeError):
+            continue
     out = tmp_path / "mutated.json"
     out.write_text(json.dumps(mutated), encoding="utf-8")
     try:
@@ -274,12 +278,3 @@ def test_random_leaf_mutations_never_crash(paper_data, tmp_path, data):
         assert isinstance(res.ok, bool)
 
 
-@pytest.mark.parametrize(("func", "degree"), [("sin", 3), ("cos", 2), ("sin", 5), ("cos", 0)])
-def test_interpolant_is_the_fits(func, degree):
-    """The checker repeats the fit's interpolant (it may not import the solver): the two must agree."""
-    from uavcert.fit import trig_interpolant as fit_interpolant
-
-    mine, bound = trig_interpolant(func, 0.1, 1.3, degree)
-    theirs, their_bound = fit_interpolant(func, 0.1, 1.3, degree)
-    assert mine.terms() == theirs.terms()
-    assert bound == their_bound

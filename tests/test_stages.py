@@ -10,20 +10,21 @@ import pytest
 import uavcert.stages as stages
 from uavcert import load_scenario
 from uavcert.certificate import read_certificate, write_certificate
-from uavcert.fit import fit_closed_loop, trig_interpolant
+from uavcert.fit import fit_closed_loop
 from uavcert.model import FitOptions
 from uavcert.options import VerifyOptions, true_loop_options
 from uavcert.pipeline import verify
 from uavcert.programs import barrier_problem
 from uavcert.recheck import check_certificate
 from uavcert.results import BarrierId
+from uavcert.samples import trig_interpolant
 from uavcert.simulate import Outcome, simulate, wilson_interval
 
 
 @pytest.fixture(scope="module")
 def trusted_check(corridor_trusted):
     """``check_certificate`` of the shared trusted corridor file (an exact re-check: seconds)."""
-    return check_certificate(corridor_trusted[1])
+    return check_certificate(corridor_trusted[1], band_seed=0)  # fixed: the band test is statistical
 
 
 def test_trusted_corridor_verifies_with_guards_and_exact_proofs(corridor_trusted):
@@ -65,7 +66,7 @@ def test_band_and_kinematics_are_recorded_and_sound(corridor_trusted):
     data = json.loads(path.read_text())
     assert data["model"]["disturbance"] == pytest.approx(list(d))
     # The psi' band covers fresh held-out errors outside the collar (a statistical claim: almost all).
-    from uavcert.fit import sample_field
+    from uavcert.samples import sample_field
 
     s = load_scenario("corridor")
     states, ds = sample_field(s, 3000, seed=123, clearance=1.5)

@@ -232,6 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
+    chk.add_argument("--seed", type=_nonneg_int, default=None,
+                     help="seed of the statistical re-test of the psi' band (default: a fresh one, printed)")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
@@ -397,7 +399,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from uavcert.recheck import check_certificate
 
-    res = check_certificate(args.certificate)
+    res = check_certificate(args.certificate, band_seed=args.seed)
     print(f"{args.certificate}: file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s")
     for line in res.summary_lines():
         print("  " + line)

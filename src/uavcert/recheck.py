@@ -36,7 +36,6 @@ from uavcert.certificate import PROOF_OPTIONS, SET_OPTIONS, exact_label, read_ce
 from uavcert.check import BarrierCheck, check_barrier, check_positive
 from uavcert.errors import CertificateError, ScenarioError
 from uavcert.exact import ExactBarrierCheck, ExactCheck, exact_check_barrier, exact_check_positive
-from uavcert.geometry import distance_to_polygon
 from uavcert.model import RationalModel
 from uavcert.options import VerifyOptions
 from uavcert.polynomial import Normalization, Polynomial
@@ -44,8 +43,8 @@ from uavcert.problem import BarrierSolution, SearchStatus, SosCertificate
 from uavcert.programs import barrier_problem, barrier_sets, sample_barrier_sets
 from uavcert.rational import ARITHMETIC, gram_from_json
 from uavcert.results import FACES, BarrierId, certified_mask
+from uavcert.samples import sample_field, trig_interpolant
 from uavcert.scenario import Scenario, scenario_from_dict
-from uavcert.simulate import closed_loop_field, in_any_obstacle
 
 __all__ = [
     "FileCheck",
@@ -55,7 +54,6 @@ __all__ = [
     "fraction_failure",
     "rederive_kinematics",
     "summary_failures",
-    "trig_interpolant",
 ]
 
 
@@ -401,25 +399,6 @@ BAND_MAX_EPS = 0.01
 """A band claimed for less than 1 - this fraction of the domain covers too little to certify anything."""
 VOLUME_FILE_SAMPLES = 5000
 """Fewest Monte Carlo points assumed behind a file's certified fraction (the interval allows for its error)."""
-_TRIG_GRID = 200_001
-
-
-def trig_interpolant(func: str, center: float, half_width: float, degree: int) -> tuple[Polynomial, float]:
-    """Chebyshev interpolant of sin or cos of ``psi = center + half_width z`` on [-1, 1] and a rigorous error bound.
-
-    The same construction as :func:`uavcert.fit.trig_interpolant` (which imports the solver,
-    so it is repeated here): the largest error on a grid of spacing h plus ``h / 2`` times a
-    Lipschitz bound of the error (``half_width`` plus the sum of ``|P'|``'s coefficients).
-    """
-    f = {"sin": np.sin, "cos": np.cos}[func]
-    coef: Any = np.polynomial.chebyshev.chebinterpolate(lambda z: f(center + half_width * z), degree)  # type: ignore[type-var]
-    power: np.ndarray = np.array(np.polynomial.chebyshev.cheb2poly(coef), dtype=np.float64)
-    grid = np.linspace(-1.0, 1.0, _TRIG_GRID)
-    h = grid[1] - grid[0]
-    err = float(np.max(np.abs(f(center + half_width * grid) - np.polynomial.polynomial.polyval(grid, power))))
-    lipschitz = half_width + float(np.sum(np.abs(np.arange(1, len(power)) * power[1:])))
-    terms: dict[tuple[int, ...], float] = {(0, 0, d): float(c) for d, c in enumerate(power) if c != 0.0}
-    return Polynomial.from_terms(terms, 3), err + 0.5 * h * lipschitz + 1e-15
 
 
 def _l1(p: Polynomial) -> float:
@@ -503,29 +482,6 @@ def binomial_threshold(m: int, eps: float, alpha: float) -> int:
     return m
 
 
-def _free_states(scenario: Scenario, m: int, rng: np.random.Generator, collar: float) -> np.ndarray:
-    """Up to ``m`` states uniform on the free domain farther than ``collar`` from every obstacle.
-
-    Drawn as :func:`uavcert.fit.sample_field` draws them (that module imports the solver).
-    """
-    kept: list[np.ndarray] = []
-    count = 0
-    for _ in range(200):
-        draw = scenario.domain.sample(rng, max(2 * (m - count), 256))
-        free = draw[~in_any_obstacle(scenario, draw)]
-        if collar > 0:
-            for poly in scenario.polygons:
-                free = free[~(distance_to_polygon(free[:, :2], poly) < collar)]
-        kept.append(free[: m - count])
-        count += kept[-1].shape[0]
-        if count >= m:
-            break
-    return np.concatenate(kept) if kept else np.zeros((0, 3))
-
-
-_VARIANTS = 8  # uavcert.fit.UNCERTAIN_VARIANTS
-
-
 def band_test(
     scenario: Scenario, model: RationalModel, model_d: dict[str, Any], collar: float, seed: int,
     m: int = BAND_SAMPLES,
@@ -544,27 +500,12 @@ def band_test(
     if eps > BAND_MAX_EPS:
         return [f"the psi' band is claimed for only a fraction {1 - eps:.4f} of the domain "
                 f"(needs >= {1 - BAND_MAX_EPS:g})"], ""
-    rng = np.random.default_rng(seed)
-    uncertain = any(o.position_uncertainty for o in scenario.obstacles)
-    envs = [scenario]
-    if uncertain:
-        envs = []
-        for _ in range(_VARIANTS):
-            obstacles = []
-            for o in scenario.obstacles:
-                r = o.position_uncertainty
-                d = rng.uniform(-r, r, size=2) if r else np.zeros(2)
-                obstacles.append({"vertices": [[x + d[0], y + d[1]] for x, y in o.vertices]})
-            envs.append(scenario.replace(obstacles=obstacles))
-    exceed, drawn = 0, 0
-    for i, env in enumerate(envs):
-        share = m // len(envs) + (1 if i < m % len(envs) else 0)
-        states = _free_states(env, share, rng, collar)
-        if states.shape[0] == 0:
-            continue
-        err = np.abs(model.field(states)[:, 2] - closed_loop_field(env, states)[:, 2])
-        exceed += int(np.sum(~(err <= band)))  # NaN counts as beyond the band
-        drawn += states.shape[0]
+    try:
+        states, true = sample_field(scenario, m, seed, collar)
+    except ValueError:  # nothing free to sample
+        states, true = np.zeros((0, 3)), np.zeros((0, 3))
+    err = np.abs(model.field(states)[:, 2] - true[:, 2]) if len(states) else np.zeros(0)
+    exceed, drawn = int(np.sum(~(err <= band))), int(states.shape[0])  # NaN counts as beyond the band
     if drawn < m // 2:
         return [f"the free domain outside the {collar:g} m collar could not be sampled ({drawn} of {m} states)"], ""
     k = binomial_threshold(drawn, eps, BAND_ALPHA)

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from uavcert.barrier import alternate_barrier, search_barrier
 from uavcert.check import check_barrier, check_positive
 from uavcert.exact import exact_check_barrier, exact_check_positive
-from uavcert.fit import fit_closed_loop, translated_variants
+from uavcert.fit import fit_closed_loop
 from uavcert.model import FitReport, RationalModel
 from uavcert.obstruction import initial_samples, model_collisions, split_search, split_sides
 from uavcert.options import VerifyOptions, true_loop_options
@@ -37,6 +37,7 @@ from uavcert.results import (
     TrueLoopCheck,
     certified_mask,
 )
+from uavcert.samples import translated_variants
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SafeSetEstimate, estimate_safe_fraction, simulate, wilson_interval
 
