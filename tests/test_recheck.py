@@ -21,7 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from uavcert.errors import CertificateError
-from uavcert.recheck import BAND_ALPHA, binomial_threshold, check_certificate
+from uavcert.recheck import check_certificate
+from uavcert.rederive import BAND_ALPHA, binomial_threshold
 from uavcert.samples import trig_interpolant
 
 SAMPLES = 2000  # re-check sample size: enough for the fraction test, about 1 s per trusted file
