@@ -180,6 +180,7 @@ CAMPAIGN_SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.e2e  # a whole `uavcert campaign` run in a subprocess, interrupted and resumed
 def test_a_campaign_stopped_by_ctrl_c_keeps_its_rows_and_resumes(tmp_path):
     from uavcert.campaign import load_campaign, read_results, run_campaign
 
