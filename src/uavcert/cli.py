@@ -404,7 +404,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     for line in res.summary_lines():
         print("  " + line)
     if res.ok:
-        print("status: verified (every SOS identity and q > 0 re-proved from the file, in floats and exactly)")
+        print("status: verified (every SOS identity and q > 0 re-proved from the file, in floats and exactly; "
+              "for a trusted file also its kinematics and, statistically, its psi' band from its scenario)")
         return EXIT_OK
     print(f"status: failed ({'; '.join(res.reasons)[:500]})")
     return EXIT_FAILED
