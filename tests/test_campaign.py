@@ -553,3 +553,20 @@ def test_worker_processes_run_one_blas_thread_each():
         assert _blas_threads(0) == [2]
         assert process_map(2)(_blas_threads, [0, 1]) == [[1], [1]]
         assert [r for _, r, _ in execute(_blas_threads, [0, 1], workers=2)] == [[1], [1]]
+
+
+@pytest.mark.parametrize(("change", "where"), [
+    ({"environments": {"count": 100_001}}, "environments.count: exceeds the limit 100000"),
+    ({"environments": {"seed": 2**40}}, "environments.seed: exceeds the limit"),
+    ({"verify": {"samples": 10**12}}, "verify.samples: exceeds the limit 10000000"),
+    ({"controllers": [{"kind": "reactive", "c1": list(range(40)), "c3": list(range(1, 41))}]},
+     "controllers[0]: its gain lists make more than 1000 controllers"),
+    ({"environments": {"count": 100_000}, "controllers": [{"kind": "reactive", "c1": list(range(11))}]},
+     "make more than 1000000 tasks"),
+])
+def test_counts_beyond_the_limits_are_one_line_errors(change, where):
+    """A campaign of 1e8 environments (or a sample count of 1e12) is refused at load time, naming the key."""
+    d = {"format": "uavcert.campaign/1", "controllers": [{"kind": "reactive"}], **change}
+    with pytest.raises(ScenarioError) as err:
+        campaign_from_dict(d, source="c.toml")
+    assert where in str(err.value) and "\n" not in str(err.value)

@@ -214,12 +214,26 @@ def _range(source: str, d: Mapping[str, Any], key: str, where: str, default: Any
     return (int(v[0]), int(v[1])) if integer else (float(v[0]), float(v[1]))
 
 
-def _nonneg_int(source: str, d: Mapping[str, Any], key: str, where: str, default: int, minimum: int = 0) -> int:
+LIMITS: dict[str, int] = {
+    "environments": 100_000,  # environments.count
+    "seed": 2**32 - 1,
+    "variants": 1_000,  # controllers from one entry's gain lists
+    "tasks": 1_000_000,  # environments x controllers x sensors
+    "samples": 10**7,  # any count of the [verify] table
+}
+"""Bounds on a campaign file's counts, checked at load time (real campaigns stay far below them)."""
+
+
+def _nonneg_int(source: str, d: Mapping[str, Any], key: str, where: str, default: int, minimum: int = 0,
+                maximum: int | None = None) -> int:
     if key not in d:
         return default
     v = d[key]
+    path = f"{where}.{key}" if where else key
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-        raise _fail(source, f"{where}.{key}" if where else key, f"must be a whole number >= {minimum}, got {v!r}")
+        raise _fail(source, path, f"must be a whole number >= {minimum}, got {str(v)[:40]}")
+    if maximum is not None and v > maximum:
+        raise _fail(source, path, f"exceeds the limit {maximum} (got {str(v)[:40]})")
     return v
 
 
@@ -239,8 +253,8 @@ def _parse_environments(source: str, e: Mapping[str, Any]) -> EnvironmentSpec:
         raise _fail(source, f"{w}.gap", f"must be a number >= 0, got {gap!r}")
     return EnvironmentSpec(
         base=base,
-        count=_nonneg_int(source, e, "count", w, 20, minimum=1),
-        seed=_nonneg_int(source, e, "seed", w, 0),
+        count=_nonneg_int(source, e, "count", w, 20, minimum=1, maximum=LIMITS["environments"]),
+        seed=_nonneg_int(source, e, "seed", w, 0, maximum=LIMITS["seed"]),
         obstacles=_range(source, e, "obstacles", w, (3, 6), integer=True),
         density=_range(source, e, "density", w, None),
         radius=radius,
@@ -258,6 +272,8 @@ def _expand_gains(source: str, entry: Mapping[str, Any], where: str) -> list[tup
     for k, v in lists.items():
         if not v:
             raise _fail(source, f"{where}.{k}", "empty list of values (give one value or a non-empty list)")
+    if math.prod(len(v) for v in lists.values()) > LIMITS["variants"]:
+        raise _fail(source, where, f"its gain lists make more than {LIMITS['variants']} controllers")
     if not lists:
         return [("", dict(entry))]
     out = []
@@ -342,6 +358,8 @@ def _parse_verify(source: str, v: Mapping[str, Any]) -> tuple[dict[str, Any], di
     for key, val in merged.items():
         if key not in _FIT_FIELDS and key not in _VERIFY_FIELDS:
             raise _fail(source, f"verify.{key}", f"unknown key (allowed: {', '.join(allowed)})")
+        if isinstance(val, int) and not isinstance(val, bool) and abs(val) > LIMITS["samples"]:
+            raise _fail(source, f"verify.{key}", f"exceeds the limit {LIMITS['samples']} (got {str(val)[:40]})")
         f = _FIT_FIELDS.get(key)
         if isinstance(val, list) and f is not None and isinstance(f.default, tuple):
             val = tuple(val)
@@ -426,6 +444,9 @@ def campaign_from_dict(d: Mapping[str, Any], source: str = "<campaign>") -> Camp
     sensors = _parse_sensors(source, d.get("sensors"), base)
     fit, opts, run = _parse_verify(source, d.get("verify", {}))
     tune_spec = _parse_tune(source, d["tune"], controllers) if "tune" in d else None
+    if env.count * len(controllers) * len(sensors) > LIMITS["tasks"]:
+        raise _fail(source, "environments.count", f"{env.count} environments x {len(controllers)} controllers x "
+                    f"{len(sensors)} sensors make more than {LIMITS['tasks']} tasks")
     return CampaignConfig(
         name=name, environments=env, controllers=controllers, sensors=sensors,
         fit=fit, verify=opts, run_verify=run, tune=tune_spec, source=source,
