@@ -1,5 +1,7 @@
 """The command line for the closed-loop stage: simulate, scenarios, scenario random."""
 
+from pathlib import Path
+
 import numpy as np
 
 from uavcert.cli import main
@@ -108,3 +110,15 @@ def test_simulate_out_is_made_before_the_run(tmp_path, capsys):
     (tmp_path / "c" / "simulate.png").mkdir(parents=True)
     assert main(["simulate", "corridor", "--n", "3", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
     assert "simulate.png in it is a folder" in capsys.readouterr().err
+
+
+def test_campaign_and_tune_check_their_out_before_any_task(tmp_path, capsys):
+    """A file where the campaign folder should go (or a file as the tuned scenario's folder): exit 2 at once."""
+    example = Path(__file__).resolve().parents[1] / "examples" / "campaign-small.toml"
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    assert main(["campaign", str(example), "--out", str(blocker), "--workers", "1", "--no-progress"]) == 2
+    assert main(["tune", str(example), "--out", str(blocker / "x.toml"), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "exists and is not a folder" in err and "is not a folder" in err and "Traceback" not in err
+    assert blocker.read_text() == "x" and not (tmp_path / "results.csv").exists()

@@ -415,6 +415,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from uavcert.campaign import campaign_statistics, format_statistics, load_campaign, run_campaign, write_summary
 
     config = load_campaign(args.config)
+    prepare_out_dir(args.out)
     n_tasks = config.environments.count * len(config.controllers) * len(config.sensors)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all'} local workers"
     print(f"campaign {config.name}: {config.environments.count} environments x {len(config.controllers)} "
@@ -436,6 +437,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     config = load_campaign(args.config)
     if config.tune is None:
         raise ScenarioError(config.source, "tune", "missing table (uavcert tune needs [tune])")
+    prepare_out_file(args.out)
     res = tune(config, workers=args.workers, scheduler=args.scheduler,
                progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
     scenario_path, report = write_tuned(config, res, args.out)
