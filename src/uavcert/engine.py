@@ -409,7 +409,7 @@ def find_barrier(
     samples, seed
         Size and seed of those samples.
     **problem_options
-        Further :class:`~uavcert.barrier.BarrierProblem` fields: ``multiplier_degree``,
+        Further :class:`~uavcert.problem.BarrierProblem` fields: ``multiplier_degree``,
         ``unsafe_margin``, ``initial_margin``, ``derivative_rate``, ``gram_margin``.
 
     Returns

@@ -1,8 +1,8 @@
 """The sets of the barrier programs in exact rational arithmetic, rebuilt from the scenario.
 
 :func:`exact_obstacle_sets` and :func:`exact_heading_sets` (both behind :func:`exact_sets`)
-build the set polynomials of :func:`uavcert.pipeline.obstacle_problem` and
-:func:`uavcert.pipeline.heading_problem` in exact rationals from the scenario's floats and
+build the set polynomials of the obstacles' and the heading guards' programs
+(:func:`uavcert.programs.barrier_problem`) in exact rationals from the scenario's floats and
 the float normalisation ``z = (s - center) / half_width`` (each an exact rational): the
 initial box and the domain box from their exact bounds, each obstacle edge from its exact
 (unnormalised) normal, moved out by at least the collar. The float sets that the solver
@@ -86,7 +86,7 @@ def exact_obstacle_sets(
     collar: float = 0.0,
     derivative_region: str = "box",
 ) -> dict[str, Any]:
-    """The sets of :func:`uavcert.pipeline.obstacle_problem` for obstacle ``index``, exactly.
+    """The sets of :func:`uavcert.programs.barrier_problem` for obstacle ``index``, exactly.
 
     Everything is in the normalised coordinates ``z = (s - center) / half_width``, with
     ``center`` and ``half_width`` (floats) taken as exact rationals, as are the
@@ -183,7 +183,7 @@ def exact_heading_sets(
     guard_region: str = "box",
     collar: float = 0.0,
 ) -> dict[str, Any]:
-    """The sets of :func:`uavcert.pipeline.heading_problem` (the guard of psi face ``side``), exactly.
+    """The sets of :func:`uavcert.programs.barrier_problem` for a heading guard (psi face ``side``), exactly.
 
     ``"unsafe"``: the slab ``(side * z_psi - (1 - w)) / w >= 0`` (``w = heading_slab``,
     exact), then the domain's x, y and psi intervals; ``"initial"``: the initial box;
@@ -237,7 +237,7 @@ def exact_sets(
 ) -> dict[str, Any]:
     """Exact sets of barrier ``index``: an obstacle (``>= 0``) or a heading guard (``-1``: psi_max, ``-2``: psi_min).
 
-    The pipeline's numbering of :class:`~uavcert.pipeline.ObstacleResult`; see
+    The numbering of :attr:`uavcert.results.BarrierId.index`; see
     :func:`exact_obstacle_sets` and :func:`exact_heading_sets`.
     """
     if index >= 0:
@@ -261,7 +261,7 @@ def exact_problem_sets(problem: BarrierProblem) -> dict[str, Any]:
     """The sets of a :class:`~uavcert.problem.BarrierProblem` with its float coefficients taken exactly.
 
     For problems whose sets are given as floats in the first place (e.g. from
-    :func:`uavcert.pipeline.find_barrier`); same keys as :func:`exact_obstacle_sets`.
+    :func:`uavcert.engine.find_barrier`); same keys as :func:`exact_obstacle_sets`.
     """
     return {
         "initial": tuple(_exact(g) for g in problem.initial),

@@ -150,7 +150,7 @@ class CampaignConfig:
     sensors
         At least one sensor setting.
     fit, verify
-        Keyword arguments of :class:`~uavcert.fit.FitOptions` and
+        Keyword arguments of :class:`~uavcert.model.FitOptions` and
         :class:`~uavcert.options.VerifyOptions` (plain values, so tasks stay small).
     run_verify
         False: only the empirical safe set (no fit, no SOS programs).
