@@ -107,3 +107,12 @@ def test_resolve_applies_the_sparse_settings_only_where_the_field_is_invariant()
 def test_guards_change_what_counts_as_leaving_the_domain():
     assert true_loop_options(VerifyOptions.trusted()).exit_through_heading is False
     assert true_loop_options(VerifyOptions.paper()).exit_through_heading is True
+
+
+def test_a_part_given_whole_or_a_bad_solver():
+    from uavcert.options import PrecheckOptions
+
+    assert VerifyOptions.paper(precheck=PrecheckOptions(samples=10)).precheck == PrecheckOptions(samples=10)
+    assert VerifyOptions.trusted(alternation=None, guards=None).alternation is None
+    with pytest.raises(ValueError, match="solver must be one of"):
+        VerifyOptions.trusted(solver="bogus")

@@ -209,3 +209,25 @@ def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(corrido
     wrong = tmp_path / "box.json"
     wrong.write_text(json.dumps(data))
     assert not check_certificate(wrong).ok
+
+
+def test_a_collision_of_the_last_round_is_not_dropped_by_a_smaller_final_check(monkeypatch):
+    """The rounds run refine_samples true-loop runs; the final check with fewer runs (here 10) must not
+    forget collisions that the last round saw among its 100: the starts of 10 runs are the first 10 of 100."""
+    real = stages.true_loop_check
+    sizes = []
+
+    def collides_beyond_the_first_ten(barriers, nz, scenario, options, n):
+        out = real(barriers, nz, scenario, options, n)
+        sizes.append(n)
+        if n > 10:  # a collision at run 50, say: seen by every check of more than 10 runs
+            out = dataclasses.replace(out, collisions=1, counterexamples=np.zeros((1, 3)))
+        return out
+
+    monkeypatch.setattr(stages, "true_loop_check", collides_beyond_the_first_ten)
+    opts = VerifyOptions.paper(robust=True, fit=FitOptions(samples=3000), refine_rounds=1, refine_samples=100,
+                               true_loop_samples=10, check_samples=1000, volume_samples=5000, safe_set_samples=0)
+    v = verify(load_scenario("corridor"), opts)
+    assert sizes[:2] == [100, 100] and sizes[-1] >= 100  # two rounds, then a final check at least as large
+    assert v.true_loop.collisions == 1
+    assert not v.verified and any("band assumption refuted" in r for r in v.reasons)

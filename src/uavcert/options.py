@@ -39,6 +39,7 @@ from uavcert.model import FitOptions
 from uavcert.scenario import Scenario
 from uavcert.sensing import invariant_axes
 from uavcert.simulate import SimulateOptions
+from uavcert.solvers import SOLVERS
 
 __all__ = [
     "AlternationOptions",
@@ -313,6 +314,8 @@ class VerifyOptions:
                                  f"got {value!r}")
         if not isinstance(self.robust, bool):
             raise ValueError(f"robust must be true or false, got {self.robust!r}")
+        if self.solver is not None and self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)} or None, got {self.solver!r}")
 
     @classmethod
     def trusted(cls, *, fit_changes: Mapping[str, Any] | None = None, **changes: Any) -> VerifyOptions:
@@ -370,7 +373,8 @@ class VerifyOptions:
         ValueError: heading_slab sets guards, which is off here: set guard_heading=True too
         """
         fit_changes = dict(fit_changes or {})
-        whole = {k: changes.pop(k) for k in list(changes) if k in _FIELDS and k not in FLAT_KEYS}
+        whole = {k: changes.pop(k) for k in list(changes) if k in _FIELDS and (
+            k not in FLAT_KEYS or (k in _PARTS and isinstance(changes[k], _PARTS[k])))}
         unknown = sorted(set(changes) - set(FLAT_KEYS))
         if unknown:
             raise ValueError(f"unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(FLAT_KEYS))})")

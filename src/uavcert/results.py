@@ -213,8 +213,8 @@ class Obstructions:
 class Certification:
     """One model's barriers, searched and checked (:func:`uavcert.stages.certify`).
 
-    ``failures`` decide the status; ``barriers`` are the proved ones in the order of
-    ``results`` (None where a check failed); ``alternation`` the sampled certified volume
+    ``failures`` decide the status; ``barriers`` are the proved ones, the obstacles' then
+    the guards' (None where a float or exact check failed); ``alternation`` the sampled certified volume
     after each alternation round.
     """
 
@@ -304,7 +304,7 @@ class Verification:
         Float proof that q > 0.
     certified_fraction, certified_interval
         Fraction of the domain box with ``max_i B_i <= 0`` (Monte Carlo, 95 % interval);
-        0 unless every obstacle has a barrier.
+        0 unless every obstacle (and heading guard) has a proved barrier.
     safe
         Empirical safe fraction of the true loop (None if skipped).
     tightness
@@ -450,12 +450,17 @@ class Verification:
     def _barrier_lines(self) -> list[str]:
         out = []
         for o in self.obstacles:
-            word = "certified" if o.certified else "NOT certified"
-            why = "" if o.certified else f" - {'; '.join(o.check.reasons)[:200]}"
+            exact = self.exact.get(o.id)
+            proved = o.certified and exact is not None and exact.ok
+            word = "certified" if proved else "NOT certified"
+            reasons = o.check.reasons if not o.certified else (("exact proof failed: " + "; ".join(exact.reasons),)
+                                                               if exact is not None and not exact.ok else ())
+            why = "" if proved else f" - {'; '.join(reasons)[:200]}"
             out.append(f"{o.id.label}: {word} (degree {self.options.barrier.degree}, {o.solution.solver}: "
                        f"{o.solution.solver_status}, {o.solution.seconds:.1f} s){why}")
         for o in self.guards:
-            word = "certified" if o.certified else "NOT certified"
+            exact = self.exact.get(o.id)
+            word = "certified" if o.certified and exact is not None and exact.ok else "NOT certified"
             out.append(f"{o.id.label}: {word} ({o.solution.solver_status}, {o.solution.seconds:.1f} s)")
         return out
 

@@ -294,7 +294,7 @@ def refine(
     At most ``opts.refine.rounds`` refits (none when ``opts.refine`` is None), stopping
     early when no run collides or after ``opts.refine.seconds`` [s] since the clock started.
     The rounds' true-loop checks use ``refine.samples`` runs; the final one is redone at
-    ``sampling.true_loop`` runs.
+    ``sampling.true_loop`` runs (never fewer than the last round's when that one collided).
     """
     model, report = fitted
     rng = np.random.default_rng([opts.sampling.seed, 1])
@@ -316,8 +316,11 @@ def refine(
         with clock("fit"):
             model, report = fit(scenario, opts, extra)
     if opts.refine and opts.sampling.true_loop != loop.n and cert.complete:
+        # The starts come from one seeded stream, so n runs are the first n of any larger
+        # check: a collision the last round saw must not vanish in a smaller final check.
+        n = max(opts.sampling.true_loop, loop.n) if loop.collisions else opts.sampling.true_loop
         with clock("true_loop"):
-            loop = true_loop_check(cert.barriers, model.normalization, scenario, opts, opts.sampling.true_loop)
+            loop = true_loop_check(cert.barriers, model.normalization, scenario, opts, n)
     return Refinement(model, report, cert, loop, tuple(rounds))
 
 
