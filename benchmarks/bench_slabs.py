@@ -67,6 +67,7 @@ MARGIN = np.array([0.5, 0.2])  # tube margin in (x [m], psi [rad])
 SHELL = np.array([0.1, 0.04])  # thickness of the "leaving sideways" shell
 SUB = 0.5  # y-length [m] of the shaped tube's pieces
 FEASIBLE = 1e-7
+METHOD = "highs"
 
 
 @dataclass
@@ -76,7 +77,7 @@ class Chain:
     passed: int = 0
     total: int = 0
     covered: float = 0.0  # fraction of the class's y-range covered by the passing prefix
-    t_min: float = float("inf")
+    ts: list[float] = field(default_factory=list)  # t* per slab tried (skipped ones: the lower degree's)
     seconds: float = 0.0
     broke: str = ""  # where the first failing slab lies: its lower y [m], "o" if obstacles are in its box
     lp_seconds: list[float] = field(default_factory=list)
@@ -211,14 +212,19 @@ def slab_lp(sets: SlabSets, degree: int, f: FloatArray | None = None) -> tuple[f
     cost[-1] = -1.0
     bounds = [(-1.0, 1.0)] * m + [(None, 1.0)]
     t0 = time.perf_counter()
-    res = linprog(cost, A_ub=a_ub, b_ub=np.zeros(len(a_ub)), bounds=bounds, method="highs")
+    res = linprog(cost, A_ub=a_ub, b_ub=np.zeros(len(a_ub)), bounds=bounds, method=METHOD)
     sec = time.perf_counter() - t0
     return (float(-res.fun) if res.status == 0 else float("-inf")), sec
 
 
 def run_chain(sc: Scenario, trajs: list[FloatArray], starts: FloatArray, design: str, length: float,
-              degree: int, n_tube: int, cache: dict) -> Chain:
-    """Slabs from X0 up; stop at the first failing slab."""
+              degree: int, n_tube: int, cache: dict, lower: Chain | None = None) -> Chain:
+    """Slabs from X0 up; stop at the first failing slab.
+
+    ``lower``: the chain of a lower degree. Its basis is a subset of this one's (same
+    coefficient bounds), so every slab it passed passes here with t* at least its value;
+    those slabs are counted without solving again.
+    """
     t_start = time.perf_counter()
     ini, dom = sc.initial_set, sc.domain
     states = np.concatenate(trajs)
@@ -228,7 +234,12 @@ def run_chain(sc: Scenario, trajs: list[FloatArray], starts: FloatArray, design:
         y_edges.pop(-1)
     ch = Chain(total=len(y_edges) - 1)
     span = top - ini.y[0]
+    skip = lower.passed if lower is not None else 0
+    if skip:
+        ch.passed, ch.covered, ch.ts = skip, lower.covered, lower.ts[:skip]
     for k, (a, b) in enumerate(zip(y_edges[:-1], y_edges[1:], strict=True)):
+        if k < skip:
+            continue
         key = (design, length, k)
         if key not in cache:
             seg = np.concatenate([states[(states[:, 1] >= a) & (states[:, 1] <= b)],
@@ -238,7 +249,7 @@ def run_chain(sc: Scenario, trajs: list[FloatArray], starts: FloatArray, design:
             cache[key] = slab_sets(sc, boxes, entry, n_tube, np.random.default_rng(1000 + k))
         t, sec = slab_lp(cache[key], degree)
         ch.lp_seconds.append(sec)
-        ch.t_min = min(ch.t_min, t)
+        ch.ts.append(t)
         if t <= FEASIBLE:
             ch.broke = f"{a:.0f}" + ("o" if cache[key].n_obstacle else "")
             break
@@ -286,14 +297,17 @@ def main() -> None:
         caches = {key: {} for key in classes}
         base_ratio = []
         for design in args.designs:
-            for degree in args.degrees:
+            done: dict[tuple[str, float], Chain] = {}
+            for degree in sorted(args.degrees):
                 cells = []
                 for length in args.lengths:
                     chains = []
                     for key, idx in classes.items():
                         trajs = [rec.trajectories[i][np.isfinite(rec.trajectories[i][:, 0])] for i in idx]
-                        chains.append(run_chain(sc, trajs, starts[idx], design, length, degree,
-                                                args.tube_samples, caches[key]))
+                        ch = run_chain(sc, trajs, starts[idx], design, length, degree, args.tube_samples,
+                                       caches[key], done.get((key, length)))
+                        done[(key, length)] = ch
+                        chains.append(ch)
                     cells.append(chains)
                 rows.append((sc.name, design, degree, cells))
         # baseline: slab 1, design A, the same samples, the constant field (0, v, 0)
@@ -346,7 +360,7 @@ def report(summary, rows, args) -> None:
             pt = " ".join(f"{c.passed}/{c.total}" + (f"@{c.broke}" if c.broke else "") for c in chains)
             cov = min(c.covered for c in chains)
             parts.append(f"{pt} ({cov:.0%})")
-            tmin = min([tmin] + [c.t_min for c in chains])
+            tmin = min([tmin] + [t for c in chains for t in c.ts])
             sec += sum(c.seconds for c in chains)
         if md:
             print(f"| {name} | {design} | {degree} | " + " | ".join(parts) + f" | {tmin:.1e} | {sec:.0f} |")
