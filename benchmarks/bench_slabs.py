@@ -29,9 +29,12 @@ program is built. For each forest (the built-in ``forest3`` and a fixed list of
 4. Prints per forest the classes and, per design / degree / slab length, the slabs passed
    before the first failure over the slabs to the top (per class), the fraction of the
    class's y-range covered by the passing prefix (worst class), the smallest t* met, and
-   the time. The last column is the mean time per slab LP over a baseline LP of the same
-   size solved in the same process (slab 1, design A, the same samples, the constant field
-   (0, v, 0)).
+   the time. ``--merge-classes`` is the control without the split of X0. The last column
+   is the mean time per slab LP over a baseline LP of the same size solved in the same
+   process (slab 1, design A, the same samples, the constant field (0, v, 0)). Where a
+   chain breaks, ``passed/total@y`` gives the lower y [m] of the failing slab, with ``o``
+   when obstacle samples lie in its box. Degree 6 starts where degree 4 failed: its basis
+   contains degree 4's, so the slabs degree 4 passed pass (t* at least degree 4's).
 
 This is a necessary test on samples, not a certificate: the samples can miss violations,
 and the hand-over uses the true runs' crossing states instead of a certified exit set, so
@@ -274,6 +277,8 @@ def main() -> None:
     ap.add_argument("--min-runs", type=int, default=20, help="smallest class kept")
     ap.add_argument("--markdown", action="store_true", help="print markdown tables")
     ap.add_argument("--only", nargs="+", help="these forests instead: forest3 and/or K:SEED pairs")
+    ap.add_argument("--merge-classes", action="store_true",
+                    help="control: all non-colliding runs in one class (no split of X0)")
     ap.add_argument("--no-header", action="store_true", help="markdown rows only (to join runs)")
     args = ap.parse_args()
     summary = []
@@ -287,7 +292,7 @@ def main() -> None:
         ok = rec.outcome != Outcome.COLLIDED
         straddled = [k for k in range(len(sc.obstacles))
                      if np.all(side[ok, k] != 0) and np.any(side[ok, k] == -1) and np.any(side[ok, k] == 1)]
-        keys = [side_key(r) for r in side]
+        keys = ["all" if args.merge_classes else side_key(r) for r in side]
         classes = {}
         for key in sorted(set(keys[i] for i in range(len(keys)) if ok[i])):
             idx = [i for i in range(len(keys)) if ok[i] and keys[i] == key]
@@ -334,8 +339,8 @@ def report(summary, rows, args) -> None:
     md = args.markdown
     print()
     if md and not args.no_header:
-        print("| forest | K | straddled | collided | classes kept (runs; L/R/M per obstacle) | classes in all "
-              "| LP true / const field | time [s] |")
+        print("| forest | K | straddled | collided | classes kept (runs; per obstacle L left, R right, - missed) "
+              "| classes in all | LP true / const field | time [s] |")
         print("|---|---|---|---|---|---|---|---|")
     for name, k, st, nc, cl, ncl, ratio, sec in summary:
         cls = ", ".join(f"{key} ({n})" for key, n in cl.items()) or "none"
