@@ -182,10 +182,12 @@ def corridor_trusted(tmp_path_factory):
 @pytest.fixture(scope="session")
 def corridor_sparse(tmp_path_factory):
     """The corridor verified by the trusted default there (sparse bases): ``(v, certificate path)``."""
-    # The default on the corridor (sparse, p5/q4, 0.5 m collar), with fewer samples and one alternation round.
+    # The default on the corridor (sparse, p5/q4, 0.5 m collar), with fewer samples and the
+    # convex programs only: the sparse alternation (its multipliers' affine bases in y) and its
+    # file's re-check run in the e2e lane (test_bases.test_cli_says_when_it_uses_the_sparse_bases).
     opts = VerifyOptions.trusted(
         fit_changes={"samples": 6000, "holdout": 6000}, check_samples=2000, volume_samples=20000,
-        true_loop_samples=300, safe_set_samples=500, refine_rounds=0, alternation_rounds=1,
+        true_loop_samples=300, safe_set_samples=500, refine_rounds=0, alternation_rounds=0,
     )
     v = verify(load_scenario("corridor"), opts, mapper=process_map(2))
     return v, write_certificate(v, tmp_path_factory.mktemp("sparse") / "certificate.json")

@@ -316,7 +316,8 @@ def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse)
     for b in v.barriers:
         y_deg = b.monomials[b.coefficients != 0][:, 1]
         assert y_deg.max() <= 1 and np.all(b.monomials[b.coefficients != 0][y_deg == 1].sum(axis=1) == 1)
-    # The convex programs' derivative identities are free of y; the alternation's (with L) are not.
+    # The convex programs' derivative identities are free of y (the alternation's, with L, are not:
+    # the e2e test below re-checks such a file).
     res = check_certificate(path, band_seed=0)  # a fixed band seed: the band test is statistical
     assert res.ok, res.reasons
     data = json.loads(path.read_text())

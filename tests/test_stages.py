@@ -226,6 +226,7 @@ def test_a_collision_of_the_last_round_is_not_dropped_by_a_smaller_final_check(m
 
     monkeypatch.setattr(stages, "true_loop_check", collides_beyond_the_first_ten)
     opts = VerifyOptions.paper(robust=True, fit=FitOptions(samples=3000), refine_rounds=1, refine_samples=100,
+                               obstruction_samples=0,
                                true_loop_samples=10, check_samples=1000, volume_samples=5000, safe_set_samples=0)
     v = verify(load_scenario("corridor"), opts)
     assert sizes[:2] == [100, 100] and sizes[-1] >= 100  # two rounds, then a final check at least as large
