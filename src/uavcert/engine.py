@@ -319,20 +319,12 @@ def _sample(pieces: Sequence[Polynomial], bounds: FloatArray, n: int, rng: np.ra
     """
     if not trig:
         return sample_in(pieces, bounds, n, rng)
-    k = bounds.shape[0]
-    keep = np.zeros((0, k))
-    tested = [g for g in pieces if id(g) not in skip]
-    for _ in range(50):
-        cand = rng.uniform(bounds[:, 0], bounds[:, 1], size=(20 * n, k))
+
+    def on_the_circle(cand: FloatArray) -> None:
         for j, si, ci in trig:
             cand[:, si], cand[:, ci] = np.sin(cand[:, j]), np.cos(cand[:, j])
-        ok = np.ones(len(cand), dtype=bool)
-        for g in tested:
-            ok &= g.evaluate(cand) >= 0
-        keep = np.concatenate([keep, cand[ok]])
-        if len(keep) >= n:
-            break
-    return keep[:n]
+
+    return sample_in([g for g in pieces if id(g) not in skip], bounds, n, rng, transform=on_the_circle)
 
 
 def find_barrier(

@@ -8,7 +8,7 @@ check after the solve and the re-check of a file all take their sets from there.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -102,16 +102,22 @@ def model_problems(
     return [(bid, barrier_problem(scenario, model, bid, options)) for bid in barrier_ids(scenario, options)]
 
 
-def sample_in(sets: Sequence[Polynomial], bounds: FloatArray, n: int, rng: np.random.Generator) -> FloatArray:
+def sample_in(
+    sets: Sequence[Polynomial], bounds: FloatArray, n: int, rng: np.random.Generator,
+    transform: Callable[[FloatArray], None] | None = None,
+) -> FloatArray:
     """Up to ``n`` points uniform in ``{g >= 0 for every g in sets}`` within the box ``bounds`` ``(k, 2)``.
 
     Rejection sampling, 50 tries of ``20 n`` candidates at most; fewer points come back
-    where the set is a very small part of the box.
+    where the set is a very small part of the box. ``transform`` (optional) rewrites each
+    batch of candidates in place before the sets are tested.
     """
     k = bounds.shape[0]
     keep = np.zeros((0, k))
     for _ in range(50):
         cand = rng.uniform(bounds[:, 0], bounds[:, 1], size=(20 * n, k))
+        if transform is not None:
+            transform(cand)
         ok = np.ones(len(cand), dtype=bool)
         for g in sets:
             ok &= g.evaluate(cand) >= 0
