@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,6 +41,7 @@ __all__ = [
     "VerifyStatus",
     "certified_mask",
     "certified_value",
+    "proved_barrier",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -149,6 +150,12 @@ class ObstacleResult:
     def obstacle(self) -> int | None:
         """The obstacle index (None for a heading guard)."""
         return self.id.obstacle
+
+
+def proved_barrier(result: ObstacleResult, exact: Mapping[BarrierId, ExactBarrierCheck]) -> Polynomial | None:
+    """The barrier of ``result`` when its float check and its exact proof both passed, else None."""
+    ex = exact.get(result.id)
+    return result.solution.barrier if result.check.ok and ex is not None and ex.ok else None
 
 
 @dataclass(frozen=True)
@@ -391,8 +398,7 @@ class Verification:
     @property
     def barriers(self) -> tuple[Polynomial | None, ...]:
         """Barriers defining the certified set: one per obstacle, then the heading guards (None if unproved)."""
-        return tuple(o.solution.barrier if o.check.ok and getattr(self.exact.get(o.id), "ok", False) else None
-                     for o in self.obstacles + self.guards)
+        return tuple(proved_barrier(o, self.exact) for o in self.obstacles + self.guards)
 
     def barrier_max(self, states: FloatArray) -> FloatArray:
         """``max_i B_i(z(s))`` at ``(n, 3)`` states (inf if some obstacle has no barrier)."""
@@ -451,7 +457,7 @@ class Verification:
         out = []
         for o in self.obstacles:
             exact = self.exact.get(o.id)
-            proved = o.certified and exact is not None and exact.ok
+            proved = proved_barrier(o, self.exact) is not None
             word = "certified" if proved else "NOT certified"
             reasons = o.check.reasons if not o.certified else (("exact proof failed: " + "; ".join(exact.reasons),)
                                                                if exact is not None and not exact.ok else ())
@@ -459,8 +465,7 @@ class Verification:
             out.append(f"{o.id.label}: {word} (degree {self.options.barrier.degree}, {o.solution.solver}: "
                        f"{o.solution.solver_status}, {o.solution.seconds:.1f} s){why}")
         for o in self.guards:
-            exact = self.exact.get(o.id)
-            word = "certified" if o.certified and exact is not None and exact.ok else "NOT certified"
+            word = "certified" if proved_barrier(o, self.exact) is not None else "NOT certified"
             out.append(f"{o.id.label}: {word} ({o.solution.solver_status}, {o.solution.seconds:.1f} s)")
         return out
 

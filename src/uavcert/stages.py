@@ -36,6 +36,7 @@ from uavcert.results import (
     RoundRecord,
     TrueLoopCheck,
     certified_mask,
+    proved_barrier,
 )
 from uavcert.samples import translated_variants
 from uavcert.scenario import Scenario
@@ -188,7 +189,7 @@ def certify(
                  for r in results if r.check.ok}
     failures += [f"{bid.label}: exact proof failed: " + "; ".join(ex.reasons) for bid, ex in exact.items()
                  if not ex.ok]
-    barriers = tuple(r.solution.barrier if r.id in exact and exact[r.id].ok else None for r in results)
+    barriers = tuple(proved_barrier(r, exact) for r in results)
     return Certification(
         results=tuple(r for r in results if not r.id.is_guard), guards=tuple(r for r in results if r.id.is_guard),
         q_check=q_check, exact_q=exact_q, exact=exact, failures=tuple(failures), barriers=barriers,
