@@ -21,7 +21,7 @@ import numpy as np
 
 from uavcert.errors import CertificateError, ScenarioError, UavcertError, UsageError
 from uavcert.forests import random_forest
-from uavcert.options import PRESETS, VerifyOptions
+from uavcert.options import COUNT_LIMIT, PRESETS, SEED_LIMIT, VerifyOptions
 from uavcert.scenario import LIMITS, builtin_names, load_scenario, output_folder_name, write_scenario
 from uavcert.simulate import (
     Outcome,
@@ -35,10 +35,10 @@ from uavcert.solvers import SOLVERS
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 COUNT_LIMITS = {
-    "samples": 10_000_000,  # --n, --samples, --true-loop, --safe-samples
+    "samples": COUNT_LIMIT,  # --n, --samples, --true-loop, --safe-samples
     "trajectories": 10_000,  # simulate --trajectories
     "obstacles": int(LIMITS["obstacles"]),  # scenario random --obstacles
-    "seed": 2**32 - 1,  # every --seed
+    "seed": SEED_LIMIT,  # every --seed
     "degree": 20,  # --degree, --p-degree, --q-degree
     "rounds": 100,  # --refine, --alternate
     "workers": 1024,  # --workers

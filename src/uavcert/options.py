@@ -46,7 +46,9 @@ __all__ = [
     "BarrierOptions",
     "FLAT_KEYS",
     "GuardOptions",
+    "COUNT_LIMIT",
     "PRESETS",
+    "SEED_LIMIT",
     "PrecheckOptions",
     "RefineOptions",
     "SamplingOptions",
@@ -57,6 +59,12 @@ __all__ = [
 ]
 
 REGIONS = ("box", "outside")
+
+COUNT_LIMIT = 10_000_000
+"""The largest sample or run count the CLI and the campaign files accept for a verification."""
+
+SEED_LIMIT = 2**32 - 1
+"""The largest seed the CLI and the campaign files accept."""
 
 
 def _int(name: str, value: Any, low: int = 0, *, even: bool = False, none: bool = False) -> None:

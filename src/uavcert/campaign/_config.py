@@ -13,7 +13,7 @@ from typing import Any
 
 from uavcert.errors import ScenarioError
 from uavcert.model import FitOptions
-from uavcert.options import FLAT_KEYS, VerifyOptions
+from uavcert.options import COUNT_LIMIT, FLAT_KEYS, SEED_LIMIT, VerifyOptions
 from uavcert.scenario import (
     CONTROLLER_GAINS,
     ControllerParams,
@@ -216,10 +216,10 @@ def _range(source: str, d: Mapping[str, Any], key: str, where: str, default: Any
 
 LIMITS: dict[str, int] = {
     "environments": 100_000,  # environments.count
-    "seed": 2**32 - 1,
+    "seed": SEED_LIMIT,
     "variants": 1_000,  # controllers from one entry's gain lists
     "tasks": 1_000_000,  # environments x controllers x sensors
-    "samples": 10**7,  # any count of the [verify] table
+    "samples": COUNT_LIMIT,  # any count of the [verify] table
 }
 """Bounds on a campaign file's counts, checked at load time (real campaigns stay far below them)."""
 
