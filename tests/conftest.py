@@ -35,7 +35,7 @@ settings.register_profile("lane", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("explore" if os.environ.get("UAVCERT_HYPOTHESIS") == "explore" else "lane")
 
-# A 2 m x 2 m square 4 m straight ahead of the origin (the forest3 square).
+# A 2 m x 2 m square 4 m straight ahead of the origin (the shape of forest3-straddled's square).
 SQUARE = [[-1.0, 4.0], [1.0, 4.0], [1.0, 6.0], [-1.0, 6.0]]
 
 BASE: dict[str, Any] = {
@@ -121,7 +121,7 @@ def square_scene() -> Scenario:
 
 @pytest.fixture
 def forest_scene() -> Scenario:
-    """The three forest3 obstacles (square, triangle, pentagon)."""
+    """The three forest3-straddled obstacles (square moved to x = -1..1, triangle, pentagon)."""
     return make(
         [
             SQUARE,

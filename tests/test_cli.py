@@ -58,7 +58,7 @@ def test_bad_usage_and_bad_file_exit_2(tmp_path, capsys):
     from uavcert.scenario import dump_scenario_toml
 
     s = dump_scenario_toml(load_scenario("forest3")).replace(
-        "[[2.0, 4.0], [4.0, 4.0], [4.0, 6.0], [2.0, 6.0]]", "[[2.0, 4.0], [2.0, 6.0], [4.0, 6.0], [4.0, 4.0]]"
+        "[[3.0, 3.0], [5.0, 3.0], [5.0, 5.0], [3.0, 5.0]]", "[[3.0, 3.0], [3.0, 5.0], [5.0, 5.0], [5.0, 3.0]]"
     )
     assert text["name"] == "forest3"
     bad.write_text(s)

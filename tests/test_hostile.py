@@ -165,7 +165,7 @@ def _bad_files() -> dict[str, str]:
         "huge-int-speed": text.replace("speed = 10.0", "speed = 1" + "0" * 400),
         "wide-domain": text.replace("x = [-12.0, 12.0]", "x = [-1e308, 1e308]", 1),
         "million-rays": text.replace("rays = 101", "rays = 1e8"),
-        "huge-vertex": text.replace("[[2.0, 4.0], [4.0, 4.0]", "[[2.0, 4.0], [4e300, 4.0]"),
+        "huge-vertex": text.replace("[[3.0, 3.0], [5.0, 3.0]", "[[3.0, 3.0], [5e300, 3.0]"),
         "no-aircraft": text.replace("[aircraft]\nspeed = 10.0", ""),
         "deep": text + "\nextra = " + "[" * 5000 + "]" * 5000,
         "binary": "\xff\x00garbage",

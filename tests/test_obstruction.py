@@ -142,11 +142,11 @@ def test_split_search_needs_a_straddle():
     assert split_search(scene, split_sides(scene, one_side), one_side) is None
 
 
-def test_split_search_on_forest3_closes_in_on_a_jump_of_the_true_loop():
-    # forest3's initial set passes obstacle 0 on both sides. The search shrinks the pair to
-    # two starts 1e-12 apart that still pass on opposite sides, none colliding: the true loop
+def test_split_search_on_forest3_straddled_closes_in_on_a_jump_of_the_true_loop():
+    # forest3-straddled's initial set (the old forest3 layout) passes obstacle 0 on both sides.
+    # The search shrinks the pair to two starts 1e-12 apart that still pass on opposite sides, none colliding: the true loop
     # is discontinuous in its start there.
-    scene = load_scenario("forest3")
+    scene = load_scenario("forest3-straddled")
     starts = initial_samples(scene, 60, 0)
     sim = true_loop_options(VerifyOptions.trusted())  # psi faces are not exits (the guards' reading)
     sides = split_sides(scene, starts, sim)
@@ -161,6 +161,28 @@ def test_split_search_on_forest3_closes_in_on_a_jump_of_the_true_loop():
     assert (again.left[0], again.right[0], again.missed[0]) == (1, 1, 0)
     assert not np.any(simulate(scene, found.brackets[k], sim).outcome == Outcome.COLLIDED)
     assert 0.0 < found.clearance[k] < 5.0 and "no colliding start" in found.summary()
+
+
+def test_forest3_is_not_straddled_every_run_passes_each_obstacle_on_one_side():
+    # The built-in forest3 is laid out so that its initial set can be certified whole (as in
+    # the seed paper's Fig. 3): true-loop runs from 300 starts pass every obstacle, all on the
+    # left, none colliding, and they steer around obstacle 1 (within 4 m of it) with room to spare.
+    scene = load_scenario("forest3")
+    sides = split_sides(scene, initial_samples(scene, 300, 0))
+    assert sides.straddled() == [] and sides.crash is None and sides.reason() is None
+    for k in range(len(scene.obstacles)):
+        assert sides.missed[k] == 0 and min(sides.left[k], sides.right[k]) == 0
+    assert list(sides.left) == [300, 300, 300]
+    assert np.all(sides.clearance >= 1.0) and sides.clearance.min() < 4.0
+
+
+def test_forest3_straddled_is_straddled_at_obstacle_0():
+    # The old forest3 layout, kept as forest3-straddled: runs from its initial set pass
+    # obstacle 0 on both sides.
+    scene = load_scenario("forest3-straddled")
+    sides = split_sides(scene, initial_samples(scene, 300, 0))
+    assert 0 in sides.straddled() and sides.left[0] > 0 and sides.right[0] > 0
+    assert sides.reason() is not None and "obstacle 0" in sides.reason()
 
 
 def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set(tmp_path):

@@ -207,18 +207,19 @@ def test_trusted_corridor_certificate_survives_10000_true_loop_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_forest3_fails_honestly_and_fast():
-    """forest3 has no trusted certificate, and verify says so in seconds, without an SOS program.
+def test_forest3_straddled_fails_honestly_and_fast():
+    """forest3-straddled (the old forest3 layout) has no trusted certificate, and verify says so
+    in seconds, without an SOS program.
 
     Since the obstruction tests, the trusted model's own trajectories from the initial set
     reach a grown obstacle (267 of 500), so every barrier is OBSTRUCTED before the sampled
     LP test would run; without them the LP test settles every obstacle instead.
     """
-    v = verify(load_scenario("forest3"), VerifyOptions.trusted(safe_set_samples=0), mapper=process_map())
+    v = verify(load_scenario("forest3-straddled"), VerifyOptions.trusted(safe_set_samples=0), mapper=process_map())
     assert not v.verified and v.certified_fraction == 0.0
     assert all(o.solution.status is SearchStatus.OBSTRUCTED for o in v.obstacles)
     assert v.seconds["total"] < 60
-    off = verify(load_scenario("forest3"), VerifyOptions.trusted(safe_set_samples=0, obstruction_samples=0),
+    off = verify(load_scenario("forest3-straddled"), VerifyOptions.trusted(safe_set_samples=0, obstruction_samples=0),
                  mapper=process_map())
     assert not off.verified and all(o.solution.solver == "lp-precheck" for o in off.obstacles)
     assert off.seconds["total"] < 60

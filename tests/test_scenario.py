@@ -93,7 +93,7 @@ def test_writer_round_trips_through_tomllib(make_scenario_dict):
 
 
 def test_builtin_names():
-    assert {"forest3", "corridor"} <= set(builtin_names())
+    assert {"forest3", "forest3-straddled", "corridor"} <= set(builtin_names())
 
 
 def test_load_forest3():
@@ -105,7 +105,7 @@ def test_load_forest3():
     assert s.domain.x == (-12.0, 12.0) and s.domain.y == (-12.0, 30.0) and s.domain.psi == (-1.3, 1.3)
     assert s.initial_set.x == (-1.0, 1.0) and s.initial_set.y == (-10.0, -8.0)
     assert len(s.obstacles) == 3 and [len(o.vertices) for o in s.obstacles] == [4, 3, 5]
-    assert s.obstacles[0].vertices == ((2.0, 4.0), (4.0, 4.0), (4.0, 6.0), (2.0, 6.0))
+    assert s.obstacles[0].vertices == ((3.0, 3.0), (5.0, 3.0), (5.0, 5.0), (3.0, 5.0))
     # Independent check of the file contents against tomllib.
     raw = tomllib.loads(resources.files("uavcert").joinpath("scenarios", "forest3.toml").read_text())
     assert [list(map(list, o.vertices)) for o in s.obstacles] == [o["vertices"] for o in raw["obstacles"]]
@@ -113,6 +113,20 @@ def test_load_forest3():
     ini = box(s.initial_set.x[0], s.initial_set.y[0], s.initial_set.x[1], s.initial_set.y[1])
     for o in s.obstacles:
         assert not Polygon(o.vertices).intersects(ini)
+
+
+def test_forest3_straddled_is_the_old_forest3_layout():
+    s, new = load_scenario("forest3-straddled"), load_scenario("forest3")
+    assert s.name == "forest3-straddled" and s.source == "forest3-straddled.toml"
+    assert (s.aircraft, s.sensor, s.controller, s.domain, s.initial_set) == (
+        new.aircraft, new.sensor, new.controller, new.domain, new.initial_set)
+    assert [o.vertices for o in s.obstacles] == [
+        ((2.0, 4.0), (4.0, 4.0), (4.0, 6.0), (2.0, 6.0)),
+        ((-7.5, 13.0), (-4.0, 12.0), (-5.0, 16.0)),
+        ((4.0, 17.0), (6.5, 16.5), (7.5, 19.0), (5.5, 21.0), (3.5, 19.5)),
+    ]
+    raw = tomllib.loads(resources.files("uavcert").joinpath("scenarios", "forest3-straddled.toml").read_text())
+    assert s.to_dict() == raw
 
 
 def test_load_corridor():
@@ -306,7 +320,7 @@ def test_the_unmutated_base_is_valid(tmp_path, make_scenario_dict):
         ("max_range = 25.0", "max_range = +inf", "sensor.max_range", "finite"),
         ("c3 = 12.0", "c3 = -nan", "controller.c3", "finite"),
         ("x = [-12.0, 12.0]", "x = [-inf, 12.0]", "domain.x", "finite"),
-        ("[2.0, 4.0], [4.0, 4.0]", "[2.0, 4.0], [nan, 4.0]", "obstacles[0].vertices", "finite"),
+        ("[3.0, 3.0], [5.0, 3.0]", "[3.0, 3.0], [nan, 3.0]", "obstacles[0].vertices", "finite"),
     ],
 )
 def test_toml_nan_and_inf_literals(tmp_path, replace, new, field, fragment):
@@ -360,7 +374,7 @@ def _roundtrip(tmp_path, s: Scenario) -> Scenario:
     return load_scenario(p)
 
 
-@pytest.mark.parametrize("name", ["forest3", "corridor"])
+@pytest.mark.parametrize("name", ["forest3", "forest3-straddled", "corridor"])
 def test_round_trip_builtins(tmp_path, name):
     s = load_scenario(name)
     back = _roundtrip(tmp_path, s)

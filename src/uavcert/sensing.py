@@ -187,9 +187,9 @@ def cast_rays(scenario: Scenario, states: FloatArray, *, chunk: int | None = Non
     --------
     >>> from uavcert.scenario import load_scenario
     >>> s = load_scenario("forest3")
-    >>> r = cast_rays(s, [[3.0, 0.0, 0.0]])   # the square obstacle starts 4 m ahead
+    >>> r = cast_rays(s, [[4.0, 0.0, 0.0]])   # the square obstacle starts 3 m ahead
     >>> r.shape, float(r[0, 50])
-    ((1, 101), 4.0)
+    ((1, 101), 3.0)
     """
     s = np.ascontiguousarray(np.asarray(states, dtype=np.float64).reshape(-1, 3))
     theta = scenario.sensor.ray_angles
