@@ -144,8 +144,8 @@ def test_split_search_needs_a_straddle():
 
 def test_split_search_on_forest3_straddled_closes_in_on_a_jump_of_the_true_loop():
     # forest3-straddled's initial set (the old forest3 layout) passes obstacle 0 on both sides.
-    # The search shrinks the pair to two starts 1e-12 apart that still pass on opposite sides, none colliding: the true loop
-    # is discontinuous in its start there.
+    # The search shrinks the pair to two starts 1e-12 apart that still pass on opposite sides,
+    # none colliding: the true loop is discontinuous in its start there.
     scene = load_scenario("forest3-straddled")
     starts = initial_samples(scene, 60, 0)
     sim = true_loop_options(VerifyOptions.trusted())  # psi faces are not exits (the guards' reading)
