@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from uavcert.cells import CellOptions
 from uavcert.errors import CertificateError, ScenarioError, UavcertError, UsageError
 from uavcert.forests import random_forest
 from uavcert.options import COUNT_LIMIT, PRESETS, SEED_LIMIT, VerifyOptions
-from uavcert.scenario import LIMITS, builtin_names, load_scenario, output_folder_name, write_scenario
+from uavcert.scenario import LIMITS, Scenario, builtin_names, load_scenario, output_folder_name, write_scenario
 from uavcert.simulate import (
     Outcome,
     SimulateOptions,
@@ -229,6 +230,12 @@ def build_parser() -> argparse.ArgumentParser:
                           "--psi-slices=-0.4,0.4 when the list starts with a minus sign)")
     ver.add_argument("--workers", type=_count("workers"), default=None,
                      help="worker processes for the per-obstacle SOS programs (default: all cores)")
+    ver.add_argument("--cells", action="store_true",
+                     help="region certificate made of slab chains, one per passing class of X0 (format "
+                          "uavcert.certificate/2; --method picks paper: about per-slab models, or trusted: "
+                          "within per-slab psi' bands)")
+    ver.add_argument("--slab-length", type=_slab_length, default=None,
+                     help=f"with --cells: slab length along y [m] (default {CellOptions().slab_length:g})")
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
@@ -348,10 +355,50 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _slab_length(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a length in metres, got {text!r}") from None
+    if not (math.isfinite(v) and 0.25 <= v <= 100.0):
+        raise argparse.ArgumentTypeError(f"must be between 0.25 and 100 m, got {text!r}")
+    return v
+
+
+def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
+    """``uavcert verify --cells``: the region pipeline (:func:`uavcert.region.verify_region`)."""
+    changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
+                                 ("collar", args.collar), ("true_loop", args.true_loop)) if v is not None}
+    try:
+        opts = CellOptions(method=args.method, **changes)
+    except ValueError as exc:
+        print(f"uavcert verify: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = prepare_out_dir(args.out if args.out is not None else Path("out") / output_folder_name(scenario))
+    _check_not_folder(out / "certificate.json", "--out")
+    from uavcert.campaign import process_map
+    from uavcert.cellfile import write_region_certificate
+    from uavcert.region import verify_region
+
+    r = verify_region(scenario, opts, mapper=process_map(args.workers),
+                      progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
+    path = write_region_certificate(r, out / "certificate.json")
+    if not args.no_figures:
+        from uavcert.region_report import plot_region
+
+        print(f"  figure: {plot_region(r, out / 'region.png')}")
+    print(f"  certificate: {path}")
+    for line in r.summary_lines():
+        print(line if line.startswith(("status:", "region", "X0", "certified", "true loop")) else "  " + line)
+    return EXIT_OK if r.status == "verified" else EXIT_FAILED
+
+
 def _cmd_verify(args: argparse.Namespace) -> int:
     from uavcert.certificate import write_certificate
 
     scenario = load_scenario(args.scenario)
+    if args.cells:
+        return _cmd_verify_cells(args, scenario)
     try:
         fit_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed), ("p_degree", args.p_degree),
                                          ("q_degree", args.q_degree), ("solver", args.solver)) if v is not None}

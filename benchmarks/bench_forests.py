@@ -1,0 +1,97 @@
+"""Region certificates on forests: status, X0 coverage, tightness and the true loop (issue 16's table).
+
+For the built-in ``forest3``, ``forest3-straddled`` and 10 random forests
+(``random_forest(k, seed)``, 3 to 6 obstacles, fixed seeds), with the paper and the
+trusted method of :class:`uavcert.cells.CellOptions` (defaults: slabs of 2 m, degree 6,
+psi' models of degree 3, collar 1.5 m), runs :func:`uavcert.region.verify_region` and
+prints: whether the true loop straddles X0 (``split_sides`` on 500 starts), the status,
+the X0 coverage with its 95 % interval, the truly safe fraction of X0 (true-loop Monte
+Carlo), the X0 tightness (coverage / safe fraction), the certified fraction of the
+domain, pieces certified / pieces, slabs, the largest psi' band of a slab (trusted),
+true-loop collisions (or collar breaks) in the runs from the certified set, and the time.
+The last column is the time over a baseline solved in the same process: slab 0's SOS
+program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first slab).
+
+Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
+        [--methods paper trusted] [--workers 2] [--true-loop 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from uavcert.barrier import search_barrier  # noqa: E402
+from uavcert.campaign import process_map  # noqa: E402
+from uavcert.cells import CellOptions  # noqa: E402
+from uavcert.forests import random_forest  # noqa: E402
+from uavcert.obstruction import initial_samples, split_sides  # noqa: E402
+from uavcert.region import passing_pieces, verify_region  # noqa: E402
+from uavcert.scenario import Scenario, load_scenario  # noqa: E402
+from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
+
+RANDOM = [(3, 1), (3, 2), (4, 2), (4, 5), (4, 7), (5, 3), (5, 4), (6, 4), (6, 8), (6, 9)]
+QUICK = ["forest3", "3:2"]
+
+
+def scenario(name: str) -> Scenario:
+    if ":" in name:
+        k, s = name.split(":")
+        return random_forest(int(k), seed=int(s))
+    return load_scenario(name)
+
+
+def baseline_seconds(sc: Scenario, opts: CellOptions) -> float:
+    """Slab 0 of the first piece, solved alone (the unit of the last column)."""
+    pieces, _ = passing_pieces(sc, opts)
+    if not pieces:
+        return float("nan")
+    rng = np.random.default_rng([opts.seed, 11])
+    frames = plan_frames(sc, pieces[0].box, opts.slab_length, opts.margin, opts.runs, rng)
+    slab = fit_slab(sc, frames[0], opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
+    sets = slab_sets(sc, frames[:1], 0, pieces[0].box, opts.collar)
+    t0 = time.perf_counter()
+    search_barrier(slab_problem(sc, slab, sets, opts.degree, opts.trig_degrees, opts.gram_margin))
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
+    ap.add_argument("--only", nargs="+", help="forests: built-in names or K:SEED")
+    ap.add_argument("--methods", nargs="+", default=["paper", "trusted"], choices=["paper", "trusted"])
+    ap.add_argument("--workers", type=int, default=2, help="processes for the pieces' chains")
+    ap.add_argument("--true-loop", type=int, default=10000, help="true-loop runs from the certified set")
+    ap.add_argument("--markdown", action="store_true")
+    args = ap.parse_args()
+    names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
+    head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
+            "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline")
+    if args.markdown:
+        print("| " + " | ".join(head) + " |")
+        print("|" + "---|" * len(head))
+    for name in names:
+        sc = scenario(name)
+        st = split_sides(sc, initial_samples(sc, 500, 0)).straddled()
+        for method in args.methods:
+            opts = CellOptions(method=method, true_loop=args.true_loop)
+            base = baseline_seconds(sc, opts)
+            r = verify_region(sc, opts, mapper=process_map(args.workers))
+            lo, hi = r.coverage_interval
+            cert = sum(c.certified for c in r.chains)
+            band = max((c.max_band for c in r.chains), default=0.0)
+            row = (sc.name, ",".join(map(str, st)) or "no", method, r.status, f"{r.coverage:.3f} [{lo:.3f}, {hi:.3f}]",
+                   f"{r.safe_fraction:.3f}", f"{r.tightness:.2f}", f"{r.domain_fraction:.4f}",
+                   f"{cert}/{len(r.chains)}", "/".join(str(len(c.slabs)) for c in r.chains) or "-",
+                   f"{band:.2f}" if method == "trusted" else "-", f"{r.true_loop_collisions}/{r.true_loop_runs}",
+                   f"{r.seconds:.0f}", f"{r.seconds / base:.0f}")
+            print(("| " + " | ".join(row) + " |") if args.markdown else "  ".join(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""Figures of a region answer: the certified cells over the true loop's unsafe states.
+
+:func:`plot_region` draws, at one heading, the states that some proved cell certifies
+(green), the states from which the true loop collides (red, one run per grid point), the
+tubes' outlines (thin grey), the obstacles, X0 and true-loop runs from certified states.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from uavcert.cells import RegionVerification
+from uavcert.report import _pyplot, _save, draw_scene, true_outcome_slice
+from uavcert.simulate import SimulateOptions, simulate
+
+__all__ = ["plot_region"]
+
+
+def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = None, grid: int = 121,
+                runs: int = 40) -> Path:
+    """Write the region figure; ``psi`` [rad] defaults to the centre of X0's heading range."""
+    plt = _pyplot()
+    sc = r.scenario
+    heading = float(np.mean(sc.initial_set.psi)) if psi is None else float(psi)
+    gx, gy, unsafe = true_outcome_slice(sc, heading, grid, SimulateOptions(exit_through_heading=False))
+    states = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, heading)])
+    cert = r.certified_mask(states).reshape(gx.shape)
+    fig, ax = plt.subplots(figsize=(6.4, 8.6))
+    from matplotlib.colors import ListedColormap
+
+    ax.pcolormesh(gx, gy, np.where(unsafe, 1.0, np.nan), cmap=ListedColormap(["#f4a6a6"]), shading="auto",
+                  zorder=0)
+    ax.pcolormesh(gx, gy, np.where(cert, 1.0, np.nan), cmap=ListedColormap(["#5cb85c"]), shading="auto",
+                  alpha=0.85, zorder=1)
+    for ch in r.chains:
+        for slab in ch.slabs:
+            corners = slab.frame.to_s(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0], [-1, -1, 0]], float))
+            ax.plot(corners[:, 0], corners[:, 1], color="0.35" if ch.certified else "tab:red", lw=0.5, zorder=2)
+    draw_scene(ax, sc)
+    from uavcert.region import sample_cells
+
+    starts = sample_cells(sc, r.chains, runs, np.random.default_rng(3))
+    if len(starts):
+        res = simulate(sc, starts, SimulateOptions(exit_through_heading=False, record=True))
+        assert res.trajectories is not None
+        for tr in res.trajectories:
+            ax.plot(tr[:, 0], tr[:, 1], color="k", lw=0.5, alpha=0.5, zorder=3)
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color="#5cb85c", label="certified (this heading)"),
+                       Patch(color="#f4a6a6", label="true loop collides"),
+                       Patch(facecolor="none", edgecolor="0.35", label="tubes (psi offset 0)"),
+                       Patch(color="#7fd17f", label="initial set X0")], loc="upper right", fontsize=8)
+    lo, hi = r.coverage_interval
+    ax.set_title(f"{sc.name}: {r.status}, X0 coverage {r.coverage:.2f} [{lo:.2f}, {hi:.2f}]\n"
+                 f"heading psi = {heading:.2f} rad, {r.options.method} method", fontsize=10)
+    return _save(fig, plt, path)

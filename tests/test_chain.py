@@ -1,0 +1,196 @@
+"""Chain certificates (issue 16): tubes, the joint SOS program, the exact proof and the region answer.
+
+Known answers: without obstacles every trajectory leaves the domain, so the whole X0 must
+be certified; in a box canyon every run collides, so nothing may be. A
+hand-over that is broken on purpose must fail the exact proof, with a point of the face
+where the broken inequality is violated as independent evidence. A straddled toy forest
+gets one piece on each side.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from uavcert.cells import CellOptions
+from uavcert.rational import RationalPolynomial, to_rational
+from uavcert.scenario import load_scenario, scenario_from_dict
+from uavcert.simulate import Outcome, SimulateOptions, simulate
+from uavcert.tubes import Frame, frame_map, slab_edges, substitute
+
+TOY = CellOptions.paper(slab_length=4.0, degree=4, runs=60, samples=600, true_loop=200, coverage_samples=2000,
+                        strips=2, min_runs=10)
+
+
+def _toy(obstacles: list[dict], y_top: float = -2.0, x: tuple[float, float] = (-12.0, 12.0)):
+    d = load_scenario("forest3").to_dict()
+    d["name"] = "toy"
+    d["domain"]["y"] = [-12.0, y_top]
+    d["domain"]["x"] = list(x)
+    d["obstacles"] = obstacles
+    return scenario_from_dict(d, source="toy.toml")
+
+
+# ----------------------------------------------------------------------------- tubes (no solver)
+
+
+def test_frame_round_trip_and_exact_inverse():
+    f = Frame(((0.5, 0.125, 0.0), (0.0, 2.0, 0.0), (0.0, -0.25, 0.1875)), (0.25, -8.0, 0.0625))
+    rng = np.random.default_rng(0)
+    w = rng.uniform(-1, 1, size=(20, 3))
+    np.testing.assert_allclose(f.to_w(f.to_s(w)), w, atol=1e-12)
+    inv = np.array([[float(v) for v in row] for row in f.exact_inverse()])
+    np.testing.assert_allclose(inv @ f.matrix, np.eye(3), atol=1e-15)
+    # x = c_x + r_x u + s_x t by hand at w = (1, 1, 0)
+    assert f.to_s(np.array([[1.0, 1.0, 0.0]]))[0, 0] == pytest.approx(0.25 + 0.5 + 0.125)
+
+
+def test_frame_map_is_exact():
+    a = Frame(((0.5, 0.125, 0.0), (0.0, 2.0, 0.0), (0.0, -0.25, 0.1875)), (0.25, -8.0, 0.0625))
+    b = Frame(((0.75, 0.0625, 0.0), (0.0, 1.0, 0.0), (0.0, 0.125, 0.25)), (0.5, -5.0, 0.0))
+    lin = frame_map(a, b)
+    p = RationalPolynomial({(2, 1, 0): 3, (0, 0, 1): -1, (0, 0, 0): 2}, 3)
+    q = substitute(p, lin)
+    for w in ([0.5, -0.25, 0.75], [-1.0, 1.0, 0.0]):
+        s = a.to_s(np.array([w]))[0]
+        wb = np.linalg.solve(b.matrix, s - b.center)
+        exact_wb = [lin[j].evaluate([to_rational(v) for v in w]) for j in range(3)]
+        np.testing.assert_allclose([float(v) for v in exact_wb], wb, atol=1e-12)
+        assert float(q.evaluate([to_rational(v) for v in w])) == pytest.approx(
+            float(p.evaluate([to_rational(v) for v in wb])), abs=1e-9)
+
+
+def test_slab_edges():
+    sc = load_scenario("forest3")
+    assert slab_edges(sc, 2.0)[:3] == [-10.0, -6.0, -4.0]
+    assert slab_edges(sc, 2.0)[-1] == 30.0
+    assert all(b > a for a, b in zip(slab_edges(sc, 3.0)[:-1], slab_edges(sc, 3.0)[1:], strict=True))
+
+
+def test_frame_refuses_bad_shapes():
+    with pytest.raises(ValueError, match="form"):
+        Frame(((0.5, 0.0, 0.1), (0.0, 2.0, 0.0), (0.0, 0.0, 0.2)), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="> 0"):
+        Frame(((0.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 0.2)), (0.0, 0.0, 0.0))
+
+
+def test_cell_options_check_their_values():
+    with pytest.raises(ValueError, match="method"):
+        CellOptions(method="magic")
+    with pytest.raises(ValueError, match="slab_length"):
+        CellOptions(slab_length=0.0)
+    with pytest.raises(ValueError, match="margin"):
+        CellOptions(margin=(0.3, -0.1))
+
+
+# ----------------------------------------------------------------------------- the solver and the proof
+
+
+@pytest.fixture(scope="module")
+def free():
+    """No obstacles, y up to -2 m: three slabs; every trajectory is safe (the known answer)."""
+    from uavcert.region import verify_region
+
+    sc = _toy([])
+    return sc, verify_region(sc, TOY)
+
+
+def test_free_toy_chain_certifies_all_of_x0(free):
+    sc, r = free
+    assert r.status == "verified"
+    assert len(r.chains) == 1 and r.chains[0].certified and len(r.chains[0].slabs) >= 2
+    assert r.coverage == 1.0 and r.covered_volume == 1.0
+    assert r.true_loop_collisions == 0
+    # every X0 state, and none outside the domain, is certified
+    x0 = sc.initial_set.sample(np.random.default_rng(5), 500)
+    assert r.certified_mask(x0).all()
+    assert not r.certified_mask(np.array([[0.0, 5.0, 0.0], [20.0, -9.0, 0.0]])).any()
+    assert "status: verified" in str(r)
+
+
+def test_broken_handover_fails_the_exact_proof(free):
+    """B_1 raised above B_0 on the face breaks the hand-over ``B_1 <= B_0``: the exact proof must say so."""
+    from uavcert.chainproof import prove_chain
+    from uavcert.tubes import slab_problem, slab_sets
+
+    sc, r = free
+    ch = r.chains[0]
+    frames = tuple(s.frame for s in ch.slabs)
+    sets = [slab_sets(sc, frames, k, ch.piece.box, TOY.collar) for k in range(len(frames))]
+    probs = [slab_problem(sc, ch.slabs[k], sets[k], TOY.degree, TOY.trig_degrees, TOY.gram_margin)
+             for k in range(len(frames))]
+    assert prove_chain(probs, sets, ch.barriers, ch.certificates).ok
+    # true-loop states of X0's runs on the face between slab 0 and slab 1 (certified, so B_0 <= 0 there)
+    res = simulate(sc, sc.initial_set.sample(np.random.default_rng(1), 50),
+                   SimulateOptions(exit_through_heading=False, record=True))
+    face_y = frames[0].center[1] + frames[0].matrix[1, 1]
+    hits = []
+    for tr in res.trajectories:
+        tr = tr[np.isfinite(tr[:, 0])]
+        j = np.nonzero(tr[:, 1] >= face_y)[0]
+        hits.append(tr[j[0]])
+    s = np.array(hits)
+    s[:, 1] = face_y
+    b0 = ch.barriers[0].evaluate(frames[0].to_w(s))
+    b1 = ch.barriers[1].evaluate(frames[1].to_w(s))
+    assert np.all(b0 <= 0) and np.all(b1 <= b0 + 1e-9)
+    lift = float(np.max(b0 - b1)) + 1.0  # now B_1 > B_0 at every one of these face states
+    broken = list(ch.barriers)
+    broken[1] = broken[1] + lift
+    assert np.all(broken[1].evaluate(frames[1].to_w(s)) > b0)
+    proof = prove_chain(probs, sets, tuple(broken), ch.certificates)
+    assert not proof.ok
+    assert any(why.startswith("slab 0: handover") for why in proof.reasons)
+
+
+def test_nudged_barrier_fails_with_the_stored_exact_grams(free):
+    from uavcert.chainproof import prove_chain
+    from uavcert.tubes import slab_problem, slab_sets
+
+    sc, r = free
+    ch = r.chains[0]
+    frames = tuple(s.frame for s in ch.slabs)
+    sets = [slab_sets(sc, frames, k, ch.piece.box, TOY.collar) for k in range(len(frames))]
+    probs = [slab_problem(sc, ch.slabs[k], sets[k], TOY.degree, TOY.trig_degrees, TOY.gram_margin)
+             for k in range(len(frames))]
+    assert prove_chain(probs, sets, ch.barriers, ch.certificates, exact_grams=ch.exact_grams).ok
+    b = ch.barriers[1]
+    nudged = dataclasses.replace(b, coefficients=b.coefficients + np.eye(len(b.coefficients))[3] * 1e-9)
+    bars = list(ch.barriers)
+    bars[1] = nudged
+    assert not prove_chain(probs, sets, tuple(bars), ch.certificates, exact_grams=ch.exact_grams).ok
+
+
+@pytest.mark.slow
+def test_box_canyon_certifies_nothing():
+    """Walls left, right and ahead of X0: every run collides, so no state of X0 may be certified."""
+    from uavcert.region import verify_region
+
+    sc = _toy([{"vertices": [[-3.5, -12.5], [-2.5, -12.5], [-2.5, -2.0], [-3.5, -2.0]]},
+               {"vertices": [[2.5, -12.5], [3.5, -12.5], [3.5, -2.0], [2.5, -2.0]]},
+               {"vertices": [[-2.4, -3.5], [2.4, -3.5], [2.4, -2.5], [-2.4, -2.5]]}], y_top=0.0)
+    res = simulate(sc, sc.initial_set.sample(np.random.default_rng(0), 100),
+                   SimulateOptions(exit_through_heading=False))
+    assert np.all(res.outcome == Outcome.COLLIDED)
+    r = verify_region(sc, TOY)
+    assert r.status == "failed" and r.coverage == 0.0 and not any(c.certified for c in r.chains)
+
+
+@pytest.mark.slow
+def test_straddled_toy_forest_gets_a_piece_on_each_side():
+    """One square straight ahead of X0's centre: runs pass it left or right; each side is certified."""
+    from uavcert.obstruction import split_sides
+    from uavcert.region import passing_pieces, verify_region
+
+    sc = _toy([{"vertices": [[-0.75, -1.0], [0.75, -1.0], [0.75, 0.5], [-0.75, 0.5]]}], y_top=6.0)
+    opts = TOY.updated(strips=8, runs=160)
+    sides = split_sides(sc, sc.initial_set.sample(np.random.default_rng(0), 200))
+    assert sides.straddled() == [0]
+    pieces, dropped = passing_pieces(sc, opts)
+    assert {p.side for p in pieces} == {"L", "R"} and dropped
+    r = verify_region(sc, opts)
+    assert r.status == "partial"
+    assert {c.piece.side for c in r.chains if c.certified} == {"L", "R"}
+    assert 0 < r.coverage < 1 and r.true_loop_collisions == 0
