@@ -1,0 +1,272 @@
+"""Region certificates made of cells: the options, the per-piece chains and the region answer.
+
+No pydrake here. A *cell* is one slab of one chain: the tube W_k (``|w| <= 1`` in its
+:class:`~uavcert.tubes.Frame`) intersected with ``{B_k <= 0}``. A state is certified when
+it lies in the domain's x-y box and in some cell of a chain whose every identity was
+proved exactly (:func:`uavcert.chain.prove_chain`). :class:`RegionVerification` is the
+answer of :func:`uavcert.region.verify_region`; ``print(r)`` shows what ``uavcert verify
+--cells`` prints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.polynomial import Polynomial
+from uavcert.problem import SosCertificate
+from uavcert.scenario import Scenario
+from uavcert.tubes import Slab
+
+__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask"]
+
+FloatArray = NDArray[np.float64]
+
+METHODS = ("paper", "trusted")
+
+
+@dataclass(frozen=True)
+class CellOptions:
+    """Settings of a region certificate made of slab chains (:func:`uavcert.region.verify_region`).
+
+    Attributes
+    ----------
+    method
+        ``"paper"``: the certificate is about the local models (one psi' polynomial per
+        slab, kinematics exact); ``"trusted"``: about the true loop, with psi' anywhere
+        within the slab's band (a statistical bound, as the global trusted method's).
+    slab_length
+        Length of each slab along y [m] (the first also holds X0).
+    degree
+        Degree of every slab barrier.
+    model_degree
+        Degree of every slab's psi' model (a polynomial in the slab's w).
+    margin
+        Tube margins beyond the runs: across the flight [m] and in heading [rad].
+    runs
+        True-loop runs per piece that shape the tubes (plus the piece's 8 corners).
+    samples
+        Samples per slab for the model fit, and as many held out for the band.
+    collar
+        Obstacles are grown by this [m]; certified trajectories keep this clearance.
+    strips
+        X0 is cut into this many strips in x; a strip whose runs all pass every obstacle
+        on the same sides joins its class's piece, a mixed strip is left out (the margin
+        around a split line).
+    min_runs
+        Runs a strip needs (of ``runs``, spread over the strips) to be classified.
+    trig_degrees
+        Degrees of the sin and cos interpolants of the kinematics.
+    gram_margin
+        Every Gram matrix >= this times I (the exact proof needs it strictly positive).
+    true_loop
+        True-loop runs from certified states after the proof (the honest check).
+    coverage_samples
+        Uniform samples of X0 for the coverage interval.
+    seed
+        Seed of every random draw.
+    """
+
+    method: str = "paper"
+    slab_length: float = 2.0
+    degree: int = 6
+    model_degree: int = 3
+    margin: tuple[float, float] = (0.3, 0.1)
+    runs: int = 300
+    samples: int = 3000
+    collar: float = 1.5
+    strips: int = 8
+    min_runs: int = 10
+    trig_degrees: tuple[int, int] = (3, 2)
+    gram_margin: float = 1e-6
+    true_loop: int = 10000
+    coverage_samples: int = 20000
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        for name in ("slab_length", "collar"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0) or (name == "slab_length" and v <= 0):
+                raise ValueError(f"{name} must be a finite number {'> 0' if name == 'slab_length' else '>= 0'}, got {v!r}")
+        for name in ("degree", "model_degree", "runs", "samples", "strips", "true_loop", "coverage_samples"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name in ("true_loop", "model_degree") else 1):
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if len(self.margin) != 2 or not all(math.isfinite(m) and m > 0 for m in self.margin):
+            raise ValueError(f"margin must be two positive numbers (m, rad), got {self.margin!r}")
+
+    @classmethod
+    def paper(cls, **changes: Any) -> CellOptions:
+        """The certificate is about the per-slab fitted models (the seed paper's reading)."""
+        return cls(method="paper", **changes)
+
+    @classmethod
+    def trusted(cls, **changes: Any) -> CellOptions:
+        """The certificate is about the true loop within each slab's statistical psi' band."""
+        return cls(method="trusted", **changes)
+
+    def updated(self, **changes: Any) -> CellOptions:
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A box of X0 (``lower``, ``upper`` in m, m, rad) whose runs share one passing class ``side``.
+
+    ``side``: one letter per obstacle, ``L`` passed on the left, ``R`` on the right, ``-``
+    missed (as :func:`uavcert.obstruction.split_sides` reads it).
+    """
+
+    lower: tuple[float, float, float]
+    upper: tuple[float, float, float]
+    side: str = ""
+    runs: int = 0
+
+    @property
+    def box(self) -> tuple[FloatArray, FloatArray]:
+        return np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
+
+    @property
+    def volume(self) -> float:
+        lo, hi = self.box
+        return float(np.prod(hi - lo))
+
+
+@dataclass(frozen=True)
+class ChainResult:
+    """One piece's chain: the slabs, what the solver returned and the exact proof.
+
+    ``certified``: the solver found every barrier and :func:`uavcert.chain.prove_chain`
+    proved every identity exactly (``proof_reasons`` empty).
+    """
+
+    piece: Piece
+    slabs: tuple[Slab, ...]
+    status: str
+    barriers: tuple[Polynomial, ...] = ()
+    certificates: tuple[tuple[SosCertificate, ...], ...] = ()
+    proved: bool = False
+    proof_reasons: tuple[str, ...] = ()
+    exact_grams: dict[tuple[int, str], Any] = field(default_factory=dict)
+    solver: str = ""
+    seconds: float = 0.0
+    solve_seconds: float = 0.0
+    proof_seconds: float = 0.0
+    reaches_top: bool = True
+
+    @property
+    def certified(self) -> bool:
+        return self.status == "solved" and self.proved and bool(self.barriers)
+
+    @property
+    def max_band(self) -> float:
+        return max((s.band for s in self.slabs), default=0.0)
+
+    def why(self) -> str:
+        if self.certified:
+            return "certified"
+        if self.status != "solved":
+            return f"no solution of the joint program ({self.status}; {self.solver})"
+        return "exact proof failed: " + "; ".join(self.proof_reasons[:3])
+
+    def mask(self, scenario: Scenario, states: FloatArray) -> NDArray[np.bool_]:
+        """Which states lie in one of this chain's cells (and in the domain's x-y box)."""
+        s = np.asarray(states, dtype=float).reshape(-1, 3)
+        out = np.zeros(len(s), dtype=bool)
+        if not self.certified:
+            return out
+        for slab, b in zip(self.slabs, self.barriers, strict=True):
+            w = slab.frame.to_w(s)
+            inside = np.all(np.abs(w) <= 1.0, axis=1)
+            if np.any(inside):
+                inside[inside] = b.evaluate(w[inside]) <= 0
+            out |= inside
+        dom = scenario.domain
+        return out & (s[:, 0] >= dom.x[0]) & (s[:, 0] <= dom.x[1]) & (s[:, 1] >= dom.y[0]) & (s[:, 1] <= dom.y[1])
+
+
+def region_mask(scenario: Scenario, chains: tuple[ChainResult, ...], states: FloatArray) -> NDArray[np.bool_]:
+    """Which states some certified chain's cells contain."""
+    s = np.asarray(states, dtype=float).reshape(-1, 3)
+    out = np.zeros(len(s), dtype=bool)
+    for ch in chains:
+        out |= ch.mask(scenario, s)
+    return out
+
+
+@dataclass(frozen=True)
+class RegionVerification:
+    """The region answer: which part of X0 (and of the domain) the chains certify, and how it fares.
+
+    Attributes
+    ----------
+    status
+        ``"verified"``: every state of X0 is certified (the proved pieces cover X0);
+        ``"partial"``: some are; ``"failed"``: none.
+    coverage, coverage_interval, coverage_samples
+        Fraction of X0 certified, from uniform samples of X0 (95 % Wilson interval).
+    covered_volume
+        Fraction of X0's volume in proved pieces (exact: the pieces are boxes).
+    safe_fraction
+        Truly safe fraction of X0 (true-loop Monte Carlo, the same samples' runs).
+    domain_fraction
+        Certified fraction of the domain box (uniform samples).
+    true_loop_runs, true_loop_collisions
+        True-loop runs from certified states (uniform in the cells) and how many collided
+        or came closer than the collar.
+    """
+
+    scenario: Scenario
+    options: CellOptions
+    chains: tuple[ChainResult, ...]
+    dropped: tuple[tuple[float, float], ...]
+    status: str
+    coverage: float
+    coverage_interval: tuple[float, float]
+    coverage_samples: int
+    covered_volume: float
+    safe_fraction: float
+    domain_fraction: float
+    true_loop_runs: int
+    true_loop_collisions: int
+    seconds: float
+    reasons: tuple[str, ...] = ()
+
+    @property
+    def tightness(self) -> float:
+        """Coverage of X0 over its truly safe fraction."""
+        return self.coverage / self.safe_fraction if self.safe_fraction > 0 else float("nan")
+
+    def certified_mask(self, states: FloatArray) -> NDArray[np.bool_]:
+        return region_mask(self.scenario, self.chains, states)
+
+    def summary_lines(self) -> list[str]:
+        o = self.options
+        lines = [f"region certificate ({o.method} method, slabs of {o.slab_length:g} m, degree {o.degree}, "
+                 f"collar {o.collar:g} m)"]
+        for ch in self.chains:
+            p = ch.piece
+            band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
+            lines.append(f"  piece x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, class {p.side or 'none'}: "
+                         f"{len(ch.slabs)} slabs{band}: {ch.why()} ({ch.seconds:.0f} s)")
+        for a, b in self.dropped:
+            lines.append(f"  x [{a:.2f}, {b:.2f}] m of X0 left out: its runs pass some obstacle on both sides")
+        lo, hi = self.coverage_interval
+        lines.append(f"X0 coverage: {self.coverage:.3f} [{lo:.3f}, {hi:.3f}] ({self.coverage_samples} samples); "
+                     f"truly safe fraction of X0: {self.safe_fraction:.3f}; tightness {self.tightness:.2f}")
+        lines.append(f"certified fraction of the domain: {self.domain_fraction:.4f}")
+        lines.append(f"true loop from the certified set: {self.true_loop_collisions} of {self.true_loop_runs} runs "
+                     f"collided or broke the collar")
+        lines += [f"note: {r}" for r in self.reasons]
+        lines.append(f"status: {self.status} ({self.seconds:.0f} s)")
+        return lines
+
+    def __str__(self) -> str:
+        return "\n".join(self.summary_lines())

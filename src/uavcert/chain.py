@@ -1,0 +1,213 @@
+"""The chain certificate of one piece of X0: every slab's barrier in ONE SOS program, then an exact proof.
+
+:mod:`uavcert.tubes` gives the slabs and their exact sets. Here all barriers B_0 ... B_n
+are unknowns of a single program (their conditions are linear in all of them jointly,
+the hand-over ``B_{k+1} <= B_k`` on the face included), so no slab is chosen greedily:
+solved slab after slab, each zero sublevel set on the exit face is loose and the next
+tube must grow (``benchmarks/bench_chain.py`` measures how that breaks chains). After the
+solver returns, :func:`prove_chain` checks every SOS identity exactly
+(:func:`uavcert.exact.exact_check_identity`, rounded and projected Gram matrices, exact
+LDL^T), with the exact sets and targets of :mod:`uavcert.tubes`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from pydrake.solvers import MathematicalProgram
+from pydrake.symbolic import Polynomial as DrakePolynomial
+from pydrake.symbolic import Variables
+
+from uavcert import _sos
+from uavcert.barrier import _add_sos, _Condition, _derivative_target, _gram_value
+from uavcert.bases import condition_bases
+from uavcert.exact import ExactCheck, exact_barrier_targets, exact_check_identity, exact_derivative_sets
+from uavcert.polynomial import Polynomial
+from uavcert.problem import BarrierProblem, SosCertificate
+from uavcert.rational import RationalPolynomial, to_polynomial
+from uavcert.tubes import handover_target
+
+__all__ = ["ChainSolution", "solve_chain", "prove_chain", "ChainProof"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ChainSolution:
+    """What the solver returned for a chain: a barrier per slab and every SOS identity.
+
+    ``certificates[k]``: slab k's identities (``condition`` ``"initial"`` (slab 0),
+    ``"unsafe"`` (piece i), ``"derivative"``, ``"handover"``). ``status``: the solver's
+    status word (``"solved"``, ``"infeasible"``, ``"numerical"``, ...).
+    """
+
+    status: str
+    barriers: tuple[Polynomial, ...] = ()
+    certificates: tuple[tuple[SosCertificate, ...], ...] = ()
+    solver: str = ""
+    seconds: float = 0.0
+    build_seconds: float = 0.0
+
+    @property
+    def found(self) -> bool:
+        """The solver returned every barrier."""
+        return self.status == "solved" and bool(self.barriers)
+
+
+def _conditions(prog: MathematicalProgram, k: int, problem: BarrierProblem, sets: dict, bars: list, x: list,
+                xs: Variables) -> tuple[list[_Condition], list]:
+    bar = bars[k]
+    conds = []
+    if k == 0:
+        conds.append(_Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree))
+    for i, piece in enumerate((problem.unsafe, *problem.extra_unsafe)):
+        conds.append(_Condition("unsafe", i, bar - problem.unsafe_margin, piece, problem.degree))
+    deriv, dd, w = _derivative_target(prog, problem, bar, x, None, 0)
+    conds.append(_Condition("derivative", 0, deriv, problem.derivative_sets(0), dd))
+    if sets["handover"] is not None:
+        lin = [to_polynomial(p) for p in sets["next"]]
+        sub = {x[j]: sum((float(c) * _mono(x, e) for e, c in lin[j].terms().items()), 0.0) for j in range(3)}
+        nxt = DrakePolynomial(bars[k + 1].ToExpression().Substitute(sub), xs)
+        conds.append(_Condition("handover", 0, bar - nxt, tuple(to_polynomial(g) for g in sets["handover"]),
+                                problem.degree))
+    return conds, w
+
+
+def _mono(x: list, exps: tuple[int, ...]):  # type: ignore[no-untyped-def]
+    out = 1.0
+    for xi, e in zip(x, exps, strict=True):
+        if e:
+            out = out * xi**e
+    return out
+
+
+def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | None = None) -> ChainSolution:
+    """Build and solve the joint program of a chain; never claims anything (see :func:`prove_chain`).
+
+    ``problems[k]``, ``sets[k]``: :func:`uavcert.tubes.slab_problem` and
+    :func:`uavcert.tubes.slab_sets` of slab k.
+    """
+    t0 = time.perf_counter()
+    prog = MathematicalProgram()
+    x = _sos.make_variables(("u", "t", "v"))
+    prog.AddIndeterminates(np.array(x, dtype=object))
+    xs = Variables(np.array(x, dtype=object))
+    bars = [prog.NewFreePolynomial(xs, p.degree, f"B{k}") for k, p in enumerate(problems)]
+    all_conds = []
+    for k, problem in enumerate(problems):
+        conds, w = _conditions(prog, k, problem, sets[k], bars, x, xs)
+        for cond in conds:
+            vars_ = x + w if cond.name == "derivative" and w else x
+            name = "unsafe" if cond.name == "handover" else cond.name
+            bases = condition_bases(problem, name, cond.piece, cond.sets, cond.degree, {})
+            _add_sos(prog, cond, bases, vars_, problem.gram_margin, None)
+        all_conds.append(conds)
+    build = time.perf_counter() - t0
+    first = "clarabel" if solver is None else solver
+    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, None)
+    name = attempts[-1][2]
+    if status != "solved" or result is None:
+        return ChainSolution(status, solver=name, seconds=seconds, build_seconds=build)
+    barriers = tuple(_sos.from_drake(result.GetSolution(b), x) for b in bars)
+    certs = []
+    for k, conds in enumerate(all_conds):
+        eps = problems[k].gram_margin
+        out = []
+        for cond in conds:
+            grams = tuple(_gram_value(result, g, eps) for g in cond.mult_grams)
+            mults = tuple(_sos.gram_polynomial(b, g) for b, g in zip(cond.mult_bases, grams, strict=True))
+            out.append(SosCertificate(condition=cond.name, piece=cond.piece, multipliers=mults,
+                                      multiplier_grams=grams, multiplier_bases=tuple(cond.mult_bases),
+                                      gram=_gram_value(result, cond.gram, eps), basis=np.asarray(cond.basis)))
+        certs.append(tuple(out))
+    values = [b.coefficients for b in barriers] + [c.gram for cs in certs for c in cs]
+    if not all(np.all(np.isfinite(v)) for v in values):
+        return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build)
+    return ChainSolution("solved", barriers, tuple(certs), name, seconds, build)
+
+
+@dataclass(frozen=True)
+class ChainProof:
+    """The exact proof of a chain: ``ok`` when every identity of every slab holds exactly."""
+
+    ok: bool
+    reasons: tuple[str, ...] = ()
+    checks: tuple[tuple[ExactCheck, ...], ...] = ()
+    seconds: float = 0.0
+    grams: dict[tuple[int, str], list] = field(default_factory=dict)
+
+
+def _label(c: SosCertificate) -> str:
+    return c.condition if c.condition in ("derivative", "handover") else f"{c.condition}[{c.piece}]"
+
+
+def prove_chain(problems: list[BarrierProblem], sets: list[dict],
+                barriers: tuple[Polynomial | RationalPolynomial, ...],
+                certificates: tuple[tuple[SosCertificate, ...], ...],
+                exact_grams: dict[tuple[int, str], list] | None = None) -> ChainProof:
+    """Check every identity of every slab exactly, with the exact sets of ``sets``.
+
+    Each slab needs: slab 0 ``initial[0]``; every ``unsafe[i]`` of its pieces;
+    ``derivative``; ``handover`` unless it is the last slab. ``exact_grams`` (by ``(slab,
+    label)``, with ``label.multiplier[j]`` for multipliers): stored exact proofs, checked
+    as they are; without them the float Gram matrices are rounded and projected.
+    """
+    t0 = time.perf_counter()
+    reasons: list[str] = []
+    all_checks = []
+    grams: dict[tuple[int, str], list] = {}
+    if len(barriers) != len(problems) or len(certificates) != len(problems):
+        why = f"{len(barriers)} barriers and {len(certificates)} proofs for {len(problems)} slabs"
+        return ChainProof(False, (why,))
+    for k, (problem, st) in enumerate(zip(problems, sets, strict=True)):
+        targets = exact_barrier_targets(problem, barriers[k])
+        n_unsafe = len(st["unsafe"])
+        needed = {f"unsafe[{i}]" for i in range(n_unsafe)} | {"derivative"}
+        if k == 0:
+            needed.add("initial[0]")
+        if st["handover"] is not None:
+            needed.add("handover")
+        seen: set[str] = set()
+        checks = []
+        for cert in certificates[k]:
+            label = _label(cert)
+            if label not in needed or label in seen:
+                reasons.append(f"slab {k}: {label}: not a condition of this slab, or given twice")
+                continue
+            seen.add(label)
+            if cert.condition == "initial":
+                lhs, cset = targets["initial"], st["initial"]
+            elif cert.condition == "unsafe":
+                lhs, cset = targets["unsafe"], st["unsafe"][cert.piece]
+            elif cert.condition == "derivative":
+                lhs, cset = targets["derivative"], exact_derivative_sets(problem, st["domain"])
+            else:
+                lhs, cset = handover_target(barriers[k], barriers[k + 1], st["next"]), st["handover"]
+            if len(cert.multipliers) != len(cset):
+                reasons.append(f"slab {k}: {label}: {len(cert.multipliers)} multipliers for {len(cset)} sets")
+                continue
+            mults = [RationalPolynomial.from_polynomial(m) for m in cert.multipliers]
+            stored = (exact_grams or {}).get((k, label)) if exact_grams is not None else None
+            chk = exact_check_identity(lhs, mults, cset, cert.gram, cert.basis, name=f"slab {k} {label}",
+                                       exact_gram=stored)
+            checks.append(chk)
+            if chk.ok and chk.gram is not None:
+                grams[(k, label)] = chk.gram
+            if not chk.ok:
+                reasons.append(f"slab {k}: {label}: {chk.reason}")
+            for j, (m, mg, mb) in enumerate(zip(mults, cert.multiplier_grams, cert.multiplier_bases, strict=True)):
+                key = f"{label}.multiplier[{j}]"
+                mstored = (exact_grams or {}).get((k, key)) if exact_grams is not None else None
+                mchk = exact_check_identity(m, (), (), mg, mb, name=f"slab {k} {key}", exact_gram=mstored)
+                checks.append(mchk)
+                if mchk.ok and mchk.gram is not None:
+                    grams[(k, key)] = mchk.gram
+                if not mchk.ok:
+                    reasons.append(f"slab {k}: {key}: multiplier not proved SOS: {mchk.reason}")
+        for missing in sorted(needed - seen):
+            reasons.append(f"slab {k}: {missing}: no SOS identity supplied")
+        all_checks.append(tuple(checks))
+    return ChainProof(not reasons, tuple(reasons), tuple(all_checks), time.perf_counter() - t0, grams)

@@ -1,0 +1,171 @@
+"""The region pipeline: passing classes of X0, one slab chain per class, coverage and the true loop.
+
+:func:`verify_region` is readable in one screen:
+
+1. :func:`passing_pieces`: X0 is cut into strips in x; true-loop runs from each strip say on
+   which side they pass every obstacle; neighbouring strips of one class form a piece, and
+   a strip whose runs disagree is left out (the margin around a split line).
+2. :func:`certify_piece` per piece (in parallel through ``mapper``): tubes from the
+   piece's true-loop runs, a psi' model (and band) per slab, the joint SOS program of all
+   slabs (:func:`uavcert.chain.solve_chain`) and its exact proof
+   (:func:`uavcert.chain.prove_chain`).
+3. The answer: coverage of X0 by the proved chains' cells (uniform samples, Wilson
+   interval), the truly safe fraction of X0, the certified fraction of the domain, and
+   true-loop runs from certified states (collisions and collar breaks counted).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.cells import CellOptions, ChainResult, Piece, RegionVerification, region_mask
+from uavcert.chain import prove_chain, solve_chain
+from uavcert.obstruction import split_sides
+from uavcert.scenario import Scenario
+from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
+from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets
+
+__all__ = ["passing_pieces", "certify_piece", "verify_region", "sample_cells"]
+
+FloatArray = NDArray[np.float64]
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
+
+
+def _side_keys(side: NDArray[np.int8]) -> list[str]:
+    return ["".join("LMR"[int(v) + 1] if v else "-" for v in row) for row in side]
+
+
+def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[tuple[float, float], ...]]:
+    """X0's pieces by passing class, and the x intervals [m] left out (mixed strips).
+
+    ``opts.strips`` strips in x, each with ``max(opts.runs // opts.strips, opts.min_runs)``
+    uniform true-loop runs (seed ``opts.seed``). A strip is classified when all its runs
+    agree and none collides.
+    """
+    ini = scenario.initial_set
+    rng = np.random.default_rng([opts.seed, 7])
+    edges = np.linspace(ini.x[0], ini.x[1], opts.strips + 1)
+    per = max(opts.runs // opts.strips, opts.min_runs)
+    keys: list[str | None] = []
+    counts = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        lo, hi = ini.lower.copy(), ini.upper.copy()
+        lo[0], hi[0] = a, b
+        starts = rng.uniform(lo, hi, size=(per, 3))
+        sides = split_sides(scenario, starts)
+        ks = set(_side_keys(sides.side)) if sides.side is not None else set()
+        keys.append(ks.pop() if len(ks) == 1 and sides.crash is None else None)
+        counts.append(per)
+    pieces, dropped = [], []
+    i = 0
+    while i < len(keys):
+        j = i
+        while j + 1 < len(keys) and keys[j + 1] == keys[i]:
+            j += 1
+        lo, hi = ini.lower.copy(), ini.upper.copy()
+        lo[0], hi[0] = edges[i], edges[j + 1]
+        if keys[i] is None:
+            dropped.append((float(lo[0]), float(hi[0])))
+        else:
+            pieces.append(Piece(tuple(float(v) for v in lo), tuple(float(v) for v in hi), keys[i] or "",
+                                sum(counts[i:j + 1])))
+        i = j + 1
+    return tuple(pieces), tuple(dropped)
+
+
+def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
+    """Tubes, local models, the joint program and its exact proof for one piece (a picklable job)."""
+    scenario, piece, opts = job
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([opts.seed, 11])
+    box = piece.box
+    frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng)
+    slabs = tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
+                  for f in frames)
+    if not frames:
+        return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0)
+    sets = [slab_sets(scenario, frames, k, box, opts.collar) for k in range(len(frames))]
+    problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
+                for k in range(len(frames))]
+    sol = solve_chain(problems, sets)
+    if not sol.found:
+        return ChainResult(piece, slabs, sol.status, solver=sol.solver, seconds=time.perf_counter() - t0,
+                           solve_seconds=sol.seconds)
+    proof = prove_chain(problems, sets, sol.barriers, sol.certificates)
+    return ChainResult(piece, slabs, sol.status, sol.barriers, sol.certificates, proof.ok, proof.reasons,
+                       proof.grams, sol.solver, time.perf_counter() - t0, sol.seconds, proof.seconds)
+
+
+def sample_cells(scenario: Scenario, chains: Sequence[ChainResult], n: int, rng: np.random.Generator) -> FloatArray:
+    """Up to ``n`` states drawn uniformly from the cells of the certified chains (each tube alike)."""
+    pool = []
+    for ch in chains:
+        if not ch.certified:
+            continue
+        for slab in ch.slabs:
+            s = slab.frame.to_s(rng.uniform(-1, 1, size=(max(n // max(len(ch.slabs), 1), 50) * 4, 3)))
+            pool.append(s[ch.mask(scenario, s)])
+    if not pool:
+        return np.zeros((0, 3))
+    allp = np.concatenate(pool)
+    return allp[rng.permutation(len(allp))[:n]]
+
+
+def _true_loop(scenario: Scenario, starts: FloatArray, collar: float) -> tuple[int, int]:
+    if not len(starts):
+        return 0, 0
+    res = simulate(scenario, starts, SimulateOptions(exit_through_heading=False, track_clearance=True))
+    bad = (res.outcome == Outcome.COLLIDED) | (res.clearance is not None and res.clearance < collar)
+    return len(starts), int(np.sum(bad))
+
+
+def verify_region(scenario: Scenario, options: CellOptions | None = None, *, mapper: Mapper | None = None,
+                  progress: Callable[[str], None] | None = None) -> RegionVerification:
+    """Certify the region of X0 that slab chains can prove safe; see the module docstring.
+
+    Examples
+    --------
+    >>> from uavcert.cells import CellOptions
+    >>> r = verify_region(load_scenario("forest3"), CellOptions.paper())  # doctest: +SKIP
+    >>> r.status, round(r.coverage, 2)  # doctest: +SKIP
+    ('verified', 1.0)
+    """
+    opts = options or CellOptions()
+    say = progress or (lambda msg: None)
+    run = mapper or (lambda fn, jobs: [fn(j) for j in jobs])
+    t0 = time.perf_counter()
+    pieces, dropped = passing_pieces(scenario, opts)
+    say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} mixed intervals left out)")
+    chains = tuple(run(certify_piece, [(scenario, p, opts) for p in pieces]))
+    rng = np.random.default_rng([opts.seed, 13])
+    x0 = scenario.initial_set.sample(rng, opts.coverage_samples)
+    inside = region_mask(scenario, chains, x0)
+    cov = float(np.mean(inside))
+    n_safe = min(2000, len(x0))
+    res = simulate(scenario, x0[:n_safe], SimulateOptions(exit_through_heading=False))
+    safe = float(np.mean(res.outcome != Outcome.COLLIDED))
+    dom = scenario.domain.sample(rng, 200_000)
+    dom_frac = float(np.mean(region_mask(scenario, chains, dom)))
+    say("true loop from the certified set")
+    runs, bad = _true_loop(scenario, sample_cells(scenario, chains, opts.true_loop, rng), opts.collar)
+    covered = sum(c.piece.volume for c in chains if c.certified) / scenario.initial_set.volume
+    reasons = []
+    if bad and opts.method == "paper":
+        reasons.append(f"{bad} true-loop runs from certified states collided or came closer than the collar: the "
+                       "certificate is about the local models, which miss the true loop there")
+    elif bad:
+        reasons.append(f"{bad} true-loop runs from certified states collided or came closer than the collar: "
+                       "the band assumption fails there")
+    status = "verified" if covered >= 1.0 - 1e-12 else ("partial" if covered > 0 else "failed")
+    if opts.method == "trusted" and bad:
+        status = "failed"
+    if status != "verified" and not any(c.certified for c in chains):
+        reasons.append("no piece certified: " + "; ".join(sorted({c.why() for c in chains})) if chains
+                       else "no piece of X0 has runs that all pass every obstacle on the same sides")
+    return RegionVerification(scenario, opts, chains, dropped, status, cov, wilson_interval(int(inside.sum()), len(x0)),
+                              len(x0), covered, safe, dom_frac, runs, bad, time.perf_counter() - t0, tuple(reasons))
