@@ -396,9 +396,35 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if v.verified else EXIT_FAILED
 
 
+def _cmd_check_region(args: argparse.Namespace) -> int:
+    """``uavcert check`` of a ``uavcert.certificate/2`` region file: exit 0 only when verified and all passes."""
+    from uavcert.cellcheck import check_region_certificate
+
+    seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**32)  # type: ignore[operator]
+    res = check_region_certificate(args.certificate, seed=seed)
+    print(f"{args.certificate}: region file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s "
+          f"(seed {seed})")
+    for line in res.summary_lines():
+        print("  " + line)
+    if res.verified:
+        print("status: verified (every chain re-proved exactly from the file's scenario, every cell inside a proved "
+              "one, the coverage re-estimated)")
+        return EXIT_OK
+    if res.ok:
+        print(f"status: {res.stated_status} (every check passed; the certified part of X0 is "
+              f"about {res.coverage:.3f})")
+        return EXIT_FAILED
+    print(f"status: failed ({'; '.join(res.reasons)[:500]})")
+    return EXIT_FAILED
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
+    from uavcert.cellfile import FORMAT as REGION_FORMAT
+    from uavcert.cellfile import read_json_bounded
     from uavcert.recheck import check_certificate
 
+    if read_json_bounded(args.certificate).get("format") == REGION_FORMAT:
+        return _cmd_check_region(args)
     res = check_certificate(args.certificate, band_seed=args.seed)
     print(f"{args.certificate}: file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s")
     for line in res.summary_lines():
