@@ -1,0 +1,199 @@
+"""The uavcert.certificate/2 region file: writing, reading, membership and the re-check from the file alone."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uavcert
+from uavcert.cellcheck import check_region_certificate
+from uavcert.cellfile import (
+    FORMAT,
+    box_slack,
+    certified_states,
+    read_region_certificate,
+    stored_above,
+    stored_below,
+    write_region_certificate,
+)
+from uavcert.cells import CellOptions, Piece, region_mask
+from uavcert.cli import main
+from uavcert.errors import CertificateError
+from uavcert.rational import RationalPolynomial
+from uavcert.scenario import load_scenario, scenario_from_dict
+from uavcert.simulate import wilson_interval
+
+pytest.importorskip("pydrake")
+
+
+def _scenario():
+    d = load_scenario("forest3").to_dict()
+    d["obstacles"] = []
+    d["domain"]["y"] = [-12.0, -2.0]
+    return scenario_from_dict(d)
+
+
+OPTS = CellOptions.paper(slab_length=4.0, degree=4, runs=60, samples=600, true_loop=200, coverage_samples=2000,
+                         strips=2)
+
+
+@pytest.fixture(scope="module")
+def answers(tmp_path_factory):
+    """A verified region answer and a partial one (its chain certifies the right half of X0), written once."""
+    from uavcert.region import certify_piece, verify_region
+
+    sc = _scenario()
+    r = verify_region(sc, OPTS)
+    ini = sc.initial_set
+    lo = ini.lower.copy()
+    lo[0] = 0.0
+    half = certify_piece((sc, Piece(tuple(lo), tuple(ini.upper), "", 30), OPTS))
+    x0 = ini.sample(np.random.default_rng(5), 2000)
+    inside = region_mask(sc, (half,), x0)
+    part = dataclasses.replace(r, chains=(half,), status="partial", coverage=float(inside.mean()),
+                               coverage_interval=wilson_interval(int(inside.sum()), len(x0)), covered_volume=0.5)
+    folder = tmp_path_factory.mktemp("cellfile")
+    return r, write_region_certificate(r, folder / "verified.json"), part, write_region_certificate(part,
+                                                                                                  folder / "part.json")
+
+
+def _tampered(path: Path, tmp_path: Path, change) -> Path:
+    data = json.loads(path.read_text())
+    change(data)
+    out = tmp_path / "tampered.json"
+    out.write_text(json.dumps(data))
+    return out
+
+
+def test_the_tiny_region_answer_verifies(answers):
+    r = answers[0]
+    assert r.status == "verified"
+    assert all(ch.certified for ch in r.chains) and 2 <= sum(len(ch.slabs) for ch in r.chains) <= 3
+
+
+def test_file_layout(answers):
+    r, path = answers[0], answers[1]
+    data = read_region_certificate(path)
+    assert data["format"] == FORMAT and data["status"] == "verified" and data["barriers"] == []
+    cov = data["checks"]["initial_set_coverage"]
+    assert set(cov) == {"value", "interval", "samples"} and cov["value"] == r.coverage
+    cells = data["certified_set"]["cells"]
+    assert [c["id"] for c in cells] == [f"piece0-slab{k}" for k in range(len(r.chains[0].slabs))]
+    assert all(len(c["region"]) == 10 and len(c["barriers"]) == 1 and c["barriers"][0]["obstacle"] is None
+               for c in cells)
+    assert len(cells[0]["model"]["p"]) == 3
+    slab = data["proof"]["chains"][0]["slabs"][0]
+    assert slab["barrier"]["coefficients"] == r.chains[0].barriers[0].coefficients.tolist()
+    assert {c["condition"] for c in slab["conditions"]} == {"initial", "unsafe", "derivative", "handover"}
+    assert all(c["gram_exact"] is not None for c in slab["conditions"])
+
+
+def test_membership(answers):
+    r, path = answers[0], answers[1]
+    data = read_region_certificate(path)
+    sc = r.scenario
+    x0 = sc.initial_set.sample(np.random.default_rng(1), 3000)
+    assert certified_states(data, x0).all()
+    outside = x0.copy()
+    outside[:, 0] += 30.0
+    assert not certified_states(data, outside).any()
+    above = x0.copy()
+    above[:, 1] = sc.domain.y[1] + 0.5
+    assert not certified_states(data, above).any()
+    # the stored cells lie inside the proved ones
+    dom = sc.domain.sample(np.random.default_rng(2), 50000)
+    assert not np.any(certified_states(data, dom) & ~r.certified_mask(dom))
+
+
+def test_check_passes_and_the_command_exits_0(answers, capsys):
+    res = check_region_certificate(answers[1], samples=5000, seed=3)
+    assert res.ok and res.verified, res.reasons
+    assert main(["check", str(answers[1]), "--seed", "3"]) == 0
+    assert "status: verified" in capsys.readouterr().out
+
+
+def _handover_gram(d):
+    cond = next(c for c in d["proof"]["chains"][0]["slabs"][0]["conditions"] if c["condition"] == "handover")
+    v = cond["gram_exact"][0][1]
+    cond["gram_exact"][0][1] = v + 1e-9 if isinstance(v, float) else 0.5
+
+
+def _nudge(d, *keys, scale=1e-9):
+    node = d
+    for k in keys[:-1]:
+        node = node[k]
+    node[keys[-1]] = node[keys[-1]] + scale * max(1.0, abs(node[keys[-1]]))
+
+
+TAMPER = {
+    "cell barrier": lambda d: _nudge(d, "certified_set", "cells", 0, "barriers", 0, "coefficients", 0, scale=-1e-9),
+    "cell region": lambda d: _nudge(d, "certified_set", "cells", 1, "region", 2, "coefficients", 0, scale=1e-6),
+    "proof barrier": lambda d: _nudge(d, "proof", "chains", 0, "slabs", 0, "barrier", "coefficients", 3),
+    "handover exact Gram": _handover_gram,
+    "frame": lambda d: _nudge(d, "proof", "chains", 0, "slabs", 1, "frame", "A", 0, 0, scale=1 / 64),
+    "coverage": lambda d: d["checks"]["initial_set_coverage"].update(value=0.8, interval=[0.78, 0.82]),
+    "extra cell": lambda d: d["certified_set"]["cells"].append(
+        dict(copy.deepcopy(d["certified_set"]["cells"][0]), id="piece7-slab0")),
+    "model": lambda d: _nudge(d, "proof", "chains", 0, "slabs", 0, "model", "coefficients", 0, scale=1e-3),
+}
+
+
+@pytest.mark.parametrize("what", sorted(TAMPER))
+def test_tampered_files_fail(answers, tmp_path, what, capsys):
+    bad = _tampered(answers[1], tmp_path, TAMPER[what])
+    res = check_region_certificate(bad, samples=3000, seed=1)
+    assert not res.ok and res.reasons
+    assert main(["check", str(bad), "--seed", "1"]) == 1
+
+
+def test_partial_file_passes_but_is_not_verified(answers, tmp_path):
+    path = answers[3]
+    res = check_region_certificate(path, samples=4000, seed=2)
+    assert res.stated_status == "partial" and res.ok and not res.verified, res.reasons
+    assert 0.3 < res.coverage < 0.7
+    assert main(["check", str(path), "--seed", "2"]) == 1
+    lied = _tampered(path, tmp_path, lambda d: d.update(status="verified"))
+    res = check_region_certificate(lied, samples=4000, seed=2)
+    assert not res.ok and any("do not cover X0" in r for r in res.reasons)
+    assert main(["check", str(lied), "--seed", "2"]) == 1
+
+
+def test_unreadable_files(answers, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    with pytest.raises(CertificateError):
+        read_region_certificate(bad)
+    assert main(["check", str(bad)]) == 2
+    wrong = _tampered(answers[1], tmp_path, lambda d: d.update(status="maybe"))
+    with pytest.raises(CertificateError, match="status"):
+        check_region_certificate(wrong)
+    broken = _tampered(answers[1], tmp_path, lambda d: d["proof"]["chains"][0]["slabs"][0].pop("frame"))
+    with pytest.raises(CertificateError, match=r"slabs\[0\]\.frame"):
+        check_region_certificate(broken)
+
+
+def test_rounding_keeps_the_stored_cell_inside():
+    z = [RationalPolynomial.variable(i, 3) for i in range(3)]
+    exact = RationalPolynomial.constant(Fraction(1), 3) - z[0] * Fraction(1, 3) + z[1] * z[2] * Fraction(2, 7)
+    bounds = [Fraction(1, 2), Fraction(3), Fraction(1, 10)]
+    below, above = stored_below(exact, bounds), stored_above(exact, bounds)
+    assert box_slack(exact - RationalPolynomial.from_polynomial(below), bounds) > 0
+    assert box_slack(RationalPolynomial.from_polynomial(above) - exact, bounds) >= 0
+
+
+def test_the_checker_loads_no_pydrake():
+    src = Path(uavcert.__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(src))
+    code = ("import sys, uavcert.cellcheck, uavcert.cellfile; "
+            "assert not any(m.startswith('pydrake') for m in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
