@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 from uavcert.exact import ExactCheck, exact_barrier_targets, exact_check_identity, exact_derivative_sets
 from uavcert.polynomial import Polynomial
@@ -26,7 +27,7 @@ class ChainProof:
     reasons: tuple[str, ...] = ()
     checks: tuple[tuple[ExactCheck, ...], ...] = ()
     seconds: float = 0.0
-    grams: dict[tuple[int, str], list] = field(default_factory=dict)
+    grams: dict[tuple[int, str], Any] = field(default_factory=dict)
 
 
 def _label(c: SosCertificate) -> str:
@@ -46,7 +47,7 @@ def prove_chain(problems: list[BarrierProblem], sets: list[dict], barriers: tupl
     t0 = time.perf_counter()
     reasons: list[str] = []
     all_checks = []
-    grams: dict[tuple[int, str], list] = {}
+    grams: dict[tuple[int, str], Any] = {}
     if len(barriers) != len(problems) or len(certificates) != len(problems):
         why = f"{len(barriers)} barriers and {len(certificates)} proofs for {len(problems)} slabs"
         return ChainProof(False, (why,))
