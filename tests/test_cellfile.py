@@ -197,3 +197,16 @@ def test_the_checker_loads_no_pydrake():
             "assert not any(m.startswith('pydrake') for m in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr
+
+
+def test_trusted_file_retests_every_band(tmp_path):
+    from uavcert.region import verify_region
+
+    r = verify_region(_scenario(), OPTS.updated(method="trusted"))
+    assert r.status == "verified"
+    path = write_region_certificate(r, tmp_path / "trusted.json")
+    res = check_region_certificate(path, samples=3000, seed=4)
+    assert res.verified, res.reasons
+    assert sum("fresh states beyond it" in line for line in res.derived) == sum(len(c.slabs) for c in r.chains)
+    bad = _tampered(path, tmp_path, lambda d: d["proof"]["chains"][0]["slabs"][0].update(band=0.0))
+    assert not check_region_certificate(bad, samples=3000, seed=4).ok
