@@ -163,7 +163,6 @@ class ChainResult:
     seconds: float = 0.0
     solve_seconds: float = 0.0
     proof_seconds: float = 0.0
-    reaches_top: bool = True
 
     @property
     def certified(self) -> bool:

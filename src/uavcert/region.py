@@ -104,8 +104,11 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
     if not frames:
         return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0)
     sets = [slab_sets(scenario, frames, k, box, opts.collar) for k in range(len(frames))]
-    problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
-                for k in range(len(frames))]
+    try:
+        problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
+                    for k in range(len(frames))]
+    except ValueError as exc:
+        return ChainResult(piece, slabs, f"not posed: {exc}", seconds=time.perf_counter() - t0)
     sol = solve_chain(problems, sets)
     if not sol.found:
         return ChainResult(piece, slabs, sol.status, solver=sol.solver, seconds=time.perf_counter() - t0,

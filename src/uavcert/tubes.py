@@ -17,8 +17,9 @@ rationals (:class:`~uavcert.rational.RationalPolynomial`, in w). The proof of a 
 * slab 0: ``B_0 <= 0`` on the piece of X0 (``"initial"``);
 * ``B_k >= 1`` on each *unsafe piece*: the four sideways faces ``u = +-1``, ``v = +-1``
   (where they lie inside the domain's x range: leaving the x-y box is a safe exit), the
-  part of the top face ``t = 1`` outside the next tube, and every obstacle grown by the
-  collar that comes near the tube (its edge half-planes, in w);
+  part of the top face ``t = 1`` outside the next tube (the whole top face for a last
+  slab that ends below the domain's top), and every obstacle grown by the collar that
+  comes near the tube (its edge half-planes, in w);
 * ``dB_k/dt <= 0`` on the tube, for the slab's field with its disturbances;
 * hand-over to slab k+1: ``B_{k+1} <= B_k`` on the part of the top face inside the next
   tube (``"handover"``), with B_{k+1} rewritten exactly in slab k's frame.
@@ -29,7 +30,7 @@ the slab's local model (a polynomial in w fitted to the true field on the tube);
 interpolation errors, the psi' band (the trusted method; 0 for the paper method) and a
 bound on the rounding of the rates to binary64 enter as disturbances of the w rates.
 Why these conditions certify the chain: docs/method.md, "Chain certificates". No pydrake
-here: the checker (:mod:`uavcert.chaincheck`) rebuilds every set from these functions.
+here: the checker (:mod:`uavcert.cellcheck`) rebuilds every set from these functions.
 """
 
 from __future__ import annotations
@@ -283,7 +284,12 @@ def tube_samples(scenario: Scenario, frame: Frame, n: int, rng: np.random.Genera
 
 def fit_slab(scenario: Scenario, frame: Frame, degree: int, samples: int, collar: float,
              rng: np.random.Generator, band: bool) -> Slab:
-    """Least-squares psi' model of ``degree`` on the tube, and its band on as many held-out samples."""
+    """Least-squares psi' model of ``degree`` on the tube, and its band on as many held-out samples.
+
+    The band is the largest |error| on the held-out samples: with confidence 0.95, at least
+    a fraction ``1 - ln(20) / samples`` of the tube (outside the grown obstacles) has a
+    smaller error, the statement of the global trusted method's band.
+    """
     w, s = tube_samples(scenario, frame, samples, rng, collar)
     wt, st = tube_samples(scenario, frame, samples, rng, collar)
     mons = monomial_exponents(3, degree)
@@ -298,8 +304,7 @@ def slab_field(scenario: Scenario, slab: Slab, trig_degrees: tuple[int, int]) ->
     """The w rates (binary64 polynomials) and their disturbance bounds (interpolation, band, rounding)."""
     fr = slab.frame
     v = scenario.aircraft.speed
-    corners = fr.to_s(piece_corners((np.full(3, -1.0), np.full(3, 1.0))))
-    p_lo, p_hi = float(corners[:, 2].min()), float(corners[:, 2].max())
+    p_lo, p_hi = heading_range(fr)
     pc, ph = (p_lo + p_hi) / 2, (p_hi - p_lo) / 2
     sin_p, sin_e = trig_interpolant("sin", pc, ph, int(trig_degrees[0]))
     cos_p, cos_e = trig_interpolant("cos", pc, ph, int(trig_degrees[1]))
@@ -340,6 +345,10 @@ def slab_sets(scenario: Scenario, frames: tuple[Frame, ...], k: int, piece: tupl
               _face(2, -1) + [_unit(0), _unit(1)] + xdom, _face(2, 1) + [_unit(0), _unit(1)] + xdom]
     labels = ["face u=-1", "face u=+1", "face v=-1", "face v=+1"]
     nxt = handover = None
+    top_y = float(fr.center[1] + fr.matrix[1, 1])
+    if k + 1 == len(frames) and top_y < dom.y[1]:
+        unsafe.append(_face(1, 1) + [_unit(0), _unit(2)] + xdom)
+        labels.append("top face (the chain ends below the domain's top)")
     if k + 1 < len(frames):
         nxt = frame_map(fr, frames[k + 1])
         top = _face(1, 1) + [_unit(0), _unit(2)]
@@ -367,9 +376,31 @@ def _unit_of(p: RP) -> RP:
     return RP.constant(1, 3) - p * p
 
 
+INITIAL_MARGIN = 0.0
+"""``B_0 <= -INITIAL_MARGIN`` on the piece. A positive margin (1e-3, 1e-2) made Clarabel stop on
+numerical errors in the toy chain of the tests, so it is 0; the barriers written in z are
+rounded upwards by a tiny bound, and the file checker re-tests X0's coverage on fresh samples."""
+
+HEADING_LIMIT = 1.5
+"""Every tube's heading range must lie in [-HEADING_LIMIT, HEADING_LIMIT] rad (so y' > 0: y is a clock)."""
+
+
+def heading_range(frame: Frame) -> tuple[float, float]:
+    """The tube's psi range [rad] (over the corners of the cube)."""
+    corners = frame.to_s(piece_corners((np.full(3, -1.0), np.full(3, 1.0))))
+    return float(corners[:, 2].min()), float(corners[:, 2].max())
+
+
 def slab_problem(scenario: Scenario, slab: Slab, sets: dict[str, object], degree: int,
                  trig_degrees: tuple[int, int], gram_margin: float) -> BarrierProblem:
-    """Slab k's conditions as a :class:`~uavcert.problem.BarrierProblem` (binary64 sets; initial only for slab 0)."""
+    """Slab k's conditions as a :class:`~uavcert.problem.BarrierProblem` (binary64 sets; initial only for slab 0).
+
+    Raises ValueError when the tube's heading range leaves [-1.5, 1.5] rad: there y' > 0
+    (no trajectory leaves a slab through its bottom) is not guaranteed.
+    """
+    lo, hi = heading_range(slab.frame)
+    if lo < -HEADING_LIMIT or hi > HEADING_LIMIT:
+        raise ValueError(f"tube heading range [{lo:.2f}, {hi:.2f}] rad leaves [-{HEADING_LIMIT}, {HEADING_LIMIT}]")
     rates, dist = slab_field(scenario, slab, trig_degrees)
     fl = lambda ps: tuple(to_polynomial(g) for g in ps)  # noqa: E731
     unsafe = sets["unsafe"]
@@ -378,7 +409,7 @@ def slab_problem(scenario: Scenario, slab: Slab, sets: dict[str, object], degree
     return BarrierProblem(variables=("u", "t", "v"), field=rates, initial=fl(initial) if initial else (),
                           unsafe=fl(unsafe[0]), extra_unsafe=tuple(fl(u) for u in unsafe[1:]),
                           domain=(fl(sets["domain"]),), degree=degree, disturbance=dist,  # type: ignore[arg-type]
-                          gram_margin=gram_margin)
+                          gram_margin=gram_margin, initial_margin=INITIAL_MARGIN)
 
 
 def handover_target(barrier: Polynomial | RP, next_barrier: Polynomial | RP, nxt: list[RP]) -> RP:
