@@ -27,9 +27,11 @@ Per forest (built-in ``forest3`` and ``random_forest(k, seed)`` for a fixed list
      hand-over on samples of tube k's top face (t = 1): inside tube k+1
        B_{k+1}(w_{k+1}(s)) - B_k(w_k(s)) <= 0; outside tube k+1: B_k >= t.
        The last slab's top face is free (the domain top, or beyond the runs).
-   scipy HiGHS on scipy.sparse matrices. t* > 1e-7: feasible on the samples. When the full
-   LP fails, the longest feasible *prefix* (slabs 0..K, slab K's top face only constrained
-   outside tube K+1, as in the sequential chain) is found by bisection: "passes K+1".
+   scipy HiGHS on scipy.sparse matrices, ``--lp-time-limit`` s per LP (a timed-out LP counts
+   as failing; the table then shows ">=" before the joint count and "timeout" for t*).
+   t* > 1e-7: feasible on the samples. When the full LP fails, the longest feasible
+   *prefix* (slabs 0..K, slab K's top face only constrained outside tube K+1, as in
+   the sequential chain) is found by bisection: "passes K+1".
 4. Controls on the same samples:
      optimistic: each slab alone, entry = the runs' crossing states of its lower face,
        no hand-over (prefix of passing slabs, and all slabs passing);
@@ -74,6 +76,7 @@ FloatArray = NDArray[np.float64]
 FORESTS = [(3, 1), (3, 2), (4, 2), (4, 5), (4, 7), (5, 3), (5, 4), (6, 4), (6, 8), (6, 9)]
 MARGIN_X, MARGIN_PSI = 0.2, 0.06
 FEASIBLE = 1e-7
+TIMEOUTS = [0]  # LPs that hit the time limit so far
 LP_TIME_LIMIT = 150.0  # seconds per LP (--lp-time-limit); a timed-out LP counts as failing
 
 
@@ -207,6 +210,7 @@ class Rows:
         res = linprog(cost, A_ub=a, b_ub=np.zeros(a.shape[0]), bounds=bounds, method="highs",
                       options={"time_limit": LP_TIME_LIMIT})
         if res.status == 1:
+            TIMEOUTS[0] += 1
             print(f"#   LP {a.shape[0]}x{nv} hit the {LP_TIME_LIMIT:.0f} s limit (counted infeasible)", flush=True)
         sec = time.perf_counter() - t0
         t = float(-res.fun) if res.status == 0 else float("-inf")
@@ -290,6 +294,7 @@ class Result:
     opt_all: int
     y_edges: list[float]
     rx: list[float]
+    timed_out: int = 0  # joint LPs (full or prefix) that hit the time limit
 
 
 def slab_edges(sc: Scenario, top: float, length: float) -> list[float]:
@@ -330,6 +335,7 @@ def run_forest(sc: Scenario, args) -> list[Result]:
         for degree in args.degrees:
             mons = monomial_exponents(3, degree)
             m = len(mons)
+            timeouts0 = TIMEOUTS[0]
             t, x, sec, size = joint_lp(slabs, cstarts, mons)
             passed, tb = len(slabs), time.perf_counter()
             if t <= FEASIBLE:  # bisection: the longest feasible prefix
@@ -342,6 +348,7 @@ def run_forest(sc: Scenario, args) -> list[Result]:
                         hi = mid
                 passed = lo + 1
             bsec = time.perf_counter() - tb
+            timed_out = TIMEOUTS[0] - timeouts0  # > 0: "passes" is a lower bound
             jfill = float(np.nanmean([fill(slabs[k], x[k * m:(k + 1) * m], mons) for k in range(len(slabs) - 1)]
                                      )) if t > FEASIBLE and len(slabs) > 1 else float("nan")
             # sequential chain
@@ -364,7 +371,7 @@ def run_forest(sc: Scenario, args) -> list[Result]:
             opt_prefix = next((k for k, v in enumerate(opt_ok) if not v), len(slabs))
             out.append(Result(sc.name, f"{cls} ({len(idx)}/{len(starts)})", len(idx), degree, length, len(slabs),
                               t, passed, size, sec, bsec, jfill, seq, float(np.mean(fills)) if fills else float("nan"),
-                              ssec, opt_prefix, int(sum(opt_ok)), edges, [s.tube.rx for s in slabs]))
+                              ssec, opt_prefix, int(sum(opt_ok)), edges, [s.tube.rx for s in slabs], timed_out))
             r = out[-1]
             print(f"# {sc.name} d={degree} L={length:g}: joint t*={t:.2e} passes {passed}/{len(slabs)} "
                   f"LP {size[0]}x{size[1]} nnz={size[2]} {sec:.1f}s (+bisect {bsec:.0f}s); sequential "
@@ -416,8 +423,10 @@ def main() -> None:
           "| sequential passes | optimistic prefix / all | fill seq / joint | rx [m] first..last |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
-        print(f"| {r.forest} | {r.cls} | {r.degree} | {r.length:g} | {r.n_slabs} | {r.t_joint:.1e} "
-              f"| {r.joint_passed} ({where(r, r.joint_passed)}) | {r.lp_size[0]} x {r.lp_size[1]} ({r.lp_size[2]}) "
+        lb = ">=" if r.timed_out else ""
+        tj = "timeout" if r.t_joint == -np.inf else f"{r.t_joint:.1e}"
+        print(f"| {r.forest} | {r.cls} | {r.degree} | {r.length:g} | {r.n_slabs} | {tj} "
+              f"| {lb}{r.joint_passed} ({where(r, r.joint_passed)}) | {r.lp_size[0]} x {r.lp_size[1]} ({r.lp_size[2]}) "
               f"| {r.lp_seconds:.1f} | {r.seq_passed} ({where(r, r.seq_passed)}) | {r.opt_prefix} / {r.opt_all} "
               f"| {r.seq_fill:.2f} / {r.joint_fill:.2f} | {r.rx[0]:.1f}..{r.rx[-1]:.1f} |")
 
