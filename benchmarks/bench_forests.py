@@ -2,8 +2,8 @@
 
 For the built-in ``forest3``, ``forest3-straddled`` and 10 random forests
 (``random_forest(k, seed)``, 3 to 6 obstacles, fixed seeds), with the paper and the
-trusted method of :class:`uavcert.cells.CellOptions` (defaults: slabs of 2 m, degree 6,
-psi' models of degree 3, collar 1.5 m), runs :func:`uavcert.region.verify_region` and
+trusted presets of :class:`uavcert.cells.CellOptions` (slabs of 2 m, degree 6, psi'
+models of degree 3; collar 0 m for paper, 1.5 m for trusted), runs :func:`uavcert.region.verify_region` and
 prints: whether the true loop straddles X0 (``split_sides`` on 500 starts), the status,
 the X0 coverage with its 95 % interval, the truly safe fraction of X0 (true-loop Monte
 Carlo), the X0 tightness (coverage / safe fraction), the certified fraction of the
@@ -79,7 +79,7 @@ def main() -> None:
         sc = scenario(name)
         st = split_sides(sc, initial_samples(sc, 500, 0)).straddled()
         for method in args.methods:
-            opts = CellOptions(method=method, true_loop=args.true_loop)
+            opts = CellOptions.preset(method, true_loop=args.true_loop)
             base = baseline_seconds(sc, opts)
             r = verify_region(sc, opts, mapper=process_map(args.workers))
             lo, hi = r.coverage_interval

@@ -37,9 +37,10 @@ class CellOptions:
     Attributes
     ----------
     method
-        ``"paper"``: the certificate is about the local models (one psi' polynomial per
-        slab, kinematics exact); ``"trusted"``: about the true loop, with psi' anywhere
-        within the slab's band (a statistical bound, as the global trusted method's).
+        ``"trusted"`` (the default) or ``"paper"``. ``"paper"``: the certificate is about
+        the local models (one psi' polynomial per slab, kinematics exact); ``"trusted"``:
+        about the true loop, with psi' anywhere within the slab's band (a statistical
+        bound, as the global trusted method's).
     slab_length
         Length of each slab along y [m] (the first also holds X0).
     degree
@@ -53,13 +54,18 @@ class CellOptions:
     samples
         Samples per slab for the model fit, and as many held out for the band.
     collar
-        Obstacles are grown by this [m]; certified trajectories keep this clearance.
-    strips
-        X0 is cut into this many strips in x; a strip whose runs all pass every obstacle
-        on the same sides joins its class's piece, a mixed strip is left out (the margin
-        around a split line).
+        Obstacles are grown by this [m]; certified trajectories keep this clearance
+        (1.5 m; the :meth:`paper` preset 0 m, as the global paper method).
+    strips, psi_strips
+        X0 is cut into a grid of this many cells in x and in psi (by default strips in x
+        only); a cell whose runs pass every obstacle on the same sides joins its class's
+        piece, a mixed cell is left out (the margin around a split line). A grid
+        (``psi_strips=4``) follows split lines that run across x and psi, at the cost of
+        more pieces, one chain each.
+    max_pieces
+        At most this many pieces (the largest) get a chain; the rest are left out.
     min_runs
-        Runs a strip needs (of ``runs``, spread over the strips) to be classified.
+        Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
         Degrees of the sin and cos interpolants of the kinematics.
     gram_margin
@@ -72,7 +78,7 @@ class CellOptions:
         Seed of every random draw.
     """
 
-    method: str = "paper"
+    method: str = "trusted"
     slab_length: float = 2.0
     degree: int = 6
     model_degree: int = 3
@@ -81,6 +87,8 @@ class CellOptions:
     samples: int = 3000
     collar: float = 1.5
     strips: int = 8
+    psi_strips: int = 1
+    max_pieces: int = 6
     min_runs: int = 10
     trig_degrees: tuple[int, int] = (3, 2)
     gram_margin: float = 1e-6
@@ -96,7 +104,8 @@ class CellOptions:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0) or (name == "slab_length" and v <= 0):
                 need = "> 0" if name == "slab_length" else ">= 0"
                 raise ValueError(f"{name} must be a finite number {need}, got {v!r}")
-        for name in ("degree", "model_degree", "runs", "samples", "strips", "true_loop", "coverage_samples"):
+        for name in ("degree", "model_degree", "runs", "samples", "strips", "psi_strips", "max_pieces", "true_loop",
+                     "coverage_samples"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name in ("true_loop", "model_degree") else 1):
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -105,13 +114,20 @@ class CellOptions:
 
     @classmethod
     def paper(cls, **changes: Any) -> CellOptions:
-        """The certificate is about the per-slab fitted models (the seed paper's reading)."""
-        return cls(method="paper", **changes)
+        """The certificate is about the per-slab fitted models (the seed paper's reading); collar 0 m."""
+        return cls(**{"method": "paper", "collar": 0.0, **changes})
 
     @classmethod
     def trusted(cls, **changes: Any) -> CellOptions:
-        """The certificate is about the true loop within each slab's statistical psi' band."""
-        return cls(method="trusted", **changes)
+        """The certificate is about the true loop within each slab's statistical psi' band; collar 1.5 m."""
+        return cls(**{"method": "trusted", **changes})
+
+    @classmethod
+    def preset(cls, method: str, **changes: Any) -> CellOptions:
+        """:meth:`paper` or :meth:`trusted` by name."""
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        return cls.paper(**changes) if method == "paper" else cls.trusted(**changes)
 
     def updated(self, **changes: Any) -> CellOptions:
         """A copy with ``changes`` (checked again)."""
@@ -178,6 +194,8 @@ class ChainResult:
         """One phrase: certified, or why not."""
         if self.certified:
             return "certified"
+        if self.status.startswith(("not posed", "no tube")):
+            return self.status
         if self.status != "solved":
             return f"no solution of the joint program ({self.status}; {self.solver})"
         return "exact proof failed: " + "; ".join(self.proof_reasons[:3])
@@ -232,7 +250,7 @@ class RegionVerification:
     scenario: Scenario
     options: CellOptions
     chains: tuple[ChainResult, ...]
-    dropped: tuple[tuple[float, float], ...]
+    dropped: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]
     status: str
     coverage: float
     coverage_interval: tuple[float, float]
@@ -262,10 +280,13 @@ class RegionVerification:
         for ch in self.chains:
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
-            lines.append(f"  piece x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, class {p.side or 'none'}: "
+            lines.append(f"  piece x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
+                         f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "
                          f"{len(ch.slabs)} slabs{band}: {ch.why()} ({ch.seconds:.0f} s)")
-        for a, b in self.dropped:
-            lines.append(f"  x [{a:.2f}, {b:.2f}] m of X0 left out: its runs pass some obstacle on both sides")
+        if self.dropped:
+            vol = sum(float(np.prod(np.subtract(hi, lo))) for lo, hi in self.dropped) / self.scenario.initial_set.volume
+            lines.append(f"  {len(self.dropped)} boxes of X0 ({vol:.0%} of its volume) left out: their runs pass some "
+                         "obstacle on both sides, or they are beyond the largest pieces")
         lo, hi = self.coverage_interval
         lines.append(f"X0 coverage: {self.coverage:.3f} [{lo:.3f}, {hi:.3f}] ({self.coverage_samples} samples); "
                      f"truly safe fraction of X0: {self.safe_fraction:.3f}; tightness {self.tightness:.2f}")

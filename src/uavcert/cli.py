@@ -370,7 +370,7 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
                                  ("collar", args.collar), ("true_loop", args.true_loop)) if v is not None}
     try:
-        opts = CellOptions(method=args.method, **changes)
+        opts = CellOptions.preset(args.method, **changes)
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

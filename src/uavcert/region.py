@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -51,45 +52,91 @@ def _agree(a: list[set[int]], b: list[set[int]]) -> bool:
     return all(len(x | y) <= 1 for x, y in zip(a, b, strict=True))
 
 
-def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[tuple[float, float], ...]]:
-    """X0's pieces by passing class, and the x intervals [m] left out (mixed strips).
+Box = tuple[tuple[float, ...], tuple[float, ...]]
 
-    ``opts.strips`` strips in x, each with ``max(opts.runs // opts.strips, opts.min_runs)``
-    uniform true-loop runs (seed ``opts.seed``). A strip is kept when no run collides and
-    no obstacle is passed on both sides by its runs (a run that misses an obstacle, e.g.
-    because it left the domain first, agrees with either side); neighbouring kept strips
-    join while they still agree. A piece's ``side`` names, per obstacle, L, R or - (missed).
-    """
+
+def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                              list[list[list[set[int]] | None]], int]:
+    """The grid of X0 (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed)."""
     ini = scenario.initial_set
     rng = np.random.default_rng([opts.seed, 7])
-    edges = np.linspace(ini.x[0], ini.x[1], opts.strips + 1)
-    per = max(opts.runs // opts.strips, opts.min_runs)
-    strips: list[list[set[int]] | None] = []
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        lo, hi = ini.lower.copy(), ini.upper.copy()
-        lo[0], hi[0] = a, b
-        res = split_sides(scenario, rng.uniform(lo, hi, size=(per, 3)))
-        sides = _sides(res.side) if res.side is not None else []
-        ok = res.crash is None and all(len(x) <= 1 for x in sides)
-        strips.append(sides if ok else None)
-    pieces, dropped = [], []
-    i = 0
-    while i < len(strips):
-        cur, j = strips[i], i
-        while cur is not None and j + 1 < len(strips):
-            nxt = strips[j + 1]
-            if nxt is None or not _agree(cur, nxt):
+    xe = np.linspace(ini.x[0], ini.x[1], opts.strips + 1)
+    pe = np.linspace(ini.psi[0], ini.psi[1], opts.psi_strips + 1)
+    per = max(opts.runs // (opts.strips * opts.psi_strips), opts.min_runs)
+    grid: list[list[list[set[int]] | None]] = []
+    for j in range(opts.psi_strips):
+        row: list[list[set[int]] | None] = []
+        for i in range(opts.strips):
+            lo, hi = ini.lower.copy(), ini.upper.copy()
+            lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
+            res = split_sides(scenario, rng.uniform(lo, hi, size=(per, 3)))
+            sides = _sides(res.side) if res.side is not None else []
+            ok = res.crash is None and all(len(x) <= 1 for x in sides)
+            row.append(sides if ok else None)
+        grid.append(row)
+    return xe, pe, grid, per
+
+
+def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+    """X0's pieces by passing class, and the boxes of X0 left out (mixed cells).
+
+    Two partitions are tried, strips in x only and the grid below; the strips are kept
+    when their pieces hold at least 90 % of the grid's volume (fewer chains to solve).
+    """
+    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1))
+    if opts.psi_strips == 1:
+        return strips
+    grid = _grid_pieces(scenario, opts)
+    kept = [sum(p.volume for p in pieces) for pieces, _ in (strips, grid)]
+    return strips if kept[0] >= 0.9 * kept[1] else grid
+
+
+def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+    """The pieces of one grid partition (see :func:`passing_pieces`).
+
+    X0 is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
+    with ``max(opts.runs // cells, opts.min_runs)`` uniform true-loop runs (seed
+    ``opts.seed``). A cell is kept when no run collides and no obstacle is passed on both
+    sides by its runs (a run that misses an obstacle, e.g. because it left the domain
+    first, agrees with either side). Kept cells join into boxes: first along x within a
+    psi row while they agree, then such runs of equal x extent across neighbouring rows.
+    At most ``opts.max_pieces`` pieces are kept, the largest first. A piece's ``side``
+    names, per obstacle, L, R or - (missed).
+    """
+    ini = scenario.initial_set
+    xe, pe, grid, per = _classify(scenario, opts)
+    runs_: list[tuple[int, int, int, list[set[int]]]] = []  # (row, i0, i1, sides)
+    dropped: list[Box] = []
+    for j, row in enumerate(grid):
+        i = 0
+        while i < len(row):
+            cur, k = row[i], i
+            while cur is not None and k + 1 < len(row):
+                nxt = row[k + 1]
+                if nxt is None or not _agree(cur, nxt):
+                    break
+                cur = [x | y for x, y in zip(cur, nxt, strict=True)]
+                k += 1
+            if cur is None:
+                dropped.append(((float(xe[i]), float(ini.y[0]), float(pe[j])),
+                                (float(xe[i + 1]), float(ini.y[1]), float(pe[j + 1]))))
+            else:
+                runs_.append((j, i, k + 1, cur))
+            i = k + 1
+    boxes: list[tuple[int, int, int, int, list[set[int]]]] = []  # (row0, row1, i0, i1, sides)
+    for j, i0, i1, sides in runs_:
+        for b, (r0, r1, a0, a1, bs) in enumerate(boxes):
+            if r1 == j and (a0, a1) == (i0, i1) and _agree(bs, sides):
+                boxes[b] = (r0, j + 1, a0, a1, [x | y for x, y in zip(bs, sides, strict=True)])
                 break
-            cur = [x | y for x, y in zip(cur, nxt, strict=True)]
-            j += 1
-        lo, hi = ini.lower.copy(), ini.upper.copy()
-        lo[0], hi[0] = edges[i], edges[j + 1]
-        if cur is None:
-            dropped.append((float(lo[0]), float(hi[0])))
         else:
-            pieces.append(Piece(tuple(float(v) for v in lo), tuple(float(v) for v in hi), _key(cur), per * (j - i + 1)))
-        i = j + 1
-    return tuple(pieces), tuple(dropped)
+            boxes.append((j, j + 1, i0, i1, sides))
+    pieces = [Piece((float(xe[a0]), float(ini.y[0]), float(pe[r0])), (float(xe[a1]), float(ini.y[1]), float(pe[r1])),
+                    _key(sides), per * (a1 - a0) * (r1 - r0)) for r0, r1, a0, a1, sides in boxes]
+    pieces.sort(key=lambda p: -p.volume)
+    for p in pieces[opts.max_pieces:]:
+        dropped.append((p.lower, p.upper))
+    return tuple(pieces[:opts.max_pieces]), tuple(dropped)
 
 
 def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:

@@ -1,8 +1,10 @@
 """Figures of a region answer: the certified cells over the true loop's unsafe states.
 
-:func:`plot_region` draws, at one heading, the states that some proved cell certifies
-(green), the states from which the true loop collides (red, one run per grid point), the
-tubes' outlines (thin grey), the obstacles, X0 and true-loop runs from certified states.
+:func:`plot_region` draws the positions certified at some heading (light green: the
+projection of the cells onto the x-y plane, over 41 headings of the domain's range) and at
+one heading (dark green), the states of that heading from which the true loop collides
+(red, one run per grid point), the tubes' outlines, the obstacles, X0 and true-loop runs
+from certified states.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from uavcert.simulate import SimulateOptions, simulate
 __all__ = ["plot_region"]
 
 
-def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = None, grid: int = 121,
+def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = None, grid: int = 81,
                 runs: int = 40) -> Path:
     """Write the region figure; ``psi`` [rad] defaults to the centre of X0's heading range."""
     plt = _pyplot()
@@ -27,13 +29,19 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
     gx, gy, unsafe = true_outcome_slice(sc, heading, grid, SimulateOptions(exit_through_heading=False))
     states = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, heading)])
     cert = r.certified_mask(states).reshape(gx.shape)
+    some = np.zeros(gx.size, dtype=bool)
+    for h in np.linspace(sc.domain.psi[0], sc.domain.psi[1], 41):
+        some |= r.certified_mask(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
+    some = some.reshape(gx.shape)
     fig, ax = plt.subplots(figsize=(6.4, 8.6))
     from matplotlib.colors import ListedColormap
 
     ax.pcolormesh(gx, gy, np.where(unsafe, 1.0, np.nan), cmap=ListedColormap(["#f4a6a6"]), shading="auto",
                   zorder=0)
-    ax.pcolormesh(gx, gy, np.where(cert, 1.0, np.nan), cmap=ListedColormap(["#5cb85c"]), shading="auto",
-                  alpha=0.85, zorder=1)
+    ax.pcolormesh(gx, gy, np.where(some, 1.0, np.nan), cmap=ListedColormap(["#b9e4b9"]), shading="auto",
+                  zorder=1)
+    ax.pcolormesh(gx, gy, np.where(cert, 1.0, np.nan), cmap=ListedColormap(["#2e8b2e"]), shading="auto",
+                  alpha=0.9, zorder=1)
     for ch in r.chains:
         for slab in ch.slabs:
             corners = slab.frame.to_s(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0], [-1, -1, 0]], float))
@@ -49,11 +57,13 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
             ax.plot(tr[:, 0], tr[:, 1], color="k", lw=0.5, alpha=0.5, zorder=3)
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color="#5cb85c", label="certified (this heading)"),
-                       Patch(color="#f4a6a6", label="true loop collides"),
+    ax.legend(handles=[Patch(color="#b9e4b9", label="certified at some heading"),
+                       Patch(color="#2e8b2e", label=f"certified at psi = {heading:.2f} rad"),
+                       Patch(color="#f4a6a6", label=f"true loop collides (psi = {heading:.2f} rad)"),
                        Patch(facecolor="none", edgecolor="0.35", label="tubes (psi offset 0)"),
                        Patch(color="#7fd17f", label="initial set X0")], loc="upper right", fontsize=8)
     lo, hi = r.coverage_interval
-    ax.set_title(f"{sc.name}: {r.status}, X0 coverage {r.coverage:.2f} [{lo:.2f}, {hi:.2f}]\n"
-                 f"heading psi = {heading:.2f} rad, {r.options.method} method", fontsize=10)
+    ax.set_title(f"{sc.name}: {r.status}, X0 coverage {r.coverage:.2f} [{lo:.2f}, {hi:.2f}], "
+                 f"{r.options.method} method\n{sum(c.certified for c in r.chains)} of {len(r.chains)} chains proved; "
+                 f"black: true-loop runs from certified states", fontsize=10)
     return _save(fig, plt, path)
