@@ -134,7 +134,16 @@ def _nudge(d, *keys, scale=1e-9):
     node[keys[-1]] = node[keys[-1]] + scale * max(1.0, abs(node[keys[-1]]))
 
 
+def _high_degree_region(d):
+    """The reviewer's forgery: a z_x^24 term that keeps the bounding-box slack but reaches far outside the tube."""
+    for g in d["certified_set"]["cells"][0]["region"][:6]:
+        g["monomials"].append([24, 0, 0])
+        g["coefficients"].append(1e10)
+        g["coefficients"][g["monomials"].index([0, 0, 0])] -= 2e10
+
+
 TAMPER = {
+    "high-degree region": _high_degree_region,
     "cell barrier": lambda d: _nudge(d, "certified_set", "cells", 0, "barriers", 0, "coefficients", 0, scale=-1e-9),
     "cell region": lambda d: _nudge(d, "certified_set", "cells", 1, "region", 2, "coefficients", 0, scale=1e-6),
     "proof barrier": lambda d: _nudge(d, "proof", "chains", 0, "slabs", 0, "barrier", "coefficients", 3),

@@ -69,6 +69,29 @@ def test_slab_edges():
     assert all(b > a for a, b in zip(slab_edges(sc, 3.0)[:-1], slab_edges(sc, 3.0)[1:], strict=True))
 
 
+def test_slab_edges_are_binary_and_consecutive_slabs_meet_exactly():
+    """With L = 2.2 m the float edges are not binary fractions; rounded to 1/64 the slabs meet exactly."""
+    from uavcert.tubes import QUANTUM, chain_faults, plan_frames
+
+    sc = _toy([], y_top=4.0)
+    edges = slab_edges(sc, 2.2)
+    assert all(float(e / QUANTUM).is_integer() for e in edges)
+    piece = (sc.initial_set.lower, sc.initial_set.upper)
+    frames = plan_frames(sc, piece, 2.2, (0.3, 0.1), 40, np.random.default_rng(0))
+    assert len(frames) == len(edges) - 1
+    assert chain_faults(sc, frames, piece) == []
+    moved = Frame(frames[1].A, (frames[1].c[0], frames[1].c[1] + QUANTUM, frames[1].c[2]))
+    assert any("does not start" in f for f in chain_faults(sc, (frames[0], moved), piece))
+
+
+def test_uncertain_obstacles_are_refused():
+    from uavcert.region import verify_region
+
+    sc = _toy([{"vertices": [[5.0, 0.0], [6.0, 0.0], [6.0, 1.0]], "position_uncertainty": 0.2}])
+    with pytest.raises(ValueError, match="position_uncertainty"):
+        verify_region(sc, TOY)
+
+
 def test_frame_refuses_bad_shapes():
     with pytest.raises(ValueError, match="form"):
         Frame(((0.5, 0.0, 0.1), (0.0, 2.0, 0.0), (0.0, 0.0, 0.2)), (0.0, 0.0, 0.0))

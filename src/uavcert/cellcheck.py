@@ -49,7 +49,7 @@ from uavcert.recheck import MAX_GRAM, MAX_RATIONAL, _exponents, _file_scenario, 
 from uavcert.rederive import BAND_ALPHA, BAND_MAX_EPS, BAND_SAMPLES, binomial_threshold
 from uavcert.scenario import Scenario
 from uavcert.simulate import closed_loop_field
-from uavcert.tubes import Frame, Slab, slab_problem, slab_sets, tube_samples
+from uavcert.tubes import Frame, Slab, chain_faults, slab_problem, slab_sets, tube_samples
 
 __all__ = ["RegionCheck", "check_region_certificate", "MAX_SLABS", "GRAM_AGREEMENT", "PSI_LIMIT"]
 
@@ -195,31 +195,13 @@ def _frame(d: Any, name: str, where: str) -> Frame:
 
 
 def _geometry(scenario: Scenario, frames: list[Frame], piece: tuple[np.ndarray, np.ndarray], i: int) -> list[str]:
-    """The chain's shape the certificate's meaning rests on (exact): see the module docstring."""
-    out = []
-    ini, dom = scenario.initial_set, scenario.domain
-    lo, hi = piece
-    if not (np.all(lo >= ini.lower) and np.all(hi <= ini.upper) and np.all(lo < hi)):
-        out.append(f"chain {i}: its piece is not a box inside X0")
+    """The chain's shape the certificate's meaning rests on (exact): :func:`uavcert.tubes.chain_faults`."""
+    out = [f"chain {i}: {f}" for f in chain_faults(scenario, tuple(frames), piece)]
     a0, c0 = frames[0].exact()
-    inv = frames[0].exact_inverse()
-    for corner in np.array(np.meshgrid(*[[lo[j], hi[j]] for j in range(3)], indexing="ij")).reshape(3, -1).T:
-        w = [sum(((to_rational(float(corner[m])) - c0[m]) * inv[j][m] for m in range(3)), Fraction(0))
-             for j in range(3)]
-        if any(abs(v) > 1 for v in w):
-            out.append(f"chain {i}: its piece is not inside slab 0's tube")
-            break
-    for k, fr in enumerate(frames):
-        a, c = fr.exact()
-        r = abs(a[2][1]) + abs(a[2][2])
-        if not (c[2] - r >= -PSI_LIMIT and c[2] + r <= PSI_LIMIT):
-            out.append(f"chain {i} slab {k}: the tube's headings leave [-{PSI_LIMIT}, {PSI_LIMIT}] rad")
-        if k + 1 < len(frames):
-            an, cn = frames[k + 1].exact()
-            if c[1] + a[1][1] != cn[1] - an[1][1]:
-                out.append(f"chain {i} slab {k}: the next slab does not start where this one ends")
-    if to_rational(float(a0[1][1])) <= 0 or c0[1] - a0[1][1] < to_rational(float(dom.y[0])):
+    if c0[1] - a0[1][1] < to_rational(float(scenario.domain.y[0])):
         out.append(f"chain {i}: slab 0 starts below the domain")
+    if any(o.position_uncertainty > 0 for o in scenario.obstacles):
+        out.append("the scenario has uncertain obstacles, which region certificates do not support")
     return out
 
 
@@ -253,6 +235,10 @@ def _cell_reasons(cell: dict[str, Any], frame: Frame, barrier: Polynomial, nz: N
     centre = [(to_rational(float(frame.c[j])) - to_rational(float(nz.center[j])))
               / to_rational(float(nz.half_width[j])) for j in range(3)]
     for j, (g, e) in enumerate(zip(region, exact, strict=True)):
+        if g.degree > 1:
+            # only an affine g with g <= e on the bounding box and g >= 0 at the centre is inside the tube
+            out.append(f"{where}.region[{j}]: degree {g.degree}; region polynomials must be affine")
+            continue
         slack = box_slack(e - g, bounds)
         if not (slack > 0 if j < 6 else slack >= 0):
             out.append(f"{where}.region[{j}]: not below the proved set's polynomial on the tube "

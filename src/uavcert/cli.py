@@ -380,8 +380,12 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     from uavcert.cellfile import write_region_certificate
     from uavcert.region import verify_region
 
-    r = verify_region(scenario, opts, mapper=process_map(args.workers),
-                      progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
+    try:
+        r = verify_region(scenario, opts, mapper=process_map(args.workers),
+                          progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
+    except ValueError as exc:
+        print(f"uavcert verify: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     path = write_region_certificate(r, out / "certificate.json")
     if not args.no_figures:
         from uavcert.region_report import plot_region

@@ -30,7 +30,7 @@ from uavcert.chainproof import prove_chain
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
-from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets
+from uavcert.tubes import chain_faults, fit_slab, plan_frames, slab_problem, slab_sets
 
 __all__ = ["passing_pieces", "certify_piece", "verify_region", "sample_cells"]
 
@@ -69,7 +69,8 @@ def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64
         for i in range(opts.strips):
             lo, hi = ini.lower.copy(), ini.upper.copy()
             lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
-            res = split_sides(scenario, rng.uniform(lo, hi, size=(per, 3)))
+            corners = np.array(np.meshgrid(*[[lo[m], hi[m]] for m in range(3)], indexing="ij")).reshape(3, -1).T
+            res = split_sides(scenario, np.concatenate([rng.uniform(lo, hi, size=(per, 3)), corners]))
             sides = _sides(res.side) if res.side is not None else []
             ok = res.crash is None and all(len(x) <= 1 for x in sides)
             row.append(sides if ok else None)
@@ -96,7 +97,8 @@ def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ..
 
     X0 is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
     with ``max(opts.runs // cells, opts.min_runs)`` uniform true-loop runs (seed
-    ``opts.seed``). A cell is kept when no run collides and no obstacle is passed on both
+    ``opts.seed``) and runs from its 8 corners (the tubes are fitted to runs from the
+    piece's corners too). A cell is kept when no run collides and no obstacle is passed on both
     sides by its runs (a run that misses an obstacle, e.g. because it left the domain
     first, agrees with either side). Kept cells join into boxes: first along x within a
     psi row while they agree, then such runs of equal x extent across neighbouring rows.
@@ -150,6 +152,9 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
                   for f in frames)
     if not frames:
         return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0)
+    faults = chain_faults(scenario, frames, box)
+    if faults:
+        return ChainResult(piece, slabs, "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0)
     sets = [slab_sets(scenario, frames, k, box, opts.collar) for k in range(len(frames))]
     try:
         problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
@@ -200,6 +205,10 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     ('verified', 1.0)
     """
     opts = options or CellOptions()
+    if any(o.position_uncertainty > 0 for o in scenario.obstacles):
+        raise ValueError(f"{scenario.name}: region certificates do not support obstacles with position_uncertainty "
+                         "yet (the per-slab models and bands are fitted at the nominal positions); use uavcert "
+                         "verify without --cells")
     say = progress or (lambda msg: None)
     run = mapper or (lambda fn, jobs: [fn(j) for j in jobs])
     t0 = time.perf_counter()

@@ -190,12 +190,50 @@ class Slab:
 
 
 def slab_edges(scenario: Scenario, length: float) -> list[float]:
-    """The y [m] of the slab faces: X0's bottom, X0's top + L, then every L m, the domain's top."""
+    """The y [m] of the slab faces: X0's bottom, X0's top + L, then every L m, the domain's top.
+
+    Every edge is a multiple of :data:`QUANTUM` (the first rounded down, the others to the
+    nearest, the last up), so consecutive slabs meet exactly.
+    """
     ini, dom = scenario.initial_set, scenario.domain
-    edges = [float(ini.y[0])] + [float(v) for v in np.arange(ini.y[1] + length, dom.y[1], length)] + [float(dom.y[1])]
+    first = float(np.floor(ini.y[0] / QUANTUM) * QUANTUM)
+    last = float(np.ceil(dom.y[1] / QUANTUM) * QUANTUM)
+    edges = [first] + [_q(float(v)) for v in np.arange(ini.y[1] + length, dom.y[1], length)] + [last]
+    edges = [e for i, e in enumerate(edges) if i == 0 or e > edges[i - 1]]
     if len(edges) > 2 and edges[-1] - edges[-2] < 0.5 * length:
         edges.pop(-2)
     return edges
+
+
+def chain_faults(scenario: Scenario, frames: tuple[Frame, ...], piece: tuple[FloatArray, FloatArray]) -> list[str]:
+    """What would break the chain argument in the frames' shape, checked exactly (empty: none).
+
+    The piece lies in X0 and in slab 0's tube; each slab ends exactly where the next one
+    starts; every tube's headings lie in [-HEADING_LIMIT, HEADING_LIMIT] rad.
+    """
+    out = []
+    ini = scenario.initial_set
+    lo, hi = (np.asarray(p, dtype=float) for p in piece)
+    if not (np.all(lo >= ini.lower) and np.all(hi <= ini.upper) and np.all(lo < hi)):
+        out.append("the piece is not a box inside X0")
+    a0, c0 = frames[0].exact()
+    inv = frames[0].exact_inverse()
+    for corner in piece_corners((lo, hi)):
+        w = [sum(((to_rational(float(corner[m])) - c0[m]) * inv[j][m] for m in range(3)), Fraction(0))
+             for j in range(3)]
+        if any(abs(v) > 1 for v in w):
+            out.append("the piece is not inside slab 0's tube")
+            break
+    for k, fr in enumerate(frames):
+        a, c = fr.exact()
+        r = abs(a[2][1]) + abs(a[2][2])
+        if not (c[2] - r >= -to_rational(HEADING_LIMIT) and c[2] + r <= to_rational(HEADING_LIMIT)):
+            out.append(f"slab {k}: the tube's headings leave [-{HEADING_LIMIT}, {HEADING_LIMIT}] rad")
+        if k + 1 < len(frames):
+            an, cn = frames[k + 1].exact()
+            if c[1] + a[1][1] != cn[1] - an[1][1]:
+                out.append(f"slab {k}: the next slab does not start where this one ends")
+    return out
 
 
 def _propagate(scenario: Scenario, starts: FloatArray, y_top: float, dt: float = 0.01) -> tuple[FloatArray, FloatArray]:
@@ -345,8 +383,8 @@ def slab_sets(scenario: Scenario, frames: tuple[Frame, ...], k: int, piece: tupl
               _face(2, -1) + [_unit(0), _unit(1)] + xdom, _face(2, 1) + [_unit(0), _unit(1)] + xdom]
     labels = ["face u=-1", "face u=+1", "face v=-1", "face v=+1"]
     nxt = handover = None
-    top_y = float(fr.center[1] + fr.matrix[1, 1])
-    if k + 1 == len(frames) and top_y < dom.y[1]:
+    a_ex, c_ex = fr.exact()
+    if k + 1 == len(frames) and c_ex[1] + a_ex[1][1] < to_rational(float(dom.y[1])):
         unsafe.append(_face(1, 1) + [_unit(0), _unit(2)] + xdom)
         labels.append("top face (the chain ends below the domain's top)")
     if k + 1 < len(frames):
