@@ -8,7 +8,8 @@ prints: whether the true loop straddles X0 (``split_sides`` on 500 starts), the 
 the X0 coverage with its 95 % interval, the truly safe fraction of X0 (true-loop Monte
 Carlo), the X0 tightness (coverage / safe fraction), the certified fraction of the
 domain, pieces certified / pieces, slabs, the largest psi' band of a slab (trusted),
-true-loop collisions (or collar breaks) in the runs from the certified set, and the time.
+true-loop collisions (or collar breaks) in the runs from the certified set, the time,
+and why the first uncertified piece was not certified.
 The last column is the time over a baseline solved in the same process: slab 0's SOS
 program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first slab).
 
@@ -71,7 +72,7 @@ def main() -> None:
     args = ap.parse_args()
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
-            "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline")
+            "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")
     if args.markdown:
         print("| " + " | ".join(head) + " |")
         print("|" + "---|" * len(head))
@@ -89,7 +90,8 @@ def main() -> None:
                    f"{r.safe_fraction:.3f}", f"{r.tightness:.2f}", f"{r.domain_fraction:.4f}",
                    f"{cert}/{len(r.chains)}", "/".join(str(len(c.slabs)) for c in r.chains) or "-",
                    f"{band:.2f}" if method == "trusted" else "-", f"{r.true_loop_collisions}/{r.true_loop_runs}",
-                   f"{r.seconds:.0f}", f"{r.seconds / base:.0f}")
+                   f"{r.seconds:.0f}", f"{r.seconds / base:.0f}",
+                   next((c.why()[:90] for c in r.chains if not c.certified), "-" if r.chains else "no piece"))
             print(("| " + " | ".join(row) + " |") if args.markdown else "  ".join(row), flush=True)
 
 
