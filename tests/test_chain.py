@@ -201,19 +201,39 @@ def test_box_canyon_certifies_nothing():
     assert r.status == "failed" and r.coverage == 0.0 and not any(c.certified for c in r.chains)
 
 
-@pytest.mark.slow
-def test_straddled_toy_forest_gets_a_piece_on_each_side():
-    """One square straight ahead of X0's centre: runs pass it left or right; each side is certified."""
-    from uavcert.obstruction import split_sides
-    from uavcert.region import passing_pieces, verify_region
+def test_straddled_toy_forest_splits_into_two_classes():
+    """A thin post straight ahead of X0's centre: runs pass it left or right, split along a diagonal in (x, psi).
 
-    sc = _toy([{"vertices": [[-0.75, -1.0], [0.75, -1.0], [0.75, 0.5], [-0.75, 0.5]]}], y_top=6.0)
-    opts = TOY.updated(strips=8, runs=160)
+    The grid of X0 gives pieces of both classes and leaves the mixed cells out; every
+    piece's own runs pass on its side only (an independent re-simulation).
+    """
+    from uavcert.obstruction import split_sides
+    from uavcert.region import passing_pieces
+
+    sc = _toy([{"vertices": [[-0.25, 4.0], [0.25, 4.0], [0.25, 5.0], [-0.25, 5.0]]}], y_top=12.0)
     sides = split_sides(sc, sc.initial_set.sample(np.random.default_rng(0), 200))
     assert sides.straddled() == [0]
+    opts = TOY.updated(strips=8, runs=160, psi_strips=4)
     pieces, dropped = passing_pieces(sc, opts)
     assert {p.side for p in pieces} == {"L", "R"} and dropped
-    r = verify_region(sc, opts)
-    assert r.status == "partial"
-    assert {c.piece.side for c in r.chains if c.certified} == {"L", "R"}
-    assert 0 < r.coverage < 1 and r.true_loop_collisions == 0
+    assert passing_pieces(sc, TOY.updated(strips=8, runs=160))[0] == ()  # x strips alone: every strip is mixed
+    rng = np.random.default_rng(9)
+    for p in pieces:
+        lo, hi = p.box
+        res = split_sides(sc, rng.uniform(lo, hi, size=(30, 3)))
+        assert res.crash is None
+        assert (res.left[0] == 0) if p.side == "R" else (res.right[0] == 0)
+
+
+@pytest.mark.slow
+def test_straddled_toy_region_answer_is_honest():
+    """The chains of the straddled toy are measured infeasible (runs pass 0.2-1 m from the post and turn hard):
+    whatever they prove, no state of a dropped cell or an unproved piece counts, and no certified run collides."""
+    from uavcert.region import verify_region
+
+    sc = _toy([{"vertices": [[-0.25, 4.0], [0.25, 4.0], [0.25, 5.0], [-0.25, 5.0]]}], y_top=12.0)
+    r = verify_region(sc, TOY.updated(strips=8, runs=160, psi_strips=4))
+    proved = sum(c.piece.volume for c in r.chains if c.certified) / sc.initial_set.volume
+    assert r.covered_volume == pytest.approx(proved)
+    assert r.coverage <= r.coverage_interval[1] and r.coverage_interval[0] <= proved + 1e-9
+    assert r.status == ("partial" if proved > 0 else "failed") and r.true_loop_collisions == 0
