@@ -29,10 +29,10 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
     gx, gy, unsafe = true_outcome_slice(sc, heading, grid, SimulateOptions(exit_through_heading=False))
     states = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, heading)])
     cert = r.certified_mask(states).reshape(gx.shape)
-    some = np.zeros(gx.size, dtype=bool)
+    flat = np.zeros(gx.size, dtype=bool)
     for h in np.linspace(sc.domain.psi[0], sc.domain.psi[1], 41):
-        some |= r.certified_mask(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
-    some = some.reshape(gx.shape)
+        flat |= r.certified_mask(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
+    some = flat.reshape(gx.shape)
     fig, ax = plt.subplots(figsize=(6.4, 8.6))
     from matplotlib.colors import ListedColormap
 

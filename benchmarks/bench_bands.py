@@ -1,0 +1,71 @@
+"""The psi' band per slab against the global band (issue 16, item 4).
+
+For each forest, the tubes of the region pipeline (``uavcert.tubes.plan_frames`` on the
+first passing piece of X0, slabs of 2 m, margins 0.3 m and 0.1 rad) get a local psi'
+model of degree 3 and of degree 5 (``fit_slab``, 3,000 fit and 3,000 held-out samples
+outside the obstacles grown by 1.5 m); the band is the largest held-out error. Printed
+per forest: the bands of every slab (degree 3; y of the slab's bottom), their median and
+largest, the same for degree 5, and the global trusted fit's band (``fit_closed_loop``
+with the trusted FitOptions: one rational model on the whole domain, outside the 1.5 m
+collar). The last column is the time of the per-slab fits over the global fit's time in
+the same process.
+
+Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_bands.py [--only forest3 4:7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from uavcert.cells import CellOptions  # noqa: E402
+from uavcert.fit import fit_closed_loop  # noqa: E402
+from uavcert.forests import random_forest  # noqa: E402
+from uavcert.options import VerifyOptions  # noqa: E402
+from uavcert.region import passing_pieces  # noqa: E402
+from uavcert.scenario import Scenario, load_scenario  # noqa: E402
+from uavcert.tubes import fit_slab, plan_frames  # noqa: E402
+
+
+def scenario(name: str) -> Scenario:
+    if ":" in name:
+        k, s = name.split(":")
+        return random_forest(int(k), seed=int(s))
+    return load_scenario(name)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--only", nargs="+", default=["forest3", "3:2", "4:7", "5:4"])
+    args = ap.parse_args()
+    opts = CellOptions.trusted()
+    print("| forest | bands per slab, degree 3 [rad/s] (y of the slab's bottom) | median / largest, degree 3 "
+          "| median / largest, degree 5 | global band [rad/s] | per-slab fits / global fit (time) |")
+    print("|---|---|---|---|---|---|")
+    for name in args.only:
+        sc = scenario(name)
+        t0 = time.perf_counter()
+        model, _ = fit_closed_loop(sc, VerifyOptions.trusted().fit, collar=opts.collar)
+        t_global = time.perf_counter() - t0
+        pieces, _ = passing_pieces(sc, opts)
+        if not pieces:
+            print(f"| {sc.name} | no piece | - | - | {model.info['psi_rate_band']:.2f} | - |")
+            continue
+        rng = np.random.default_rng(0)
+        frames = plan_frames(sc, pieces[0].box, opts.slab_length, opts.margin, opts.runs, rng)
+        t0 = time.perf_counter()
+        b3 = [fit_slab(sc, f, 3, opts.samples, opts.collar, rng, True).band for f in frames]
+        b5 = [fit_slab(sc, f, 5, opts.samples, opts.collar, rng, True).band for f in frames]
+        t_local = time.perf_counter() - t0
+        per = " ".join(f"{b:.2f}@{f.center[1] - f.matrix[1, 1]:.0f}" for b, f in zip(b3, frames, strict=True))
+        print(f"| {sc.name} | {per} | {np.median(b3):.2f} / {max(b3):.2f} | {np.median(b5):.2f} / {max(b5):.2f} "
+              f"| {model.info['psi_rate_band']:.2f} | {t_local / t_global:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
