@@ -33,7 +33,8 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
     for h in np.linspace(sc.domain.psi[0], sc.domain.psi[1], 41):
         flat |= r.certified_mask(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
     some = flat.reshape(gx.shape)
-    fig, ax = plt.subplots(figsize=(6.4, 8.6))
+    span = (sc.domain.y[1] - sc.domain.y[0]) / (sc.domain.x[1] - sc.domain.x[0])
+    fig, ax = plt.subplots(figsize=(6.4, float(np.clip(5.4 * span + 2.4, 4.0, 11.0))))
     from matplotlib.colors import ListedColormap
 
     ax.pcolormesh(gx, gy, np.where(unsafe, 1.0, np.nan), cmap=ListedColormap(["#f4a6a6"]), shading="auto",
@@ -60,8 +61,10 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
     ax.legend(handles=[Patch(color="#b9e4b9", label="certified at some heading"),
                        Patch(color="#2e8b2e", label=f"certified at psi = {heading:.2f} rad"),
                        Patch(color="#f4a6a6", label=f"true loop collides (psi = {heading:.2f} rad)"),
-                       Patch(facecolor="none", edgecolor="0.35", label="tubes (psi offset 0)"),
-                       Patch(color="#7fd17f", label="initial set X0")], loc="upper right", fontsize=8)
+                       Patch(facecolor="none", edgecolor="0.35", label="tubes of proved chains"),
+                       Patch(facecolor="none", edgecolor="tab:red", label="tubes of unproved chains"),
+                       Patch(color="#7fd17f", label="initial set X0")], loc="upper center",
+              bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8, frameon=False)
     lo, hi = r.coverage_interval
     ax.set_title(f"{sc.name}: {r.status}, X0 coverage {r.coverage:.2f} [{lo:.2f}, {hi:.2f}], "
                  f"{r.options.method} method\n{sum(c.certified for c in r.chains)} of {len(r.chains)} chains proved; "
