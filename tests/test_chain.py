@@ -111,6 +111,17 @@ def test_cell_options_check_their_values():
 # ----------------------------------------------------------------------------- the solver and the proof
 
 
+def _rebuilt(sc, ch):
+    """The frames, exact sets and problems of a chain, rebuilt as the checker does."""
+    from uavcert.tubes import slab_problem, slab_sets
+
+    frames = tuple(s.frame for s in ch.slabs)
+    sets = [slab_sets(sc, frames, k, ch.piece.box, TOY.collar) for k in range(len(frames))]
+    probs = [slab_problem(sc, ch.slabs[k], sets[k], TOY.degree, TOY.trig_degrees, TOY.gram_margin)
+             for k in range(len(frames))]
+    return frames, sets, probs
+
+
 @pytest.fixture(scope="module")
 def free():
     """No obstacles, y up to -2 m: three slabs; every trajectory is safe (the known answer)."""
@@ -136,14 +147,10 @@ def test_free_toy_chain_certifies_all_of_x0(free):
 def test_broken_handover_fails_the_exact_proof(free):
     """B_1 raised above B_0 on the face breaks the hand-over ``B_1 <= B_0``: the exact proof must say so."""
     from uavcert.chainproof import prove_chain
-    from uavcert.tubes import slab_problem, slab_sets
 
     sc, r = free
     ch = r.chains[0]
-    frames = tuple(s.frame for s in ch.slabs)
-    sets = [slab_sets(sc, frames, k, ch.piece.box, TOY.collar) for k in range(len(frames))]
-    probs = [slab_problem(sc, ch.slabs[k], sets[k], TOY.degree, TOY.trig_degrees, TOY.gram_margin)
-             for k in range(len(frames))]
+    frames, sets, probs = _rebuilt(sc, ch)
     assert prove_chain(probs, sets, ch.barriers, ch.certificates).ok
     # true-loop states of X0's runs on the face between slab 0 and slab 1 (certified, so B_0 <= 0 there)
     res = simulate(sc, sc.initial_set.sample(np.random.default_rng(1), 50),
@@ -170,14 +177,10 @@ def test_broken_handover_fails_the_exact_proof(free):
 
 def test_nudged_barrier_fails_with_the_stored_exact_grams(free):
     from uavcert.chainproof import prove_chain
-    from uavcert.tubes import slab_problem, slab_sets
 
     sc, r = free
     ch = r.chains[0]
-    frames = tuple(s.frame for s in ch.slabs)
-    sets = [slab_sets(sc, frames, k, ch.piece.box, TOY.collar) for k in range(len(frames))]
-    probs = [slab_problem(sc, ch.slabs[k], sets[k], TOY.degree, TOY.trig_degrees, TOY.gram_margin)
-             for k in range(len(frames))]
+    frames, sets, probs = _rebuilt(sc, ch)
     assert prove_chain(probs, sets, ch.barriers, ch.certificates, exact_grams=ch.exact_grams).ok
     b = ch.barriers[1]
     nudged = dataclasses.replace(b, coefficients=b.coefficients + np.eye(len(b.coefficients))[3] * 1e-9)

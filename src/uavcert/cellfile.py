@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavcert.cells import ChainResult, RegionVerification
-from uavcert.certificate import MAX_FILE_BYTES, _finite, _Literal, _parse_int, _sos_dict, validate_tree
+from uavcert.certificate import _finite, _sos_dict, read_json_bounded
 from uavcert.errors import CertificateError
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.rational import RationalPolynomial, gram_to_json, to_rational
@@ -274,26 +274,6 @@ def write_region_certificate(r: RegionVerification, path: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------------- reading
-
-def read_json_bounded(path: str | Path) -> dict[str, Any]:
-    """A certificate file's JSON object, bounded as :func:`uavcert.certificate.read_certificate` reads it."""
-    p = Path(path)
-    try:
-        size = p.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise CertificateError(p.name, "", f"file larger than {MAX_FILE_BYTES} bytes ({size})")
-        data = json.loads(p.read_text(encoding="utf-8"), parse_int=_parse_int, parse_constant=_Literal)
-    except FileNotFoundError:
-        raise CertificateError(str(path), "", "no such file") from None
-    except RecursionError:
-        raise CertificateError(p.name, "", "nested too deep") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise CertificateError(str(path), "", f"not a readable JSON file ({exc})") from None
-    if not isinstance(data, dict):
-        raise CertificateError(p.name, "", "not a JSON object")
-    validate_tree(data, p.name)
-    return data
-
 
 def read_region_certificate(path: str | Path) -> dict[str, Any]:
     """Read a ``uavcert.certificate/2`` file; one-line CertificateError (file, field) if it is not one."""

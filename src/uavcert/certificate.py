@@ -36,7 +36,7 @@ from uavcert.rational import ARITHMETIC, DENOMINATOR_BITS, gram_to_json
 from uavcert.results import BarrierId, ObstacleResult, Verification
 
 __all__ = ["FORMAT", "PROOF_OPTIONS", "SET_OPTIONS", "STATUSES", "certificate_dict", "exact_label",
-           "read_certificate", "validate_tree", "write_certificate"]
+           "read_certificate", "read_json_bounded", "validate_tree", "write_certificate"]
 
 FORMAT = "uavcert.certificate/1"
 
@@ -358,14 +358,8 @@ def validate_tree(data: Any, name: str) -> None:
                 raise CertificateError(name, _field(path), why)
 
 
-def read_certificate(path: str | Path) -> dict[str, Any]:
-    """Read a certificate file; raise CertificateError if it is not one.
-
-    Bounded: a file over :data:`MAX_FILE_BYTES`, nested deeper than :data:`MAX_DEPTH`, with
-    a number that is not finite or exceeds :data:`MAX_MAGNITUDE` (``NaN`` / ``Infinity``
-    literals, ``1e400``, over-long integers) or an over-long string is rejected with the
-    field named; so is a ``status`` outside :data:`STATUSES`.
-    """
+def read_json_bounded(path: str | Path) -> dict[str, Any]:
+    """A certificate file's JSON object, bounded (size, depth, numbers, strings; see :func:`read_certificate`)."""
     p = Path(path)
     try:
         size = p.stat().st_size
@@ -381,6 +375,19 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise CertificateError(p.name, "", "not a JSON object")
     validate_tree(data, p.name)
+    return data
+
+
+def read_certificate(path: str | Path) -> dict[str, Any]:
+    """Read a certificate file; raise CertificateError if it is not one.
+
+    Bounded: a file over :data:`MAX_FILE_BYTES`, nested deeper than :data:`MAX_DEPTH`, with
+    a number that is not finite or exceeds :data:`MAX_MAGNITUDE` (``NaN`` / ``Infinity``
+    literals, ``1e400``, over-long integers) or an over-long string is rejected with the
+    field named; so is a ``status`` outside :data:`STATUSES`.
+    """
+    p = Path(path)
+    data = read_json_bounded(p)
     if data.get("format") != FORMAT:
         raise CertificateError(p.name, "format", f"expected {FORMAT!r}, got {data.get('format')!r}")
     for key in ("scenario", "normalization", "barriers", "model", "status"):

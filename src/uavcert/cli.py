@@ -471,7 +471,7 @@ def _cmd_check_region(args: argparse.Namespace) -> int:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from uavcert.cellfile import FORMAT as REGION_FORMAT
-    from uavcert.cellfile import read_json_bounded
+    from uavcert.certificate import read_json_bounded
     from uavcert.recheck import check_certificate
 
     if read_json_bounded(args.certificate).get("format") == REGION_FORMAT:
