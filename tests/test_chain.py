@@ -240,3 +240,28 @@ def test_straddled_toy_region_answer_is_honest():
     assert r.covered_volume == pytest.approx(proved)
     assert r.coverage <= r.coverage_interval[1] and r.coverage_interval[0] <= proved + 1e-9
     assert r.status == ("partial" if proved > 0 else "failed") and r.true_loop_collisions == 0
+
+
+def test_cli_verify_cells_writes_a_region_file_that_checks(tmp_path, capsys):
+    """`uavcert verify --cells` on the obstacle-free toy: exit 0, a /2 file that `uavcert check` re-proves."""
+    from uavcert.cli import main
+    from uavcert.scenario import write_scenario
+
+    toml = write_scenario(_toy([]), tmp_path / "toy.toml")
+    out = tmp_path / "out"
+    args = ["verify", str(toml), "--cells", "--method", "paper", "--slab-length", "4", "--degree", "4",
+            "--true-loop", "200", "--out", str(out), "--no-figures", "--workers", "1"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "X0 coverage: 1.000" in text and "status: verified" in text
+    assert main(["check", str(out / "certificate.json"), "--seed", "4"]) == 0
+
+
+def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
+    from uavcert.cli import main
+
+    assert main(["verify", "forest3", "--cells", "--samples", "100"]) == 2
+    assert "--samples does not apply with --cells" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["verify", "forest3", "--cells", "--slab-length", "0.1"])
+    assert exc.value.code == 2

@@ -233,7 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--cells", action="store_true",
                      help="region certificate made of slab chains, one per passing class of X0 (format "
                           "uavcert.certificate/2; --method picks paper: about per-slab models, or trusted: "
-                          "within per-slab psi' bands)")
+                          "within per-slab psi' bands). Its defaults: --degree 6, --true-loop 10000, --collar "
+                          "0 (paper) or 1.5 (trusted)")
     ver.add_argument("--slab-length", type=_slab_length, default=None,
                      help=f"with --cells: slab length along y [m] (default {CellOptions().slab_length:g})")
 
@@ -367,6 +368,15 @@ def _slab_length(text: str) -> float:
 
 def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     """``uavcert verify --cells``: the region pipeline (:func:`uavcert.region.verify_region`)."""
+    unused = [flag for flag, v in (("--p-degree", args.p_degree), ("--q-degree", args.q_degree),
+                                   ("--samples", args.samples), ("--refine", args.refine),
+                                   ("--alternate", args.alternate), ("--invariance", args.invariance),
+                                   ("--solver", args.solver), ("--safe-samples", args.safe_samples)) if v is not None]
+    if unused or args.psi_slices != (0.0,):
+        print(f"uavcert verify: error: {', '.join(unused or ['--psi-slices'])} does not apply with --cells "
+              "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --workers)",
+              file=sys.stderr)
+        return EXIT_USAGE
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
                                  ("collar", args.collar), ("true_loop", args.true_loop)) if v is not None}
     try:
