@@ -269,7 +269,9 @@ def write_region_certificate(r: RegionVerification, path: str | Path) -> Path:
     """Write the region answer's ``uavcert.certificate/2`` file (parent folders are created)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(_finite(region_certificate_dict(r)), indent=1, allow_nan=False), encoding="utf-8")
+    # compact: a chain of 19 slabs is about 10 MB (20 MB indented), mostly exact Gram matrices
+    text = json.dumps(_finite(region_certificate_dict(r)), separators=(",", ":"), allow_nan=False)
+    out.write_text(text, encoding="utf-8")
     return out
 
 
@@ -278,7 +280,7 @@ def write_region_certificate(r: RegionVerification, path: str | Path) -> Path:
 def read_region_certificate(path: str | Path) -> dict[str, Any]:
     """Read a ``uavcert.certificate/2`` file; one-line CertificateError (file, field) if it is not one."""
     name = Path(path).name
-    data = read_json_bounded(path)
+    data = read_json_bounded(path, REGION_MAX_FILE_BYTES)
     if data.get("format") != FORMAT:
         raise CertificateError(name, "format", f"expected {FORMAT!r}, got {data.get('format')!r}")
     for key, kind in (("scenario", dict), ("normalization", dict), ("variables", list), ("status", str),
@@ -313,6 +315,9 @@ def read_region_certificate(path: str | Path) -> dict[str, Any]:
 
 
 MAX_TERMS = 20_000
+
+REGION_MAX_FILE_BYTES = 256 * 2**20
+"""Largest /2 file read (a region of 6 chains of 19 slabs is about 60 MB)."""
 MAX_DEGREE = 24
 
 

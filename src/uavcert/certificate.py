@@ -358,13 +358,13 @@ def validate_tree(data: Any, name: str) -> None:
                 raise CertificateError(name, _field(path), why)
 
 
-def read_json_bounded(path: str | Path) -> dict[str, Any]:
+def read_json_bounded(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> dict[str, Any]:
     """A certificate file's JSON object, bounded (size, depth, numbers, strings; see :func:`read_certificate`)."""
     p = Path(path)
     try:
         size = p.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise CertificateError(p.name, "", f"file larger than {MAX_FILE_BYTES} bytes ({size})")
+        if size > max_bytes:
+            raise CertificateError(p.name, "", f"file larger than {max_bytes} bytes ({size})")
         data = json.loads(p.read_text(encoding="utf-8"), parse_int=_parse_int, parse_constant=_Literal)
     except FileNotFoundError:
         raise CertificateError(str(path), "", "no such file") from None
