@@ -286,81 +286,66 @@ def check_region_certificate(path: str | Path, samples: int = 20000, seed: int =
         raise CertificateError(name, "proof", f"cannot be checked ({type(exc).__name__}: {str(exc)[:200]})") from None
 
 
-def _check(path: str | Path, name: str, samples: int, seed: int) -> RegionCheck:
-    t0 = time.perf_counter()
-    data = read_region_certificate(path)
-    reasons: list[str] = []
+def _chain(ch: Any, ci: int, scenario: Scenario, nz: Normalization, opts: dict[str, Any], cells: dict[str, Any],
+           rng: np.random.Generator, name: str) -> tuple[list[str], list[str], set[str], tuple | None, int, float]:
+    """Re-prove one stored chain: (reasons, derived notes, cell ids it backs, its piece if proved, slabs, seconds)."""
+    at = f"proof.chains[{ci}]"
+    if not isinstance(ch, dict) or not isinstance(ch.get("slabs"), list) or not 1 <= len(ch["slabs"]) <= MAX_SLABS:
+        raise CertificateError(name, at, "must be an object with 1 to 200 slabs")
+    index = _int(ch.get("index"), name, f"{at}.index")
+    pd = ch.get("piece")
+    if not isinstance(pd, dict):
+        raise CertificateError(name, f"{at}.piece", "must be an object")
+    box = (np.array([_num(v, name, f"{at}.piece.lower") for v in pd.get("lower", [])]),
+           np.array([_num(v, name, f"{at}.piece.upper") for v in pd.get("upper", [])]))
+    if box[0].shape != (3,) or box[1].shape != (3,):
+        raise CertificateError(name, f"{at}.piece", "lower and upper must be 3 numbers each")
+    slabs, barriers = [], []
+    for k, sd in enumerate(ch["slabs"]):
+        w = f"{at}.slabs[{k}]"
+        if not isinstance(sd, dict):
+            raise CertificateError(name, w, "must be an object")
+        slabs.append(Slab(_frame(sd.get("frame"), name, f"{w}.frame"), _poly(sd.get("model"), f"{w}.model", name),
+                          _num(sd.get("band"), name, f"{w}.band", 0.0),
+                          _int(sd.get("band_samples"), name, f"{w}.band_samples")))
+        barriers.append(_poly(sd.get("barrier"), f"{w}.barrier", name))
+    frames = tuple(s.frame for s in slabs)
+    reasons = _geometry(scenario, list(frames), box, ci)
     derived: list[str] = []
-    scenario, nz = _file_scenario(data, name, reasons)
-    proof = data["proof"]
-    opts = _options(proof, name)
-    rng = np.random.default_rng([seed, 2])
-    chains = proof.get("chains")
-    if not isinstance(chains, list) or len(chains) > MAX_SLABS:
-        raise CertificateError(name, "proof.chains", "must be a list")
-    cells = {c["id"]: (j, c) for j, c in enumerate(data["certified_set"]["cells"])}
-    if len(cells) != len(data["certified_set"]["cells"]):
-        reasons.append("certified_set: two cells share an id")
+    sets = [slab_sets(scenario, frames, k, box, opts["collar"]) for k in range(len(frames))]
+    problems = [slab_problem(scenario, slabs[k], sets[k], opts["degree"], opts["trig_degrees"],  # type: ignore[arg-type]
+                             opts["gram_margin"]) for k in range(len(frames))]
+    grams: dict[tuple[int, str], Any] = {}
+    certs = tuple(_conditions(sd.get("conditions"), name, f"{at}.slabs[{k}].conditions", k,
+                              len(problems[k].derivative_variables), grams, reasons)
+                  for k, sd in enumerate(ch["slabs"]))
+    pr = prove_chain(problems, sets, tuple(barriers), certs, exact_grams=grams)
+    ok = pr.ok and not reasons
+    reasons += [f"chain {ci}: {r}" for r in pr.reasons]
+    if opts["method"] == "trusted":
+        for k, slab in enumerate(slabs):
+            fails, note = _band(scenario, slab, opts["collar"], rng, f"chain {ci} slab {k}")
+            reasons += fails
+            derived += [note] if note else []
+            ok = ok and not fails
     backed: set[str] = set()
-    proved_boxes = []
-    n_slabs, exact_s = 0, 0.0
-    for ci, ch in enumerate(chains):
-        at = f"proof.chains[{ci}]"
-        if not isinstance(ch, dict) or not isinstance(ch.get("slabs"), list) or not 1 <= len(ch["slabs"]) <= MAX_SLABS:
-            raise CertificateError(name, at, "must be an object with 1 to 200 slabs")
-        index = _int(ch.get("index"), name, f"{at}.index")
-        pd = ch.get("piece")
-        if not isinstance(pd, dict):
-            raise CertificateError(name, f"{at}.piece", "must be an object")
-        box = (np.array([_num(v, name, f"{at}.piece.lower") for v in pd.get("lower", [])]),
-               np.array([_num(v, name, f"{at}.piece.upper") for v in pd.get("upper", [])]))
-        if box[0].shape != (3,) or box[1].shape != (3,):
-            raise CertificateError(name, f"{at}.piece", "lower and upper must be 3 numbers each")
-        slabs, barriers = [], []
-        for k, sd in enumerate(ch["slabs"]):
-            w = f"{at}.slabs[{k}]"
-            if not isinstance(sd, dict):
-                raise CertificateError(name, w, "must be an object")
-            slabs.append(Slab(_frame(sd.get("frame"), name, f"{w}.frame"), _poly(sd.get("model"), f"{w}.model", name),
-                              _num(sd.get("band"), name, f"{w}.band", 0.0),
-                              _int(sd.get("band_samples"), name, f"{w}.band_samples")))
-            barriers.append(_poly(sd.get("barrier"), f"{w}.barrier", name))
-        frames = tuple(s.frame for s in slabs)
-        geo = _geometry(scenario, list(frames), box, ci)
-        reasons += geo
-        sets = [slab_sets(scenario, frames, k, box, opts["collar"]) for k in range(len(frames))]
-        problems = [slab_problem(scenario, slabs[k], sets[k], opts["degree"], opts["trig_degrees"],  # type: ignore[arg-type]
-                                 opts["gram_margin"]) for k in range(len(frames))]
-        grams: dict[tuple[int, str], Any] = {}
-        certs = tuple(_conditions(sd.get("conditions"), name, f"{at}.slabs[{k}].conditions", k,
-                                  len(problems[k].derivative_variables), grams, reasons)
-                      for k, sd in enumerate(ch["slabs"]))
-        pr = prove_chain(problems, sets, tuple(barriers), certs, exact_grams=grams)
-        exact_s += pr.seconds
-        n_slabs += len(slabs)
-        reasons += [f"chain {ci}: {r}" for r in pr.reasons]
-        ok = pr.ok and not geo
-        if opts["method"] == "trusted":
-            for k, slab in enumerate(slabs):
-                fails, note = _band(scenario, slab, opts["collar"], rng, f"chain {ci} slab {k}")
-                reasons += fails
-                derived += [note] if note else []
-                ok = ok and not fails
-        for k in range(len(slabs)):
-            cid = cell_id(index, k)
-            if cid not in cells:
-                reasons.append(f"certified_set: no cell {cid} for a proved slab")
-                continue
-            j, cell = cells[cid]
-            cr = _cell_reasons(cell, frames[k], barriers[k], nz, name, f"certified_set.cells[{j}]")
-            reasons += cr
-            if ok and not cr:
-                backed.add(cid)
-        if ok:
-            proved_boxes.append(box)
-    reasons += [f"certified_set: cell {cid} is not a slab of a proved chain" for cid in cells if cid not in backed]
-    derived.append(f"{len(chains)} chains re-proved from the scenario ({n_slabs} slabs, exact, stored Gram matrices)")
-    # coverage, status
+    for k in range(len(slabs)):
+        cid = cell_id(index, k)
+        if cid not in cells:
+            reasons.append(f"certified_set: no cell {cid} for a proved slab")
+            continue
+        j, cell = cells[cid]
+        cr = _cell_reasons(cell, frames[k], barriers[k], nz, name, f"certified_set.cells[{j}]")
+        reasons += cr
+        if ok and not cr:
+            backed.add(cid)
+    return reasons, derived, backed, (box if ok else None), len(slabs), pr.seconds
+
+
+def _coverage_and_status(data: dict[str, Any], scenario: Scenario, proved_boxes: list, opts: dict[str, Any],
+                         samples: int, seed: int, rng: np.random.Generator, name: str) -> tuple[list[str], str, float]:
+    """The stated coverage against a fresh estimate, and the status against the proved pieces."""
+    reasons: list[str] = []
     checks = data["checks"]
     cov = checks.get("initial_set_coverage")
     if not isinstance(cov, dict) or not isinstance(cov.get("interval"), list) or len(cov["interval"]) != 2:
@@ -375,8 +360,8 @@ def _check(path: str | Path, name: str, samples: int, seed: int) -> RegionCheck:
     est = float(np.mean(inside))
     sd = math.sqrt(max(est * (1 - est), 1e-4))
     tol = 0.005 + 5 * sd * (1 / math.sqrt(samples) + 1 / math.sqrt(n_file))
-    derived.append(f"X0 coverage re-estimated: {est:.4f} ({samples} fresh samples, seed {seed}); the file states "
-                   f"{value:.4f} (allowed +-{tol:.3f})")
+    note = (f"X0 coverage re-estimated: {est:.4f} ({samples} fresh samples, seed {seed}); the file states "
+            f"{value:.4f} (allowed +-{tol:.3f})")
     if abs(value - est) > tol:
         reasons.append(f"checks.initial_set_coverage.value = {value:.4g} is not the file's: re-estimated {est:.4f} "
                        f"(allowed +-{tol:.3f})")
@@ -396,5 +381,40 @@ def _check(path: str | Path, name: str, samples: int, seed: int) -> RegionCheck:
     bad = loop.get("collisions") if isinstance(loop, dict) else None
     if opts["method"] == "trusted" and (not isinstance(bad, int) or bad != 0):
         reasons.append(f"checks.true_loop.collisions = {bad!r}: the trusted method needs 0 colliding true-loop runs")
-    return RegionCheck(not reasons, tuple(reasons), str(status), time.perf_counter() - t0, len(chains), n_slabs,
-                       len(cells), est, exact_s, tuple(derived), seed)
+    return reasons, note, est
+
+
+def _check(path: str | Path, name: str, samples: int, seed: int) -> RegionCheck:
+    t0 = time.perf_counter()
+    data = read_region_certificate(path)
+    reasons: list[str] = []
+    derived: list[str] = []
+    scenario, nz = _file_scenario(data, name, reasons)
+    proof = data["proof"]
+    opts = _options(proof, name)
+    rng = np.random.default_rng([seed, 2])
+    chains = proof.get("chains")
+    if not isinstance(chains, list) or len(chains) > MAX_SLABS:
+        raise CertificateError(name, "proof.chains", "must be a list")
+    cells = {c["id"]: (j, c) for j, c in enumerate(data["certified_set"]["cells"])}
+    if len(cells) != len(data["certified_set"]["cells"]):
+        reasons.append("certified_set: two cells share an id")
+    backed: set[str] = set()
+    proved_boxes = []
+    n_slabs, exact_s = 0, 0.0
+    for ci, ch in enumerate(chains):
+        why, notes, ids, box, n, sec = _chain(ch, ci, scenario, nz, opts, cells, rng, name)
+        reasons += why
+        derived += notes
+        backed |= ids
+        n_slabs += n
+        exact_s += sec
+        if box is not None:
+            proved_boxes.append(box)
+    reasons += [f"certified_set: cell {cid} is not a slab of a proved chain" for cid in cells if cid not in backed]
+    derived.append(f"{len(chains)} chains re-proved from the scenario ({n_slabs} slabs, exact, stored Gram matrices)")
+    why, note, est = _coverage_and_status(data, scenario, proved_boxes, opts, samples, seed, rng, name)
+    reasons += why
+    derived.append(note)
+    return RegionCheck(not reasons, tuple(reasons), str(data["status"]), time.perf_counter() - t0, len(chains),
+                       n_slabs, len(cells), est, exact_s, tuple(derived), seed)

@@ -213,7 +213,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     run = mapper or (lambda fn, jobs: [fn(j) for j in jobs])
     t0 = time.perf_counter()
     pieces, dropped = passing_pieces(scenario, opts)
-    say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} mixed intervals left out)")
+    say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} boxes of X0 left out)")
     chains = tuple(run(certify_piece, [(scenario, p, opts) for p in pieces]))
     rng = np.random.default_rng([opts.seed, 13])
     x0 = scenario.initial_set.sample(rng, opts.coverage_samples)
