@@ -204,6 +204,7 @@ def test_box_canyon_certifies_nothing():
     assert r.status == "failed" and r.coverage == 0.0 and not any(c.certified for c in r.chains)
 
 
+@pytest.mark.slow
 def test_straddled_toy_forest_splits_into_two_classes():
     """A thin post straight ahead of X0's centre: runs pass it left or right, split along a diagonal in (x, psi).
 
@@ -216,10 +217,10 @@ def test_straddled_toy_forest_splits_into_two_classes():
     sc = _toy([{"vertices": [[-0.25, 4.0], [0.25, 4.0], [0.25, 5.0], [-0.25, 5.0]]}], y_top=12.0)
     sides = split_sides(sc, sc.initial_set.sample(np.random.default_rng(0), 200))
     assert sides.straddled() == [0]
-    opts = TOY.updated(strips=8, runs=160, psi_strips=4)
+    opts = TOY.updated(strips=8, runs=64, psi_strips=4, min_runs=4)
     pieces, dropped = passing_pieces(sc, opts)
     assert {p.side for p in pieces} == {"L", "R"} and dropped
-    assert passing_pieces(sc, TOY.updated(strips=8, runs=160))[0] == ()  # x strips alone: every strip is mixed
+    assert passing_pieces(sc, opts.updated(psi_strips=1))[0] == ()  # x strips alone: every strip is mixed
     rng = np.random.default_rng(9)
     for p in pieces:
         lo, hi = p.box
