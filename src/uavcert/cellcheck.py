@@ -45,20 +45,18 @@ from uavcert.errors import CertificateError
 from uavcert.polynomial import Normalization, Polynomial
 from uavcert.problem import SosCertificate
 from uavcert.rational import RationalPolynomial, gram_from_json, to_rational
-from uavcert.recheck import MAX_GRAM, MAX_RATIONAL, _exponents, _file_scenario, _poly, _square
+from uavcert.recheck import MAX_GRAM, MAX_RATIONAL, _file_scenario, _poly, sos_entry
 from uavcert.rederive import BAND_ALPHA, BAND_MAX_EPS, BAND_SAMPLES, binomial_threshold
 from uavcert.scenario import Scenario
 from uavcert.simulate import closed_loop_field
 from uavcert.tubes import Frame, Slab, chain_faults, slab_problem, slab_sets, tube_samples
 
-__all__ = ["RegionCheck", "check_region_certificate", "MAX_SLABS", "GRAM_AGREEMENT", "PSI_LIMIT"]
+__all__ = ["RegionCheck", "check_region_certificate", "MAX_SLABS", "GRAM_AGREEMENT"]
 
 MAX_SLABS = 200
 """Most slabs of one chain (and chains of one file)."""
 GRAM_AGREEMENT = 1e-6
 """A float Gram matrix must agree with its stored exact one to this, relative to max(1, its largest entry)."""
-PSI_LIMIT = Fraction(3, 2)
-"""Every tube's heading range must lie in [-1.5, 1.5] rad (< pi/2: y grows, no slab is left through its bottom)."""
 BAND_CONFIDENCE = 0.95
 """Confidence of a slab's band claim: max error on ``band_samples`` held-out samples (as the global method)."""
 
@@ -145,29 +143,11 @@ def _conditions(conds: Any, name: str, at: str, k: int, n_deriv: int, grams: dic
     out = []
     for j, c in enumerate(conds):
         w = f"{at}[{j}]"
-        if not isinstance(c, dict) or c.get("condition") not in ("initial", "unsafe", "derivative", "handover") \
-                or type(c.get("piece")) is not int:
-            raise CertificateError(name, w, "malformed (needs a known condition and an integer piece)")
-        n = n_deriv if c["condition"] == "derivative" else 3
-        mults, mg, mb = (c.get(x) for x in ("multipliers", "multiplier_grams", "multiplier_bases"))
-        if not (isinstance(mults, list) and isinstance(mg, list) and isinstance(mb, list)
-                and len(mults) == len(mg) == len(mb) <= MAX_GRAM):
-            raise CertificateError(name, w, "multipliers, multiplier_grams, multiplier_bases: lists of one length")
-        cert = SosCertificate(
-            condition=c["condition"], piece=c["piece"],
-            multipliers=tuple(_poly(m, f"{w}.multipliers[{i}]", name, n) for i, m in enumerate(mults)),
-            multiplier_grams=tuple(_square(g, name, f"{w}.multiplier_grams[{i}]") for i, g in enumerate(mg)),
-            multiplier_bases=tuple(_exponents(b, name, f"{w}.multiplier_bases[{i}]", n, MAX_GRAM)
-                                   for i, b in enumerate(mb)),
-            gram=_square(c.get("gram"), name, f"{w}.gram"), basis=_exponents(c.get("basis"), name, f"{w}.basis", n,
-                                                                              MAX_GRAM))
-        if cert.gram.shape[0] != cert.basis.shape[0] or any(
-                g.shape[0] != b.shape[0] for g, b in zip(cert.multiplier_grams, cert.multiplier_bases, strict=True)):
-            raise CertificateError(name, w, "a Gram matrix and its basis differ in size")
+        cert = sos_entry(c, name, w, n_deriv, ("initial", "unsafe", "derivative", "handover"))
         label = sos_label(cert.condition, cert.piece)
         ex = _exact_gram(c.get("gram_exact"), name, f"{w}.gram_exact")
         mex = c.get("multiplier_grams_exact") or []
-        if not isinstance(mex, list) or len(mex) > len(mults):
+        if not isinstance(mex, list) or len(mex) > len(cert.multipliers):
             raise CertificateError(name, f"{w}.multiplier_grams_exact", "must be a list, one per multiplier")
         pairs = [(label, ex, cert.gram)] + [
             (f"{label}.multiplier[{i}]", _exact_gram(r, name, f"{w}.multiplier_grams_exact[{i}]"),

@@ -207,35 +207,36 @@ def _gram_work(proof: dict[str, Any], name: str) -> None:
                                               f"at most {MAX_GRAM_WORK:g})")
 
 
+def sos_entry(c: Any, name: str, at: str, n_deriv: int, conditions: tuple[str, ...]) -> SosCertificate:
+    """One stored SOS identity, bounded: ``condition`` in ``conditions``; derivatives in ``n_deriv`` variables."""
+    if not isinstance(c, dict) or c.get("condition") not in conditions or type(c.get("piece")) is not int:
+        raise CertificateError(name, at, "malformed (needs a known condition and an integer piece)")
+    n = n_deriv if c["condition"] == "derivative" else 3
+    mults, grams, bases = (c.get(k) for k in ("multipliers", "multiplier_grams", "multiplier_bases"))
+    if not (isinstance(mults, list) and isinstance(grams, list) and isinstance(bases, list)
+            and len(mults) == len(grams) == len(bases) <= MAX_GRAM):
+        raise CertificateError(name, at, "multipliers, multiplier_grams, multiplier_bases: lists of one length")
+    cert = SosCertificate(
+        condition=c["condition"],
+        piece=c["piece"],
+        multipliers=tuple(_poly(m, f"{at}.multipliers[{k}]", name, n) for k, m in enumerate(mults)),
+        multiplier_grams=tuple(_square(g, name, f"{at}.multiplier_grams[{k}]") for k, g in enumerate(grams)),
+        multiplier_bases=tuple(_exponents(b, name, f"{at}.multiplier_bases[{k}]", n, MAX_GRAM)
+                               for k, b in enumerate(bases)),
+        gram=_square(c.get("gram"), name, f"{at}.gram"),
+        basis=_exponents(c.get("basis"), name, f"{at}.basis", n, MAX_GRAM),
+    )
+    if cert.gram.shape[0] != cert.basis.shape[0] or any(
+            g.shape[0] != b.shape[0] for g, b in zip(cert.multiplier_grams, cert.multiplier_bases, strict=True)):
+        raise CertificateError(name, at, "a Gram matrix and its basis differ in size")
+    return cert
+
+
 def _sos_from_file(sos: Any, name: str, where: str, n_deriv: int) -> tuple[SosCertificate, ...]:
     """The SOS certificates of one proof entry; derivative conditions live in ``n_deriv`` variables."""
     if not isinstance(sos, list):
         raise CertificateError(name, where, "sos must be a list")
-    out = []
-    for j, c in enumerate(sos):
-        at = f"{where}.sos[{j}]"
-        if not isinstance(c, dict) or c.get("condition") not in _CONDITIONS or type(c.get("piece")) is not int:
-            raise CertificateError(name, at, "malformed (needs a known condition and an integer piece)")
-        n = n_deriv if c["condition"] == "derivative" else 3
-        mults, grams, bases = (c.get(k) for k in ("multipliers", "multiplier_grams", "multiplier_bases"))
-        if not (isinstance(mults, list) and isinstance(grams, list) and isinstance(bases, list)
-                and len(mults) == len(grams) == len(bases) <= MAX_GRAM):
-            raise CertificateError(name, at, "multipliers, multiplier_grams, multiplier_bases: lists of one length")
-        out.append(SosCertificate(
-            condition=c["condition"],
-            piece=c["piece"],
-            multipliers=tuple(_poly(m, f"{at}.multipliers[{k}]", name, n) for k, m in enumerate(mults)),
-            multiplier_grams=tuple(_square(g, name, f"{at}.multiplier_grams[{k}]") for k, g in enumerate(grams)),
-            multiplier_bases=tuple(_exponents(b, name, f"{at}.multiplier_bases[{k}]", n, MAX_GRAM)
-                                   for k, b in enumerate(bases)),
-            gram=_square(c.get("gram"), name, f"{at}.gram"),
-            basis=_exponents(c.get("basis"), name, f"{at}.basis", n, MAX_GRAM),
-        ))
-        cert = out[-1]
-        if cert.gram.shape[0] != cert.basis.shape[0] or any(
-                g.shape[0] != b.shape[0] for g, b in zip(cert.multiplier_grams, cert.multiplier_bases, strict=True)):
-            raise CertificateError(name, at, "a Gram matrix and its basis differ in size")
-    return tuple(out)
+    return tuple(sos_entry(c, name, f"{where}.sos[{j}]", n_deriv, _CONDITIONS) for j, c in enumerate(sos))
 
 
 def _file_scenario(data: dict[str, Any], name: str, reasons: list[str]) -> tuple[Scenario, Normalization]:

@@ -30,7 +30,7 @@ from uavcert.chainproof import prove_chain
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
-from uavcert.tubes import chain_faults, fit_slab, plan_frames, slab_problem, slab_sets
+from uavcert.tubes import chain_faults, fit_slab, piece_corners, plan_frames, slab_problem, slab_sets
 
 __all__ = ["passing_pieces", "certify_piece", "verify_region", "sample_cells"]
 
@@ -69,8 +69,8 @@ def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64
         for i in range(opts.strips):
             lo, hi = ini.lower.copy(), ini.upper.copy()
             lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
-            corners = np.array(np.meshgrid(*[[lo[m], hi[m]] for m in range(3)], indexing="ij")).reshape(3, -1).T
-            res = split_sides(scenario, np.concatenate([rng.uniform(lo, hi, size=(per, 3)), corners]))
+            starts = np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])
+            res = split_sides(scenario, starts)
             sides = _sides(res.side) if res.side is not None else []
             ok = res.crash is None and all(len(x) <= 1 for x in sides)
             row.append(sides if ok else None)

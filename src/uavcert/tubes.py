@@ -52,7 +52,8 @@ from uavcert.sets import exact_obstacle_sets
 from uavcert.simulate import _rk4_step, closed_loop_field
 
 __all__ = ["Frame", "Slab", "slab_edges", "plan_frames", "fit_slab", "substitute", "frame_map",
-           "slab_problem", "slab_sets", "handover_target", "tube_samples", "QUANTUM"]
+           "slab_problem", "slab_sets", "handover_target", "tube_samples", "piece_corners", "chain_faults",
+           "heading_range", "QUANTUM"]
 
 FloatArray = NDArray[np.float64]
 RP = RationalPolynomial
@@ -273,6 +274,7 @@ def _fit_frame(states: FloatArray, a: float, b: float, margin: tuple[float, floa
 
 
 def piece_corners(piece: tuple[FloatArray, FloatArray]) -> FloatArray:
+    """The 8 corners ``(8, 3)`` of the box ``(lower, upper)``."""
     lo, hi = piece
     return np.array(np.meshgrid(*[[lo[j], hi[j]] for j in range(3)], indexing="ij")).reshape(3, -1).T
 
