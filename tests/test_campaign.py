@@ -198,7 +198,7 @@ def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, 
     fields = list(csv.reader(good))
     crash = campaign.COLUMNS.index("crash_rate")
     open_quote = '"' + good[1]  # an unterminated quote at the start of the row
-    short = good[3].rsplit(",", 1)[0]  # the last field gone: 34 fields
+    short = good[3].rsplit(",", 1)[0]  # the last field gone: one field short
     buf = io.StringIO()
     csv.writer(buf, lineterminator="").writerow(fields[4][:crash] + ["abc"] + fields[4][crash + 1:])
     not_a_number = buf.getvalue()
@@ -214,8 +214,8 @@ def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, 
     assert [(d.line, d.text) for d in damaged] == [(3, open_quote), (5, short), (6, not_a_number), (8, "garbage"),
                                                    (9, not_utf8)]
     reasons = [d.reason for d in damaged]
-    assert reasons[0] == "unterminated quote" and reasons[1] == "34 fields, expected 35"
-    assert reasons[2] == "crash_rate = 'abc' is not a number" and reasons[3] == "1 fields, expected 35"
+    assert reasons[0] == "unterminated quote" and reasons[1] == f"{len(campaign.COLUMNS) - 1} fields, expected {len(campaign.COLUMNS)}"
+    assert reasons[2] == "crash_rate = 'abc' is not a number" and reasons[3] == f"1 fields, expected {len(campaign.COLUMNS)}"
     assert reasons[4] == "not UTF-8 (its bad bytes are shown as \\xNN)"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -29,6 +29,15 @@ FloatArray = NDArray[np.float64]
 
 METHODS = ("paper", "trusted")
 
+LIMITS: dict[str, tuple[float, float]] = {
+    "slab_length": (0.25, 100.0), "collar": (0.0, 100.0), "gram_margin": (0.0, 1.0),
+    "degree": (2, 12), "model_degree": (0, 8), "runs": (1, 20_000), "samples": (10, 200_000),
+    "strips": (1, 64), "psi_strips": (1, 64), "max_pieces": (1, 64), "min_runs": (1, 20_000),
+    "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000), "seed": (0, 2**32 - 1),
+}
+"""Ranges of the :class:`CellOptions` fields [inclusive]: outside them a program or a sample
+array would not fit in memory (or the slabs would be too short for y to act as a clock)."""
+
 
 @dataclass(frozen=True)
 class CellOptions:
@@ -99,18 +108,23 @@ class CellOptions:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        for name in ("slab_length", "collar"):
+        for name in ("slab_length", "collar", "gram_margin"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0) or (name == "slab_length" and v <= 0):
-                need = "> 0" if name == "slab_length" else ">= 0"
-                raise ValueError(f"{name} must be a finite number {need}, got {v!r}")
-        for name in ("degree", "model_degree", "runs", "samples", "strips", "psi_strips", "max_pieces", "true_loop",
-                     "coverage_samples"):
+            lo, hi = LIMITS[name]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        for name in ("degree", "model_degree", "runs", "samples", "strips", "psi_strips", "max_pieces", "min_runs",
+                     "true_loop", "coverage_samples", "seed"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name in ("true_loop", "model_degree") else 1):
-                raise ValueError(f"{name} must be a positive integer, got {v!r}")
-        if len(self.margin) != 2 or not all(math.isfinite(m) and m > 0 for m in self.margin):
-            raise ValueError(f"margin must be two positive numbers (m, rad), got {self.margin!r}")
+            lo, hi = LIMITS[name]
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
+        if len(self.margin) != 2 or not all(isinstance(m, (int, float)) and math.isfinite(m) and 0 < m <= 10
+                                            for m in self.margin):
+            raise ValueError(f"margin must be two numbers in (0, 10] (m, rad), got {self.margin!r}")
+        if len(self.trig_degrees) != 2 or not all(isinstance(d, int) and not isinstance(d, bool) and 1 <= d <= 8
+                                                  for d in self.trig_degrees):
+            raise ValueError(f"trig_degrees must be two integers in [1, 8], got {self.trig_degrees!r}")
 
     @classmethod
     def paper(cls, **changes: Any) -> CellOptions:

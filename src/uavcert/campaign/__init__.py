@@ -10,7 +10,9 @@ like ``map``) and this module supplies real ones (:func:`process_map`).
 A **campaign** (``uavcert campaign CONFIG.toml --out DIR``) draws random forests from a
 distribution, pairs each with every controller (and sensor) of the config, and runs one
 task per pair: :func:`uavcert.pipeline.verify` with reduced-cost options plus the
-empirical safe set of the true loop. Tasks are independent and small (a scenario
+empirical safe set of the true loop (with a ``[cells]`` table,
+:func:`uavcert.region.verify_region` instead: region certificates made of slab chains,
+compared on the coverage of X0). Tasks are independent and small (a scenario
 dictionary and an options dictionary), so they run on a local process pool (default,
 every core) or on a Dask distributed cluster (``scheduler=ADDRESS``). Each finished task
 is appended at once as one row of ``DIR/results.csv``; a task whose row is already there
@@ -34,7 +36,9 @@ from uavcert.campaign._config import ControllerSpec as ControllerSpec
 from uavcert.campaign._config import EnvironmentSpec as EnvironmentSpec
 from uavcert.campaign._config import SensorSpec as SensorSpec
 from uavcert.campaign._config import TuneSpec as TuneSpec
+from uavcert.campaign._config import CAMPAIGN_CELLS_DEFAULTS as CAMPAIGN_CELLS_DEFAULTS
 from uavcert.campaign._config import campaign_from_dict as campaign_from_dict
+from uavcert.campaign._config import cell_options as cell_options
 from uavcert.campaign._config import load_campaign as load_campaign
 from uavcert.campaign._engine import default_workers as default_workers
 from uavcert.campaign._engine import execute as execute
@@ -64,6 +68,8 @@ __all__ = [
     "execute",
     "CAMPAIGN_FORMAT",
     "CAMPAIGN_VERIFY_DEFAULTS",
+    "CAMPAIGN_CELLS_DEFAULTS",
+    "cell_options",
     "COLUMNS",
     "EnvironmentSpec",
     "ControllerSpec",

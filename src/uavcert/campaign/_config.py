@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from uavcert.cells import METHODS, CellOptions
 from uavcert.errors import ScenarioError
 from uavcert.model import FitOptions
 from uavcert.options import COUNT_LIMIT, FLAT_KEYS, SEED_LIMIT, VerifyOptions
@@ -29,8 +30,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = [
-    "CAMPAIGN_FORMAT", "CAMPAIGN_VERIFY_DEFAULTS", "EnvironmentSpec", "ControllerSpec", "SensorSpec", "TuneSpec",
-    "CampaignConfig", "campaign_from_dict", "load_campaign",
+    "CAMPAIGN_FORMAT", "CAMPAIGN_VERIFY_DEFAULTS", "CAMPAIGN_CELLS_DEFAULTS", "EnvironmentSpec", "ControllerSpec",
+    "SensorSpec", "TuneSpec", "CampaignConfig", "campaign_from_dict", "load_campaign", "cell_options",
 ]
 
 
@@ -44,6 +45,12 @@ CAMPAIGN_VERIFY_DEFAULTS: dict[str, Any] = {
     "safe_set_samples": 500,
 }
 """Reduced-cost verification settings used by a campaign unless its ``[verify]`` table says otherwise."""
+
+CAMPAIGN_CELLS_DEFAULTS: dict[str, Any] = {"method": "paper", "true_loop": 2000}
+"""Region-certificate settings of a campaign with a ``[cells]`` table, unless the table says otherwise."""
+
+_CELL_FIELDS = {f.name: f for f in dataclasses.fields(CellOptions)}
+_VERIFY_WITH_CELLS = ("enabled", "safe_set_samples", "seed")
 
 _FIT_FIELDS = {f.name: f for f in dataclasses.fields(FitOptions)}
 _VERIFY_FIELDS = FLAT_KEYS
@@ -154,6 +161,10 @@ class CampaignConfig:
         :class:`~uavcert.options.VerifyOptions` (plain values, so tasks stay small).
     run_verify
         False: only the empirical safe set (no fit, no SOS programs).
+    cells
+        The ``[cells]`` table: keyword arguments of :class:`~uavcert.cells.CellOptions`
+        (with ``method``), or None. Set, every task runs the region pipeline
+        (:func:`uavcert.region.verify_region`, slab chains) instead of the global one.
     tune
         The ``[tune]`` table, if any.
     source
@@ -167,6 +178,7 @@ class CampaignConfig:
     fit: dict[str, Any] = field(default_factory=dict)
     verify: dict[str, Any] = field(default_factory=dict)
     run_verify: bool = True
+    cells: dict[str, Any] | None = None
     tune: TuneSpec | None = None
     source: str = "<campaign>"
 
@@ -183,6 +195,12 @@ def _verify_options(fit: Mapping[str, Any], options: Mapping[str, Any]) -> Verif
     rest = dict(options)
     method = rest.pop("method", "paper")
     return VerifyOptions.preset(method, fit_changes=dict(fit), **rest)
+
+
+def cell_options(cells: Mapping[str, Any]) -> CellOptions:
+    """``[cells]``: ``method`` picks the preset (:meth:`uavcert.cells.CellOptions.preset`), the rest change it."""
+    rest = dict(cells)
+    return CellOptions.preset(rest.pop("method", "paper"), **rest)
 
 
 def _fail(source: str, where: str, reason: str) -> ScenarioError:
@@ -374,6 +392,30 @@ def _parse_verify(source: str, v: Mapping[str, Any]) -> tuple[dict[str, Any], di
     return fit, opts, run
 
 
+def _parse_cells(source: str, c: Mapping[str, Any], verify: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[cells]`` table over :data:`CAMPAIGN_CELLS_DEFAULTS`, each value checked by building the options.
+
+    ``verify``: the raw ``[verify]`` table; with ``[cells]`` only its safe-set keys apply.
+    """
+    for key in verify:
+        if key not in _VERIFY_WITH_CELLS:
+            raise _fail(source, f"verify.{key}", "does not apply with [cells] (there [verify] takes only "
+                        f"{', '.join(_VERIFY_WITH_CELLS)}; the region settings go in [cells])")
+    out = dict(CAMPAIGN_CELLS_DEFAULTS)
+    for key, val in c.items():
+        if key not in _CELL_FIELDS:
+            raise _fail(source, f"cells.{key}", f"unknown key (allowed: {', '.join(sorted(_CELL_FIELDS))})")
+        out[key] = tuple(val) if isinstance(val, list) else val
+    if out["method"] not in METHODS:
+        raise _fail(source, "cells.method", f"must be one of {', '.join(METHODS)}, got {out['method']!r}")
+    for key, val in out.items():
+        try:
+            cell_options({"method": out["method"], key: val})
+        except (TypeError, ValueError) as exc:
+            raise _fail(source, f"cells.{key}", str(exc)) from None
+    return out
+
+
 def _parse_tune(source: str, t: Mapping[str, Any], controllers: Sequence[ControllerSpec]) -> TuneSpec:
     w = "tune"
     _check_keys(source, t, ("controller", "gains", "train", "test", "maxiter", "popsize", "seed", "tie_weight"), w)
@@ -426,13 +468,13 @@ def campaign_from_dict(d: Mapping[str, Any], source: str = "<campaign>") -> Camp
     """
     if not isinstance(d, Mapping):
         raise _fail(source, "", "campaign must be a table")
-    _check_keys(source, d, ("format", "name", "environments", "controllers", "sensors", "verify", "tune"), "")
+    _check_keys(source, d, ("format", "name", "environments", "controllers", "sensors", "verify", "cells", "tune"), "")
     if d.get("format") != CAMPAIGN_FORMAT:
         raise _fail(source, "format", f'must be "{CAMPAIGN_FORMAT}", got {d.get("format")!r}')
     name = d.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         raise _fail(source, "name", "must be a non-empty string")
-    for key in ("environments", "verify", "tune"):
+    for key in ("environments", "verify", "cells", "tune"):
         if key in d and not isinstance(d[key], dict):
             raise _fail(source, key, "must be a table")
     env = _parse_environments(source, d.get("environments", {}))
@@ -443,13 +485,17 @@ def campaign_from_dict(d: Mapping[str, Any], source: str = "<campaign>") -> Camp
     controllers = _parse_controllers(source, d.get("controllers"), base)
     sensors = _parse_sensors(source, d.get("sensors"), base)
     fit, opts, run = _parse_verify(source, d.get("verify", {}))
+    cells = _parse_cells(source, d["cells"], d.get("verify", {})) if "cells" in d else None
     tune_spec = _parse_tune(source, d["tune"], controllers) if "tune" in d else None
+    if cells is not None and tune_spec is not None:
+        raise _fail(source, "cells", "uavcert tune searches gains on the global certified fraction; drop [cells] "
+                    "or [tune]")
     if env.count * len(controllers) * len(sensors) > LIMITS["tasks"]:
         raise _fail(source, "environments.count", f"{env.count} environments x {len(controllers)} controllers x "
                     f"{len(sensors)} sensors make more than {LIMITS['tasks']} tasks")
     return CampaignConfig(
         name=name, environments=env, controllers=controllers, sensors=sensors,
-        fit=fit, verify=opts, run_verify=run, tune=tune_spec, source=source,
+        fit=fit, verify=opts, run_verify=run, cells=cells, tune=tune_spec, source=source,
     )
 
 

@@ -77,7 +77,18 @@ def paired_comparison(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
             "a_better": int(np.sum(d > 0)), "b_better": int(np.sum(d < 0))}
 
 
-_FRACTIONS = ("certified_fraction", "crash_rate", "safe_fraction")
+_FRACTIONS = ("certified_fraction", "crash_rate", "safe_fraction", "x0_coverage")
+_DECIDED = ("verified", "partial", "failed")
+"""Statuses of a verification that ran (``partial``: a region certificate covers part of X0)."""
+
+
+def _cells(rows: Sequence[Mapping[str, Any]]) -> bool:
+    """Whether the rows hold region certificates (``[cells]``), whose main measure is X0's coverage."""
+    return any(r.get("certificate") == "cells" for r in rows)
+
+
+def _float(v: Any) -> float:
+    return math.nan if v in ("", None) else float(v)
 
 
 def _group_label(row: Mapping[str, Any], several_sensors: bool) -> str:
@@ -93,23 +104,26 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Per-controller statistics and paired comparisons of a campaign's rows.
 
     Rows with ``status = "error"`` are counted but left out of every mean. Failed
-    verifications count with certified fraction 0.
+    verifications count with certified fraction 0. Rows of region certificates
+    (``certificate = "cells"``, a ``[cells]`` campaign) also carry X0's coverage, and
+    ``partial`` (part of X0 certified) counts as decided but not verified.
 
     Returns
     -------
     dict
         ``{"groups": {label: {...}}, "pairs": [{...}], "n_rows", "n_errors"}``. Each group
-        has ``n``, ``n_error``, ``n_verified``, ``verified_rate`` with its Wilson interval,
+        has ``n``, ``n_error``, ``n_verified``, ``n_partial``, ``verified_rate`` with its Wilson interval,
         ``n_ruled_out`` (verifications whose initial set collides or straddles an obstacle in
         the true loop, so that no certificate of the true loop built on a continuous model
         exists: under the trusted method at most ``1 - n_ruled_out / (n - n_error)`` can be
         verified; the paper method's certificates are about the model and may still verify),
         ``certified_fraction`` / ``crash_rate`` / ``safe_fraction`` / ``tightness`` /
-        ``seconds_total`` as ``{"mean", "lo", "hi", "n"}`` (95 % t-intervals over
+        ``seconds_total`` / ``x0_coverage`` as ``{"mean", "lo", "hi", "n"}`` (95 % t-intervals over
         environments, clipped to [0, 1] for the fractions and at 0 for the others)
         and ``counterexamples`` (total true-loop collisions from certified sets). Each pair
         compares two controllers with the same sensor on the environments both ran:
-        ``certified_fraction`` and ``crash_rate`` as in :func:`paired_comparison`.
+        ``certified_fraction`` and ``crash_rate`` (and ``x0_coverage`` for region
+        certificates) as in :func:`paired_comparison`.
     """
     sensors = {r["sensor"] for r in rows}
     several = len(sensors) > 1
@@ -120,18 +134,20 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                            "n_errors": sum(r["status"] == "error" for r in rows)}
     for label, rs in groups.items():
         good = [r for r in rs if r["status"] != "error"]
-        verified_runs = [r for r in good if r["status"] in ("verified", "failed")]
+        verified_runs = [r for r in good if r["status"] in _DECIDED]
         n_ver = sum(r["status"] == "verified" for r in verified_runs)
         g: dict[str, Any] = {
             "controller": rs[0]["controller"], "kind": rs[0]["kind"], "sensor": rs[0]["sensor"],
             "n": len(rs), "n_error": len(rs) - len(good), "n_verified": n_ver,
+            "n_partial": sum(r["status"] == "partial" for r in verified_runs),
             "verified_rate": n_ver / len(verified_runs) if verified_runs else math.nan,
             "verified_interval": list(wilson_interval(n_ver, len(verified_runs))) if verified_runs else [math.nan] * 2,
             "counterexamples": int(np.nansum([float(r["counterexamples"]) for r in good])) if good else 0,
             "n_ruled_out": sum(r.get("obstruction") in _RULED_OUT for r in verified_runs),
         }
-        for metric in ("certified_fraction", "crash_rate", "safe_fraction", "tightness", "seconds_total"):
-            vals = [float(r[metric]) for r in good]
+        for metric in ("certified_fraction", "crash_rate", "safe_fraction", "tightness", "seconds_total",
+                       "x0_coverage"):
+            vals = [_float(r.get(metric, "")) for r in good]
             m, lo, hi = mean_interval(vals, clip=(0.0, 1.0) if metric in _FRACTIONS else (0.0, math.inf))
             g[metric] = {"mean": m, "lo": lo, "hi": hi, "n": int(np.sum(~np.isnan(vals))) if vals else 0}
         out["groups"][label] = g
@@ -141,11 +157,19 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         for a, b in itertools.combinations(names, 2):
             envs = sorted({e for (c, e) in by if c == a} & {e for (c, e) in by if c == b})
             pair: dict[str, Any] = {"a": a, "b": b, "sensor": sensor, "environments": len(envs)}
-            for metric in ("certified_fraction", "crash_rate"):
-                pair[metric] = paired_comparison([float(by[(a, e)][metric]) for e in envs],
-                                                 [float(by[(b, e)][metric]) for e in envs])
+            for metric in _paired(rows):
+                pair[metric] = paired_comparison([_float(by[(a, e)].get(metric, "")) for e in envs],
+                                                 [_float(by[(b, e)].get(metric, "")) for e in envs])
             out["pairs"].append(pair)
     return out
+
+
+_PAIR_METRICS = ("x0_coverage", "certified_fraction", "crash_rate")
+
+
+def _paired(rows: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
+    """The measures compared pairwise: X0's coverage first for region certificates."""
+    return (("x0_coverage",) if _cells(rows) else ()) + ("certified_fraction", "crash_rate")
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
@@ -162,19 +186,31 @@ def _ci(m: Mapping[str, Any], digits: int = 3) -> str:
 
 def format_statistics(stats: Mapping[str, Any]) -> list[str]:
     """The statistics as lines of plain text (what ``uavcert campaign`` prints)."""
-    lines = [f"{'controller':28s} {'tasks':>5s} {'err':>4s} {'verified':>9s} {'ruled out':>9s} "
+    cells = any(not math.isnan(g["x0_coverage"]["mean"]) for g in stats["groups"].values())
+    x0 = f" {'X0 coverage [95% CI]':>28s}" if cells else ""
+    lines = [f"{'controller':28s} {'tasks':>5s} {'err':>4s} {'verified':>9s} {'ruled out':>9s}{x0} "
              f"{'certified fraction [95% CI]':>28s} {'crash rate [95% CI]':>26s}"]
     for label, g in stats["groups"].items():
         ver = "-" if math.isnan(g["verified_rate"]) else f"{g['n_verified']}/{g['n'] - g['n_error']}"
         out = "-" if math.isnan(g["verified_rate"]) else f"{g['n_ruled_out']}/{g['n'] - g['n_error']}"
-        lines.append(f"{label:28s} {g['n']:5d} {g['n_error']:4d} {ver:>9s} {out:>9s} "
+        x0v = f" {_ci(g['x0_coverage']):>28s}" if cells else ""
+        lines.append(f"{label:28s} {g['n']:5d} {g['n_error']:4d} {ver:>9s} {out:>9s}{x0v} "
                      f"{_ci(g['certified_fraction']):>28s} {_ci(g['crash_rate']):>26s}")
+        if g.get("n_partial"):
+            lines.append(f"{'':28s} ({g['n_partial']} partial: a region certificate covers part of X0)")
     for p in stats["pairs"]:
-        for metric in ("certified_fraction", "crash_rate"):
+        for metric in _PAIR_METRICS:
+            if metric not in p:
+                continue
             c = p[metric]
             lines.append(f"paired {p['a']} - {p['b']} ({metric}, {c['n']} environments): mean {_fmt(c['mean'], 4)} "
                          f"[{_fmt(c['lo'], 4)}, {_fmt(c['hi'], 4)}], Wilcoxon p = {_fmt(c['wilcoxon_p'], 3)}")
     return lines
+
+
+_CELLS_NOTE = ("Region certificates (slab chains): X0 coverage is the fraction of the initial set in proved cells "
+               "(verified: all of it, partial: some); the certified fraction is that of the domain, and tightness "
+               "is left empty (the rows' x0_tightness holds X0's). ")
 
 
 def _json_safe(x: Any) -> Any:
@@ -203,26 +239,30 @@ def write_summary(
     several = len({r["sensor"] for r in rows}) > 1
     if figures and rows:
         values: dict[str, dict[str, list[float]]] = {}
-        for metric in ("certified_fraction", "crash_rate", "tightness"):
+        for metric in (("x0_coverage",) if _cells(rows) else ()) + ("certified_fraction", "crash_rate", "tightness"):
             values[metric] = {}
             for r in rows:
                 if r["status"] != "error":
-                    values[metric].setdefault(_group_label(r, several), []).append(float(r[metric]))
+                    values[metric].setdefault(_group_label(r, several), []).append(_float(r.get(metric, "")))
         paths["figure"] = plot_campaign_distributions(values, out / "campaign.png", title=config.name)
     e = html.escape
-    head = ("controller", "tasks", "errors", "verified (95% CI)", "ruled out", "certified fraction (95% CI)",
-            "empirical crash rate (95% CI)", "tightness", "true-loop collisions", "seconds / task")
+    x0 = _cells(rows)
+    head = ("controller", "tasks", "errors", "verified (95% CI)", "ruled out") + (("X0 coverage (95% CI)",) if x0
+                                                                                  else ()) + (
+        "certified fraction (95% CI)", "empirical crash rate (95% CI)", "tightness", "true-loop collisions",
+        "seconds / task")
     body = []
     for label, g in stats["groups"].items():
         vi = g["verified_interval"]
         ver = "-" if math.isnan(g["verified_rate"]) else f"{g['verified_rate']:.2f} [{vi[0]:.2f}, {vi[1]:.2f}]"
         ruled = "-" if math.isnan(g["verified_rate"]) else f"{g['n_ruled_out']} / {g['n'] - g['n_error']}"
-        cells = (label, g["n"], g["n_error"], ver, ruled, _ci(g["certified_fraction"]), _ci(g["crash_rate"]),
-                 _ci(g["tightness"]), g["counterexamples"], _ci(g["seconds_total"], 1))
+        cells = (label, g["n"], g["n_error"], ver, ruled) + ((_ci(g["x0_coverage"]),) if x0 else ()) + (
+            _ci(g["certified_fraction"]), _ci(g["crash_rate"]), _ci(g["tightness"]), g["counterexamples"],
+            _ci(g["seconds_total"], 1))
         body.append("<tr>" + "".join(f"<td>{e(str(c))}</td>" for c in cells) + "</tr>")
     pairs = []
     for p in stats["pairs"]:
-        for metric in ("certified_fraction", "crash_rate"):
+        for metric in (m for m in _PAIR_METRICS if m in p):
             c = p[metric]
             pcells = (f"{p['a']} - {p['b']}", p["sensor"], metric, c["n"],
                      f"{_fmt(c['mean'], 4)} [{_fmt(c['lo'], 4)}, {_fmt(c['hi'], 4)}]",
@@ -240,9 +280,10 @@ td,th{{padding:2px 8px;border-bottom:1px solid #ddd}} table{{border-collapse:col
 <p>{len(rows)} tasks ({stats['n_errors']} with errors); {config.environments.count} random forests from
 <code>{e(config.environments.base)}</code>, {len(config.controllers)} controllers,
 {len(config.sensors)} sensor settings.
-Rows: <a href="results.csv">results.csv</a>. Certified fraction: Monte Carlo fraction of the domain with
-max_i B_i &lt;= 0 (0 when not verified); crash rate: fraction of true-loop trajectories started in the free space
-that collide; intervals are 95 % Student-t intervals over environments (Wilson for the verified rate).
+Rows: <a href="results.csv">results.csv</a>. {_CELLS_NOTE if x0 else ""}Certified fraction: Monte Carlo
+fraction of the domain with max_i B_i &lt;= 0 (0 when not verified); crash rate: fraction of true-loop
+trajectories started in the free space that collide; intervals are 95 % Student-t intervals over environments
+(Wilson for the verified rate).
 Ruled out: verifications whose initial set has a colliding true-loop start or straddles an obstacle (passes it on
 both sides), so that no certificate of the true loop built on a continuous closed-loop model can exist (column
 <code>obstruction</code> of the rows; a paper-method certificate is about its model and may still verify).</p>

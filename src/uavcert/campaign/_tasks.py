@@ -21,18 +21,20 @@ from typing import Any
 
 import numpy as np
 
-from uavcert.campaign._config import CampaignConfig, EnvironmentSpec, _verify_options
+from uavcert.campaign._config import CampaignConfig, EnvironmentSpec, _verify_options, cell_options
 from uavcert.campaign._engine import execute, restore_malloc_thresholds
+from uavcert.cells import CellOptions
 from uavcert.errors import ScenarioError
 from uavcert.forests import random_forest
 from uavcert.pipeline import verify
+from uavcert.region import verify_region
 from uavcert.scenario import (
     CONTROLLER_GAINS,
     Scenario,
     load_scenario,
     scenario_from_dict,
 )
-from uavcert.simulate import estimate_safe_fraction
+from uavcert.simulate import SafeSetEstimate, estimate_safe_fraction
 
 __all__ = [
     "COLUMNS", "DAMAGED_NAME", "DamagedLine", "Task", "environment", "make_tasks", "run_task", "read_results",
@@ -67,6 +69,8 @@ def environment(spec: EnvironmentSpec, index: int, base: Scenario | None = None)
 
 def _task_key(payload: Mapping[str, Any]) -> str:
     ident = {k: payload[k] for k in ("scenario", "fit", "verify", "run_verify", "error")}
+    if payload.get("cells") is not None:  # only then: the keys of global campaigns stay as they were
+        ident["cells"] = payload["cells"]
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -106,6 +110,7 @@ def make_tasks(config: CampaignConfig, environments: Sequence[int] | None = None
                     "fit": config.fit,
                     "verify": config.verify,
                     "run_verify": config.run_verify,
+                    "cells": config.cells,
                     "error": error,
                 }
                 tasks.append(Task(str(payload["task"]), _task_key(payload), payload))
@@ -118,17 +123,19 @@ COLUMNS = (
     "safe_fraction", "safe_lo", "safe_hi", "safe_fraction_of_free", "crash_rate", "tightness",
     "true_loop_n", "counterexamples", "counterexample_states", "fit_rms_psi", "seconds_fit",
     "seconds_barriers", "seconds_safe_set", "seconds_total", "obstruction", "reasons", "error", "worker",
+    "certificate", "x0_coverage", "x0_coverage_lo", "x0_coverage_hi", "x0_safe_fraction", "x0_tightness",
 )
 """Columns of ``results.csv``, one row per task."""
 
-_OPTIONAL = {"obstruction"}
+_OPTIONAL = {"obstruction", "certificate", "x0_coverage", "x0_coverage_lo", "x0_coverage_hi", "x0_safe_fraction",
+             "x0_tightness"}
 """Columns that files written by earlier versions lack (read as empty)."""
 
 _NUMERIC = {
     "env_index", "env_seed", "n_obstacles", "rays", "fov_deg", "max_range", "certified_fraction", "certified_lo",
     "certified_hi", "safe_fraction", "safe_lo", "safe_hi", "safe_fraction_of_free", "crash_rate", "tightness",
     "true_loop_n", "counterexamples", "fit_rms_psi", "seconds_fit", "seconds_barriers", "seconds_safe_set",
-    "seconds_total",
+    "seconds_total", "x0_coverage", "x0_coverage_lo", "x0_coverage_hi", "x0_safe_fraction", "x0_tightness",
 }
 
 
@@ -157,7 +164,13 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
     scenario = scenario_from_dict(payload["scenario"], source=f"{payload['task']}")
     opts = _verify_options(payload["fit"], payload["verify"])
     t0 = time.perf_counter()
-    if payload.get("run_verify", True):
+    safe: SafeSetEstimate | None
+    if payload.get("run_verify", True) and payload.get("cells") is not None:
+        _run_cells(scenario, cell_options(payload["cells"]), row)
+        safe = estimate_safe_fraction(scenario, opts.sampling.safe_set or 500, opts.sampling.seed, opts.simulate)
+        row["seconds_safe_set"] = time.perf_counter() - t0 - float(row["seconds_barriers"])
+    elif payload.get("run_verify", True):
+        row["certificate"] = "global"
         v = verify(scenario, opts)
         safe = v.safe
         row["status"] = "verified" if v.verified else "failed"
@@ -185,6 +198,29 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
     row["seconds_total"] = time.perf_counter() - t0
 
 
+def _run_cells(scenario: Scenario, opts: CellOptions, row: dict[str, Any]) -> None:
+    """Fill ``row`` with a region certificate's answer (:func:`uavcert.region.verify_region`, pieces in turn).
+
+    ``certified_fraction`` is then the certified fraction of the domain (its interval
+    left empty: the region answer estimates it on 200,000 samples without one) and the
+    ``x0_*`` columns hold the coverage of X0, its interval, X0's truly safe fraction and
+    their ratio; ``tightness`` stays empty (it is the domain's ratio in global rows).
+    """
+    r = verify_region(scenario, opts)
+    row["certificate"] = "cells"
+    row["status"] = r.status
+    row["certified_fraction"] = r.domain_fraction
+    row["x0_coverage"] = r.coverage
+    row["x0_coverage_lo"], row["x0_coverage_hi"] = r.coverage_interval
+    row["x0_safe_fraction"] = r.safe_fraction
+    row["x0_tightness"] = r.tightness
+    row["true_loop_n"] = r.true_loop_runs
+    row["counterexamples"] = r.true_loop_collisions
+    row["seconds_barriers"] = r.seconds
+    why = [f"piece {c.piece.side or '-'}: {c.why()}" for c in r.chains if not c.certified]
+    row["reasons"] = "; ".join(list(r.reasons) + why)[:500]
+
+
 def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
     """Run one campaign task and return its row; an exception becomes ``status = "error"``.
 
@@ -208,7 +244,7 @@ def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
 
 
 
-STATUSES = ("verified", "failed", "error", "simulated")
+STATUSES = ("verified", "partial", "failed", "error", "simulated")
 """Values of the ``status`` column."""
 
 DAMAGED_NAME = "results.damaged.csv"
