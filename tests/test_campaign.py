@@ -214,8 +214,9 @@ def test_damaged_lines_are_reported_moved_aside_and_their_tasks_rerun(tmp_path, 
     assert [(d.line, d.text) for d in damaged] == [(3, open_quote), (5, short), (6, not_a_number), (8, "garbage"),
                                                    (9, not_utf8)]
     reasons = [d.reason for d in damaged]
-    assert reasons[0] == "unterminated quote" and reasons[1] == f"{len(campaign.COLUMNS) - 1} fields, expected {len(campaign.COLUMNS)}"
-    assert reasons[2] == "crash_rate = 'abc' is not a number" and reasons[3] == f"1 fields, expected {len(campaign.COLUMNS)}"
+    n = len(campaign.COLUMNS)
+    assert reasons[0] == "unterminated quote" and reasons[1] == f"{n - 1} fields, expected {n}"
+    assert reasons[2] == "crash_rate = 'abc' is not a number" and reasons[3] == f"1 fields, expected {n}"
     assert reasons[4] == "not UTF-8 (its bad bytes are shown as \\xNN)"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -514,6 +514,8 @@ _CAMPAIGN_TITLES = {
     "certified_fraction": "certified fraction of the domain",
     "crash_rate": "empirical crash rate (free-space starts)",
     "tightness": "tightness (certified / empirical safe)",
+    "x0_coverage": "certified coverage of X0 (region certificates)",
+    "x0_tightness": "X0 tightness (coverage / truly safe fraction of X0)",
 }
 
 

@@ -29,6 +29,7 @@ on held-out ones.
 
 from __future__ import annotations
 
+from uavcert.campaign._config import CAMPAIGN_CELLS_DEFAULTS as CAMPAIGN_CELLS_DEFAULTS
 from uavcert.campaign._config import CAMPAIGN_FORMAT as CAMPAIGN_FORMAT
 from uavcert.campaign._config import CAMPAIGN_VERIFY_DEFAULTS as CAMPAIGN_VERIFY_DEFAULTS
 from uavcert.campaign._config import CampaignConfig as CampaignConfig
@@ -36,7 +37,6 @@ from uavcert.campaign._config import ControllerSpec as ControllerSpec
 from uavcert.campaign._config import EnvironmentSpec as EnvironmentSpec
 from uavcert.campaign._config import SensorSpec as SensorSpec
 from uavcert.campaign._config import TuneSpec as TuneSpec
-from uavcert.campaign._config import CAMPAIGN_CELLS_DEFAULTS as CAMPAIGN_CELLS_DEFAULTS
 from uavcert.campaign._config import campaign_from_dict as campaign_from_dict
 from uavcert.campaign._config import cell_options as cell_options
 from uavcert.campaign._config import load_campaign as load_campaign

@@ -192,7 +192,7 @@ def format_statistics(stats: Mapping[str, Any]) -> list[str]:
              f"{'certified fraction [95% CI]':>28s} {'crash rate [95% CI]':>26s}"]
     for label, g in stats["groups"].items():
         ver = "-" if math.isnan(g["verified_rate"]) else f"{g['n_verified']}/{g['n'] - g['n_error']}"
-        out = "-" if math.isnan(g["verified_rate"]) else f"{g['n_ruled_out']}/{g['n'] - g['n_error']}"
+        out = "-" if math.isnan(g["verified_rate"]) or cells else f"{g['n_ruled_out']}/{g['n'] - g['n_error']}"
         x0v = f" {_ci(g['x0_coverage']):>28s}" if cells else ""
         lines.append(f"{label:28s} {g['n']:5d} {g['n_error']:4d} {ver:>9s} {out:>9s}{x0v} "
                      f"{_ci(g['certified_fraction']):>28s} {_ci(g['crash_rate']):>26s}")
@@ -239,7 +239,9 @@ def write_summary(
     several = len({r["sensor"] for r in rows}) > 1
     if figures and rows:
         values: dict[str, dict[str, list[float]]] = {}
-        for metric in (("x0_coverage",) if _cells(rows) else ()) + ("certified_fraction", "crash_rate", "tightness"):
+        metrics = (("x0_coverage", "x0_tightness", "certified_fraction", "crash_rate") if _cells(rows)
+                   else ("certified_fraction", "crash_rate", "tightness"))
+        for metric in metrics:
             values[metric] = {}
             for r in rows:
                 if r["status"] != "error":
@@ -255,7 +257,7 @@ def write_summary(
     for label, g in stats["groups"].items():
         vi = g["verified_interval"]
         ver = "-" if math.isnan(g["verified_rate"]) else f"{g['verified_rate']:.2f} [{vi[0]:.2f}, {vi[1]:.2f}]"
-        ruled = "-" if math.isnan(g["verified_rate"]) else f"{g['n_ruled_out']} / {g['n'] - g['n_error']}"
+        ruled = "-" if math.isnan(g["verified_rate"]) or x0 else f"{g['n_ruled_out']} / {g['n'] - g['n_error']}"
         cells = (label, g["n"], g["n_error"], ver, ruled) + ((_ci(g["x0_coverage"]),) if x0 else ()) + (
             _ci(g["certified_fraction"]), _ci(g["crash_rate"]), _ci(g["tightness"]), g["counterexamples"],
             _ci(g["seconds_total"], 1))

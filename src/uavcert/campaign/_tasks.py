@@ -218,7 +218,7 @@ def _run_cells(scenario: Scenario, opts: CellOptions, row: dict[str, Any]) -> No
     row["counterexamples"] = r.true_loop_collisions
     row["seconds_barriers"] = r.seconds
     why = [f"piece {c.piece.side or '-'}: {c.why()}" for c in r.chains if not c.certified]
-    row["reasons"] = "; ".join(list(r.reasons) + why)[:500]
+    row["reasons"] = "; ".join(list(r.reasons) + (why if any(c.certified for c in r.chains) else []))[:500]
 
 
 def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
