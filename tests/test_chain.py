@@ -266,3 +266,55 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["verify", "forest3", "--cells", "--slab-length", "0.1"])
     assert exc.value.code == 2
+
+
+# ----------------------------------------------------------------------------- pieces whose tubes cannot be posed
+
+
+def test_split_unposed_halves_until_posed_by_hand(monkeypatch):
+    """A stand-in rule: a piece can be posed iff it lies in x >= 0 and is at most 0.5 m wide.
+
+    X0's piece x in [-1, 1]: halves [-1, 0] (no), [0, 1] (no: 1 m); quarters [-1, -0.5],
+    [-0.5, 0] (no, at depth 2 they are left out), [0, 0.5], [0.5, 1] (yes).
+    """
+    import uavcert.region as region
+    from uavcert.cells import Piece
+
+    monkeypatch.setattr(region, "_posed", lambda sc, p, o: p.lower[0] >= 0 and p.upper[0] - p.lower[0] <= 0.5)
+    piece = Piece((-1.0, -10.0, -0.1), (1.0, -8.0, 0.1), "L", 100)
+    kept, dropped = region.split_unposed(None, [piece], TOY.updated(split_depth=2))
+    assert sorted((p.lower[0], p.upper[0]) for p in kept) == [(0.0, 0.5), (0.5, 1.0)]
+    assert sorted((d[0][0], d[1][0]) for d in dropped) == [(-1.0, -0.5), (-0.5, 0.0)]
+    assert all(p.side == "L" and p.lower[1:] == piece.lower[1:] and p.upper[1:] == piece.upper[1:] for p in kept)
+    assert sum(p.runs for p in kept) == 50  # a quarter of the runs each
+    # depth 1: no half can be posed, so the piece stays (its chain will say why)
+    kept1, dropped1 = region.split_unposed(None, [piece], TOY.updated(split_depth=1))
+    assert kept1 == (piece,) and dropped1 == ()
+    assert region.split_unposed(None, [piece], TOY.updated(split_depth=None)) == ((piece,), ())
+
+
+@pytest.mark.slow
+def test_split_unposed_drops_the_quarter_whose_flight_turns_sideways():
+    """random-k4-s5: X0's piece cannot be posed (its tubes' headings leave [-1.5, 1.5] rad); two of its
+    quarters can. Independent evidence: true-loop runs from the dropped quarter turn to about 1.4 rad,
+    those from the kept pieces stay below 1 rad."""
+    from uavcert.forests import random_forest
+    from uavcert.region import passing_pieces, split_unposed
+    from uavcert.tubes import _propagate
+
+    sc = random_forest(4, seed=5)
+    opts = CellOptions.paper()
+    pieces, _ = passing_pieces(sc, opts)
+    kept, dropped = split_unposed(sc, pieces, opts)
+    assert len(pieces) == 1 and kept and dropped and pieces[0] not in kept
+    width = pieces[0].upper[0] - pieces[0].lower[0]
+    covered = sum(p.upper[0] - p.lower[0] for p in kept) + sum(d[1][0] - d[0][0] for d in dropped)
+    assert covered == pytest.approx(width)
+    rng = np.random.default_rng(1)
+
+    def turn(lo, hi):
+        seen, _ = _propagate(sc, rng.uniform(lo, hi, size=(200, 3)), sc.domain.y[1])
+        return float(np.abs(seen[:, 2]).max())
+
+    assert all(turn(p.lower, p.upper) < 1.0 for p in kept)
+    assert max(turn(lo, hi) for lo, hi in dropped) > 1.3

@@ -32,7 +32,7 @@ METHODS = ("paper", "trusted")
 LIMITS: dict[str, tuple[float, float]] = {
     "slab_length": (0.25, 100.0), "collar": (0.0, 100.0), "gram_margin": (0.0, 1.0),
     "degree": (2, 12), "model_degree": (0, 8), "runs": (1, 20_000), "samples": (10, 200_000),
-    "strips": (1, 64), "psi_strips": (1, 64), "max_pieces": (1, 64), "min_runs": (1, 20_000),
+    "strips": (1, 64), "psi_strips": (1, 64), "max_pieces": (1, 64), "min_runs": (1, 20_000), "split_depth": (0, 6),
     "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000), "seed": (0, 2**32 - 1),
 }
 """Ranges of the :class:`CellOptions` fields [inclusive]: outside them a program or a sample
@@ -73,6 +73,11 @@ class CellOptions:
         more pieces, one chain each.
     max_pieces
         At most this many pieces (the largest) get a chain; the rest are left out.
+    split_depth
+        A piece whose tubes cannot be posed (their headings leave the guarded range, so
+        y stops being a clock) is halved in x, up to this many times (2: quarters), and
+        the halves that can be posed get chains; None: never split. Planning a piece's
+        tubes takes about a second, so this costs chains only where it gains pieces.
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
@@ -98,6 +103,7 @@ class CellOptions:
     strips: int = 8
     psi_strips: int = 1
     max_pieces: int = 6
+    split_depth: int | None = 2
     min_runs: int = 10
     trig_degrees: tuple[int, int] = (3, 2)
     gram_margin: float = 1e-6
@@ -119,6 +125,11 @@ class CellOptions:
             lo, hi = LIMITS[name]
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
+        if self.split_depth is not None:
+            lo, hi = LIMITS["split_depth"]
+            if isinstance(self.split_depth, bool) or not isinstance(self.split_depth, int) or not (
+                    lo <= self.split_depth <= hi):
+                raise ValueError(f"split_depth must be None or an integer in [{lo}, {hi}], got {self.split_depth!r}")
         if len(self.margin) != 2 or not all(isinstance(m, (int, float)) and math.isfinite(m) and 0 < m <= 10
                                             for m in self.margin):
             raise ValueError(f"margin must be two numbers in (0, 10] (m, rad), got {self.margin!r}")
@@ -300,7 +311,8 @@ class RegionVerification:
         if self.dropped:
             vol = sum(float(np.prod(np.subtract(hi, lo))) for lo, hi in self.dropped) / self.scenario.initial_set.volume
             lines.append(f"  {len(self.dropped)} boxes of X0 ({vol:.0%} of its volume) left out: their runs pass some "
-                         "obstacle on both sides, or they are beyond the largest pieces")
+                         "obstacle on both sides, their flight turns beyond the guarded headings, or they are "
+                         "beyond the largest pieces")
         lo, hi = self.coverage_interval
         lines.append(f"X0 coverage: {self.coverage:.3f} [{lo:.3f}, {hi:.3f}] ({self.coverage_samples} samples); "
                      f"truly safe fraction of X0: {self.safe_fraction:.3f}; tightness {self.tightness:.2f}")

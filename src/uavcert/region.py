@@ -5,6 +5,7 @@
 1. :func:`passing_pieces`: X0 is cut into strips in x; true-loop runs from each strip say on
    which side they pass every obstacle; neighbouring strips of one class form a piece, and
    a strip whose runs disagree is left out (the margin around a split line).
+   :func:`split_unposed` halves a piece whose tubes would leave the guarded heading range.
 2. :func:`certify_piece` per piece (in parallel through ``mapper``): tubes from the
    piece's true-loop runs, a psi' model (and band) per slab, the joint SOS program of all
    slabs (:func:`uavcert.chain.solve_chain`) and its exact proof
@@ -32,7 +33,7 @@ from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
 from uavcert.tubes import chain_faults, fit_slab, piece_corners, plan_frames, slab_problem, slab_sets
 
-__all__ = ["passing_pieces", "certify_piece", "verify_region", "sample_cells"]
+__all__ = ["passing_pieces", "split_unposed", "certify_piece", "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
@@ -141,6 +142,58 @@ def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ..
     return tuple(pieces[:opts.max_pieces]), tuple(dropped)
 
 
+def _halves(piece: Piece) -> tuple[Piece, Piece]:
+    """The two halves of ``piece`` in x (the same class; each half's runs are a subset of the piece's)."""
+    mid = (piece.lower[0] + piece.upper[0]) / 2
+    left = Piece(piece.lower, (mid,) + piece.upper[1:], piece.side, piece.runs // 2)
+    right = Piece((mid,) + piece.lower[1:], piece.upper, piece.side, piece.runs - piece.runs // 2)
+    return left, right
+
+
+def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
+    """Whether the piece's tubes (the draws of :func:`certify_piece`) pass :func:`uavcert.tubes.chain_faults`."""
+    frames = plan_frames(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
+                         np.random.default_rng([opts.seed, 11]))
+    return bool(frames) and not chain_faults(scenario, frames, piece.box)
+
+
+def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
+                                                                                        tuple[Box, ...]]:
+    """Halve in x every piece whose tubes cannot be posed, up to ``opts.split_depth`` times.
+
+    A flight that turns hard from one side of a piece makes the whole piece's tube leave
+    the guarded heading range, while the other side's runs may stay well inside it. The
+    halves that can be posed replace the piece and the others are left out (returned as
+    boxes); where no part can be posed the piece stays as it is (its chain then says
+    why). At most ``opts.max_pieces`` pieces are kept, the largest first.
+    """
+    memo: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = {}
+
+    def posed(p: Piece) -> bool:
+        if (p.lower, p.upper) not in memo:
+            memo[(p.lower, p.upper)] = _posed(scenario, p, opts)
+        return memo[(p.lower, p.upper)]
+
+    out: list[Piece] = []
+    dropped: list[Box] = []
+    for piece in pieces:
+        level, kept = [piece], []
+        for _ in range(opts.split_depth or 0):
+            kept += [p for p in level if posed(p)]
+            level = [h for p in level if not posed(p) for h in _halves(p)]
+            if not level:
+                break
+        kept += [p for p in level if opts.split_depth and posed(p)]
+        if not kept:
+            out.append(piece)
+            continue
+        out += kept
+        dropped += [(p.lower, p.upper) for p in level if p not in kept]
+    out.sort(key=lambda p: -p.volume)
+    dropped += [(p.lower, p.upper) for p in out[opts.max_pieces:]]
+    return tuple(out[:opts.max_pieces]), tuple(dropped)
+
+
 def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
     """Tubes, local models, the joint program and its exact proof for one piece (a picklable job)."""
     scenario, piece, opts = job
@@ -213,6 +266,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     run = mapper or (lambda fn, jobs: [fn(j) for j in jobs])
     t0 = time.perf_counter()
     pieces, dropped = passing_pieces(scenario, opts)
+    pieces, more = split_unposed(scenario, pieces, opts)
+    dropped += more
     say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} boxes of X0 left out)")
     chains = tuple(run(certify_piece, [(scenario, p, opts) for p in pieces]))
     rng = np.random.default_rng([opts.seed, 13])
