@@ -12,7 +12,7 @@ status, whether the exact proof passed, and the solve time over the solve at sca
 in the same process.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_band_scale.py [--only forest3]
-        [--scales 0 0.1 0.25 0.5]
+        [--scales 0 0.1 0.25 0.5] [--margin 0.3 0.1]
 """
 
 from __future__ import annotations
@@ -46,8 +46,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["forest3"])
     ap.add_argument("--scales", nargs="+", type=float, default=[0.0, 0.1, 0.25, 0.5])
+    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
+                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
     args = ap.parse_args()
-    opts = CellOptions.trusted()
+    opts = CellOptions.trusted(**({"margin": tuple(args.margin)} if args.margin else {}))
+    print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad")
     print("| forest | band scale | largest band [rad/s] | joint program | exact proof | solve [s] | solve / scale 0 |")
     print("|---|---|---|---|---|---|---|")
     for name in args.only:

@@ -131,6 +131,19 @@ def free():
     return sc, verify_region(sc, TOY)
 
 
+def test_free_toy_answer_is_the_same_with_worker_processes(free):
+    """The chains and the true-loop runs through a 2-process mapper: the same region answer."""
+    from uavcert.campaign import process_map
+    from uavcert.region import verify_region
+
+    sc, r = free
+    p = verify_region(sc, TOY, mapper=process_map(2))
+    assert (p.status, p.coverage, p.true_loop_runs, p.true_loop_collisions) == (
+        r.status, r.coverage, r.true_loop_runs, r.true_loop_collisions)
+    for a, b in zip(p.chains, r.chains, strict=True):
+        assert all(np.array_equal(x.coefficients, y.coefficients) for x, y in zip(a.barriers, b.barriers, strict=True))
+
+
 def test_free_toy_chain_certifies_all_of_x0(free):
     sc, r = free
     assert r.status == "verified"

@@ -238,12 +238,19 @@ def sample_cells(scenario: Scenario, chains: Sequence[ChainResult], n: int, rng:
     return allp[rng.permutation(len(allp))[:n]]
 
 
-def _true_loop(scenario: Scenario, starts: FloatArray, collar: float) -> tuple[int, int]:
+def _true_loop(job: tuple[Scenario, FloatArray, float]) -> tuple[int, int]:
+    """True-loop runs from ``starts`` (a picklable job): how many, and how many collided or broke the collar."""
+    scenario, starts, collar = job
     if not len(starts):
         return 0, 0
     res = simulate(scenario, starts, SimulateOptions(exit_through_heading=False, track_clearance=True))
     bad = (res.outcome == Outcome.COLLIDED) | (res.clearance is not None and res.clearance < collar)
     return len(starts), int(np.sum(bad))
+
+
+TRUE_LOOP_CHUNKS = 2
+"""The true-loop runs from certified states go to the mapper in this many chunks (the runs are
+independent, so the counts are those of one batch)."""
 
 
 def verify_region(scenario: Scenario, options: CellOptions | None = None, *, mapper: Mapper | None = None,
@@ -280,7 +287,9 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     dom = scenario.domain.sample(rng, 200_000)
     dom_frac = float(np.mean(region_mask(scenario, chains, dom)))
     say("true loop from the certified set")
-    runs, bad = _true_loop(scenario, sample_cells(scenario, chains, opts.true_loop, rng), opts.collar)
+    starts = sample_cells(scenario, chains, opts.true_loop, rng)
+    parts = run(_true_loop, [(scenario, c, opts.collar) for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)])
+    runs, bad = sum(p[0] for p in parts), sum(p[1] for p in parts)
     covered = sum(c.piece.volume for c in chains if c.certified) / scenario.initial_set.volume
     reasons = []
     if bad and opts.method == "paper":

@@ -1,0 +1,109 @@
+"""Where does an infeasible chain break? Bisection over the chain's first k slabs (issue 16).
+
+A diagnostic, not a certificate: for the first piece of a forest (the preset's tubes and
+models, the draws of ``region.certify_piece``), the joint SOS program of slabs 0..k-1 is
+solved with the last slab's top face *not* unsafe (the flight after slab k-1 is not
+asked about; this relaxation is what makes a prefix meaningful, and no claim rests on
+it). A prefix that is infeasible makes the whole chain infeasible, so the smallest
+infeasible k names the slab where the chain breaks: printed with that slab's y range,
+its tube (r_x [m], r_psi [rad], heading range [rad]), the obstacles its unsafe sets hold,
+and the solve times against the one-slab program in the same process.
+
+Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_prefix.py [--only 3:1 5:3 6:8]
+        [--method paper]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from uavcert.cells import CellOptions  # noqa: E402
+from uavcert.chain import solve_chain  # noqa: E402
+from uavcert.forests import random_forest  # noqa: E402
+from uavcert.region import passing_pieces, split_unposed  # noqa: E402
+from uavcert.scenario import Scenario, load_scenario  # noqa: E402
+from uavcert.tubes import fit_slab, heading_range, plan_frames, slab_problem, slab_sets  # noqa: E402
+
+TOP = "top face (the chain ends below the domain's top)"
+
+
+def scenario(name: str) -> Scenario:
+    if ":" in name:
+        k, s = name.split(":")
+        return random_forest(int(k), seed=int(s))
+    return load_scenario(name)
+
+
+def prefix_status(sc: Scenario, frames: tuple, slabs: list, box: tuple, opts: CellOptions, k: int) -> tuple[str, float]:
+    """Solve the joint program of slabs 0..k-1, the top of slab k-1 a free exit."""
+    sets = [slab_sets(sc, frames[:k], j, box, opts.collar) for j in range(k)]
+    last = sets[-1]
+    keep = [i for i, label in enumerate(last["labels"]) if label != TOP]  # type: ignore[union-attr]
+    last["unsafe"] = [last["unsafe"][i] for i in keep]  # type: ignore[index]
+    last["labels"] = [last["labels"][i] for i in keep]  # type: ignore[index]
+    probs = [slab_problem(sc, slabs[j], sets[j], opts.degree, opts.trig_degrees, opts.gram_margin) for j in range(k)]
+    t0 = time.perf_counter()
+    sol = solve_chain(probs, sets)
+    return sol.status, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--only", nargs="+", default=["3:1", "5:3", "6:8"])
+    ap.add_argument("--method", default="paper", choices=["paper", "trusted"])
+    args = ap.parse_args()
+    opts = CellOptions.preset(args.method)
+    print("| forest | method | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
+          "heading range [rad] | obstacles in its sets | band [rad/s] | solves (k: status, s) | one slab [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in args.only:
+        sc = scenario(name)
+        pieces, _ = passing_pieces(sc, opts)
+        pieces, _ = split_unposed(sc, pieces, opts)
+        if not pieces:
+            print(f"| {sc.name} | {args.method} | no piece |" + " - |" * 9)
+            continue
+        box = pieces[0].box
+        rng = np.random.default_rng([opts.seed, 11])
+        frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
+        slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, args.method == "trusted")
+                 for f in frames]
+        log = []
+        lo, hi = 0, len(frames)  # prefix lo feasible (empty), prefix hi assumed infeasible (the whole chain)
+        status, sec = prefix_status(sc, frames, slabs, box, opts, hi)
+        log.append(f"{hi}: {status}, {sec:.0f}")
+        one = prefix_status(sc, frames, slabs, box, opts, 1)
+        log.append(f"1: {one[0]}, {one[1]:.0f}")
+        if status == "solved":
+            lo = hi
+        elif one[0] != "solved":
+            hi = 1
+        else:
+            lo = 1
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                status, sec = prefix_status(sc, frames, slabs, box, opts, mid)
+                log.append(f"{mid}: {status}, {sec:.0f}")
+                lo, hi = (mid, hi) if status == "solved" else (lo, mid)
+        if lo == len(frames):
+            row = (sc.name, args.method, str(len(frames)), str(lo), "-", "-", "-", "-", "-", "-")
+        else:
+            f = frames[hi - 1]
+            y0, y1 = f.center[1] - f.matrix[1, 1], f.center[1] + f.matrix[1, 1]
+            ph = heading_range(f)
+            labels = slab_sets(sc, frames, hi - 1, box, opts.collar)["labels"]
+            obst = ",".join(lb.split()[1] for lb in labels if lb.startswith("obstacle")) or "none"  # type: ignore
+            row = (sc.name, args.method, str(len(frames)), str(lo), str(hi - 1), f"{y0:.1f} to {y1:.1f}",
+                   f"{f.matrix[0, 0]:.2f} / {f.matrix[2, 2]:.3f}", f"[{ph[0]:.2f}, {ph[1]:.2f}]", obst,
+                   f"{slabs[hi - 1].band:.2f}")
+        print("| " + " | ".join(row) + f" | {'; '.join(log)} | {one[1]:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
