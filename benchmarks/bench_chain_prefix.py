@@ -7,7 +7,8 @@ asked about; this relaxation is what makes a prefix meaningful, and no claim res
 it). A prefix that is infeasible makes the whole chain infeasible, so the smallest
 infeasible k names the slab where the chain breaks: printed with that slab's y range,
 its tube (r_x [m], r_psi [rad], heading range [rad]), the obstacles its unsafe sets hold,
-and the solve times against the one-slab program in the same process.
+how far the model's own flow from the true runs' entry states reaches in that tube (the
+largest |u| and |v|, 1 being the tube's wall), and the solve times against the one-slab program in the same process.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_prefix.py [--only 3:1 5:3 6:8]
         [--method paper]
@@ -28,7 +29,15 @@ from uavcert.chain import solve_chain  # noqa: E402
 from uavcert.forests import random_forest  # noqa: E402
 from uavcert.region import passing_pieces, split_unposed  # noqa: E402
 from uavcert.scenario import Scenario, load_scenario  # noqa: E402
-from uavcert.tubes import fit_slab, heading_range, plan_frames, slab_problem, slab_sets  # noqa: E402
+from uavcert.tubes import (  # noqa: E402
+    _propagate,
+    fit_slab,
+    heading_range,
+    piece_corners,
+    plan_frames,
+    slab_problem,
+    slab_sets,
+)
 
 TOP = "top face (the chain ends below the domain's top)"
 
@@ -53,6 +62,27 @@ def prefix_status(sc: Scenario, frames: tuple, slabs: list, box: tuple, opts: Ce
     return sol.status, time.perf_counter() - t0
 
 
+def model_flow_extent(sc: Scenario, frames: tuple, slabs: list, box: tuple, k: int,
+                      n: int = 400) -> tuple[float, float]:
+    """Largest |u|, |v| in slab k of the model's flow (exact kinematics, the slab's psi' model) from the true
+    runs' entry states at its bottom face (the true loop carried there from ``n`` uniform starts of the piece)."""
+    lo, hi = box
+    starts = np.concatenate([np.random.default_rng(5).uniform(lo, hi, size=(n, 3)), piece_corners((lo, hi))])
+    f, model, v = frames[k], slabs[k].model, sc.aircraft.speed
+    s = starts if k == 0 else _propagate(sc, starts, f.center[1] - f.matrix[1, 1])[1]
+    done = np.zeros(len(s), dtype=bool)
+    reach = np.zeros(3)
+    for _ in range(5000):  # Euler steps of 2 ms until every run leaves the tube
+        w = f.to_w(s)
+        reach = np.maximum(reach, np.abs(w[~done]).max(axis=0, initial=0.0))
+        done |= np.any(np.abs(w) >= 1, axis=1)
+        if done.all():
+            break
+        rate = np.column_stack([-v * np.sin(s[:, 2]), v * np.cos(s[:, 2]), model.evaluate(w)])
+        s = np.where(done[:, None], s, s + 0.002 * rate)
+    return float(reach[0]), float(reach[2])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["3:1", "5:3", "6:8"])
@@ -60,14 +90,15 @@ def main() -> None:
     args = ap.parse_args()
     opts = CellOptions.preset(args.method)
     print("| forest | method | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
-          "heading range [rad] | obstacles in its sets | band [rad/s] | solves (k: status, s) | one slab [s] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "heading range [rad] | obstacles in its sets | band [rad/s] | model flow max abs u / v "
+          "| solves (k: status, s) | one slab [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only:
         sc = scenario(name)
         pieces, _ = passing_pieces(sc, opts)
         pieces, _ = split_unposed(sc, pieces, opts)
         if not pieces:
-            print(f"| {sc.name} | {args.method} | no piece |" + " - |" * 9)
+            print(f"| {sc.name} | {args.method} | no piece |" + " - |" * 10)
             continue
         box = pieces[0].box
         rng = np.random.default_rng([opts.seed, 11])
@@ -92,16 +123,17 @@ def main() -> None:
                 log.append(f"{mid}: {status}, {sec:.0f}")
                 lo, hi = (mid, hi) if status == "solved" else (lo, mid)
         if lo == len(frames):
-            row = (sc.name, args.method, str(len(frames)), str(lo), "-", "-", "-", "-", "-", "-")
+            row = (sc.name, args.method, str(len(frames)), str(lo), "-", "-", "-", "-", "-", "-", "-")
         else:
             f = frames[hi - 1]
             y0, y1 = f.center[1] - f.matrix[1, 1], f.center[1] + f.matrix[1, 1]
             ph = heading_range(f)
             labels = slab_sets(sc, frames, hi - 1, box, opts.collar)["labels"]
             obst = ",".join(lb.split()[1] for lb in labels if lb.startswith("obstacle")) or "none"  # type: ignore
+            reach = model_flow_extent(sc, frames, slabs, box, hi - 1)
             row = (sc.name, args.method, str(len(frames)), str(lo), str(hi - 1), f"{y0:.1f} to {y1:.1f}",
                    f"{f.matrix[0, 0]:.2f} / {f.matrix[2, 2]:.3f}", f"[{ph[0]:.2f}, {ph[1]:.2f}]", obst,
-                   f"{slabs[hi - 1].band:.2f}")
+                   f"{slabs[hi - 1].band:.2f}", f"{reach[0]:.2f} / {reach[1]:.2f}")
         print("| " + " | ".join(row) + f" | {'; '.join(log)} | {one[1]:.1f} |", flush=True)
 
 

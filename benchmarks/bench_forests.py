@@ -14,7 +14,7 @@ The last column is the time over a baseline solved in the same process: slab 0's
 program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first slab).
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
-        [--methods paper trusted] [--workers 2] [--true-loop 10000]
+        [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2]
 """
 
 from __future__ import annotations
@@ -69,7 +69,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="processes for the pieces' chains")
     ap.add_argument("--true-loop", type=int, default=10000, help="true-loop runs from the certified set")
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
+                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
     args = ap.parse_args()
+    extra = {"margin": tuple(args.margin)} if args.margin else {}
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
             "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")
@@ -80,7 +83,7 @@ def main() -> None:
         sc = scenario(name)
         st = split_sides(sc, initial_samples(sc, 500, 0)).straddled()
         for method in args.methods:
-            opts = CellOptions.preset(method, true_loop=args.true_loop)
+            opts = CellOptions.preset(method, true_loop=args.true_loop, **extra)
             base = baseline_seconds(sc, opts)
             r = verify_region(sc, opts, mapper=process_map(args.workers))
             lo, hi = r.coverage_interval
