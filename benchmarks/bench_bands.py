@@ -1,9 +1,9 @@
 """The psi' band per slab against the global band (issue 16, item 4).
 
 For each forest, the tubes of the region pipeline (``uavcert.tubes.plan_frames`` on the
-first passing piece of X0, slabs of 2 m or ``--slab-length``, margins 0.3 m and 0.1 rad) get a local psi'
-model of degree 3 and of degree 5 (``fit_slab``, 3,000 fit and 3,000 held-out samples
-outside the obstacles grown by 1.5 m); the band is the largest held-out error. Printed
+first passing piece of X0, slabs of 2 m or ``--slab-length``, the preset's margins or
+``--margin``) get a local psi' model of degree 3 and of degree 5 (``fit_slab``, 3,000 fit
+and 3,000 held-out samples outside the obstacles grown by 1.5 m); the band is the largest held-out error. Printed
 per forest: the bands of every slab (degree 3; y of the slab's bottom), their median and
 largest, the same for degree 5, and the global trusted fit's band (``fit_closed_loop``
 with the trusted FitOptions: one rational model on the whole domain, outside the 1.5 m
@@ -15,7 +15,7 @@ X0 (the corner piece, X0 cut into NX parts in x and NPSI in psi), with cubic and
 models: whether smaller tubes bring the band down.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_bands.py [--only forest3 4:7] [--pieces]
-        [--slab-length 1]
+        [--slab-length 1] [--margin 0.3 0.1]
 """
 
 from __future__ import annotations
@@ -44,9 +44,9 @@ def scenario(name: str) -> Scenario:
     return load_scenario(name)
 
 
-def smaller_pieces() -> None:
+def smaller_pieces(opts: CellOptions) -> None:
     """The bands of the corner piece of forest3's X0 cut NX x NPSI, degrees 3 and 5 (``--pieces``)."""
-    sc, opts = load_scenario("forest3"), CellOptions.trusted()
+    sc = load_scenario("forest3")
     ini = sc.initial_set
     print("| piece of X0 (forest3) | largest r_x [m] / r_psi [rad] of its tubes | model degree "
           "| largest band [rad/s] |")
@@ -67,11 +67,14 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", default=["forest3", "3:2", "4:7", "5:4"])
     ap.add_argument("--pieces", action="store_true", help="the bands of smaller pieces of forest3's X0")
     ap.add_argument("--slab-length", type=float, default=None, help="slab length [m] (default the preset's, 2 m)")
+    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
+                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
     args = ap.parse_args()
+    opts = CellOptions.trusted(**({"slab_length": args.slab_length} if args.slab_length else {}),
+                               **({"margin": tuple(args.margin)} if args.margin else {}))
     if args.pieces:
-        smaller_pieces()
+        smaller_pieces(opts)
         return
-    opts = CellOptions.trusted(**({"slab_length": args.slab_length} if args.slab_length else {}))
     print("| forest | bands per slab, degree 3 [rad/s] (y of the slab's bottom) | median / largest, degree 3 "
           "| median / largest, degree 5 | global band [rad/s] | per-slab fits / global fit (time) |")
     print("|---|---|---|---|---|---|")

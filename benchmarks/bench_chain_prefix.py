@@ -11,7 +11,7 @@ how far the model's own flow from the true runs' entry states reaches in that tu
 largest |u| and |v|, 1 being the tube's wall), and the solve times against the one-slab program in the same process.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_prefix.py [--only 3:1 5:3 6:8]
-        [--method paper]
+        [--method paper] [--margin 0.3 0.1]
 """
 
 from __future__ import annotations
@@ -87,8 +87,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["3:1", "5:3", "6:8"])
     ap.add_argument("--method", default="paper", choices=["paper", "trusted"])
+    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
+                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
     args = ap.parse_args()
-    opts = CellOptions.preset(args.method)
+    opts = CellOptions.preset(args.method, **({"margin": tuple(args.margin)} if args.margin else {}))
     print("| forest | method | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
           "heading range [rad] | obstacles in its sets | band [rad/s] | model flow max abs u / v "
           "| solves (k: status, s) | one slab [s] |")

@@ -73,14 +73,19 @@ def test_cells_and_tune_do_not_mix(tmp_path):
 
 def test_global_task_keys_do_not_change_with_the_cells_column(tmp_path):
     """A campaign without [cells] keeps the keys of its finished rows (they are not re-run)."""
+    import hashlib
+
     from uavcert.campaign import make_tasks
-    from uavcert.campaign._tasks import _task_key
 
     d = {"format": "uavcert.campaign/1", "environments": {"count": 1, "obstacles": [1, 1]},
          "controllers": [{"kind": "reactive"}], "verify": {"enabled": False}}
     (t,) = make_tasks(campaign_from_dict(d, source="g.toml"))
-    legacy = {k: v for k, v in t.payload.items() if k != "cells"}
-    assert t.payload["cells"] is None and t.key == _task_key(legacy)
+    # the key as the version before [cells] computed it
+    ident = {k: t.payload[k] for k in ("scenario", "fit", "verify", "run_verify", "error")}
+    legacy = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    assert t.payload["cells"] is None and t.key == legacy
+    (c,) = make_tasks(campaign_from_dict({**d, "cells": {}}, source="g.toml"))
+    assert c.key != legacy  # a region task is another task
 
 
 @pytest.fixture(scope="module")

@@ -57,7 +57,10 @@ class CellOptions:
     model_degree
         Degree of every slab's psi' model (a polynomial in the slab's w).
     margin
-        Tube margins beyond the runs: across the flight [m] and in heading [rad].
+        Tube margins beyond the runs: across the flight [m] and in heading [rad]. Narrower
+        tubes (0.3 m, 0.1 rad) broke chains where the runs draw together: the barriers'
+        sublevel sets cannot shrink with the tube (docs/results.md, "Where infeasible
+        chains break").
     runs
         True-loop runs per piece that shape the tubes (plus the piece's 8 corners).
     samples
@@ -96,7 +99,7 @@ class CellOptions:
     slab_length: float = 2.0
     degree: int = 6
     model_degree: int = 3
-    margin: tuple[float, float] = (0.3, 0.1)
+    margin: tuple[float, float] = (0.6, 0.2)
     runs: int = 300
     samples: int = 3000
     collar: float = 1.5

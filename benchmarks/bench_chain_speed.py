@@ -1,0 +1,74 @@
+"""Speed of the joint chain program: solver threads and barrier degrees per slab (issue 16's 120 s target).
+
+For forest3's piece under the paper preset (or ``--margin``), the same slabs are solved as
+one joint SOS program (``uavcert.chain.solve_chain``) in four variants, in one process:
+degree 6 in every slab with Clarabel's faer factorisation on 1 thread (the baseline) and
+on 2 threads; degree 4 in every slab; degree 6 only in the slabs around a turn (a slab
+whose heading slope |s_psi| exceeds 0.05 rad per half slab, and its neighbours), 4
+elsewhere. Printed: the status, whether a solution is proved exactly, the solve time and
+its ratio to the baseline.
+
+Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_speed.py [--margin 0.3 0.1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import uavcert._sos as sos  # noqa: E402
+from uavcert import _clarabel  # noqa: E402
+from uavcert.cells import CellOptions  # noqa: E402
+from uavcert.chain import solve_chain  # noqa: E402
+from uavcert.chainproof import prove_chain  # noqa: E402
+from uavcert.region import passing_pieces  # noqa: E402
+from uavcert.scenario import load_scenario  # noqa: E402
+from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"))
+    args = ap.parse_args()
+    sc = load_scenario("forest3")
+    opts = CellOptions.paper(**({"margin": tuple(args.margin)} if args.margin else {}))
+    pieces, _ = passing_pieces(sc, opts)
+    box = pieces[0].box
+    rng = np.random.default_rng([opts.seed, 11])  # the draws of region.certify_piece
+    frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
+    slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, False) for f in frames]
+    sets = [slab_sets(sc, frames, k, box, opts.collar) for k in range(len(frames))]
+    turn = [abs(f.matrix[2, 1]) > 0.05 for f in frames]
+    around = [6 if any(turn[max(0, k - 1):k + 2]) else 4 for k in range(len(frames))]
+    variants = [("degree 6 in every slab, 1 thread", [6] * len(frames), 1),
+                ("degree 6 in every slab, 2 threads", [6] * len(frames), 2),
+                ("degree 4 in every slab", [4] * len(frames), 1),
+                ("degree 6 around the turns, 4 elsewhere", around, 1)]
+    solve = _clarabel.solve
+    print("| variant | joint program | exact proof | solve [s] | x baseline |")
+    print("|---|---|---|---|---|")
+    base = float("nan")
+    try:
+        for name, degrees, threads in variants:
+            sos._clarabel.solve = functools.partial(solve, threads=threads)  # type: ignore[assignment]
+            probs = [slab_problem(sc, slabs[k], sets[k], degrees[k], opts.trig_degrees, opts.gram_margin)
+                     for k in range(len(frames))]
+            t0 = time.perf_counter()
+            sol = solve_chain(probs, sets)
+            seconds = time.perf_counter() - t0
+            base = seconds if name.endswith("1 thread") else base
+            proved = prove_chain(probs, sets, sol.barriers, sol.certificates).ok if sol.found else None
+            print(f"| {name} | {sol.status} | {'-' if proved is None else ('proved' if proved else 'failed')} | "
+                  f"{seconds:.0f} | {seconds / base:.2f} |", flush=True)
+    finally:
+        sos._clarabel.solve = solve  # type: ignore[assignment]
+
+
+if __name__ == "__main__":
+    main()
