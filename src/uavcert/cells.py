@@ -79,7 +79,7 @@ class CellOptions:
     split_depth
         A piece whose tubes cannot be posed (their headings leave the guarded range, so
         y stops being a clock) is halved in x, up to this many times (2: quarters), and
-        the halves that can be posed get chains; None: never split. Planning a piece's
+        the halves that can be posed get chains; None (or 0): never split. Planning a piece's
         tubes takes about a second, so this costs chains only where it gains pieces.
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
