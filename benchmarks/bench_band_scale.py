@@ -25,21 +25,13 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _forests import scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
 from uavcert.chainproof import prove_chain  # noqa: E402
-from uavcert.forests import random_forest  # noqa: E402
 from uavcert.region import passing_pieces  # noqa: E402
-from uavcert.scenario import Scenario, load_scenario  # noqa: E402
 from uavcert.tubes import chain_faults, fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
-
-
-def scenario(name: str) -> Scenario:
-    if ":" in name:
-        k, s = name.split(":")
-        return random_forest(int(k), seed=int(s))
-    return load_scenario(name)
 
 
 def main() -> None:

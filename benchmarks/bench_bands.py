@@ -27,21 +27,14 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _forests import scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
-from uavcert.forests import random_forest  # noqa: E402
 from uavcert.options import VerifyOptions  # noqa: E402
 from uavcert.region import passing_pieces  # noqa: E402
-from uavcert.scenario import Scenario, load_scenario  # noqa: E402
+from uavcert.scenario import load_scenario  # noqa: E402
 from uavcert.tubes import fit_slab, plan_frames  # noqa: E402
-
-
-def scenario(name: str) -> Scenario:
-    if ":" in name:
-        k, s = name.split(":")
-        return random_forest(int(k), seed=int(s))
-    return load_scenario(name)
 
 
 def smaller_pieces(opts: CellOptions) -> None:

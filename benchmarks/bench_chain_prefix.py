@@ -23,12 +23,12 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _forests import scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
-from uavcert.forests import random_forest  # noqa: E402
 from uavcert.region import passing_pieces, split_unposed  # noqa: E402
-from uavcert.scenario import Scenario, load_scenario  # noqa: E402
+from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.tubes import (  # noqa: E402
     _propagate,
     fit_slab,
@@ -40,13 +40,6 @@ from uavcert.tubes import (  # noqa: E402
 )
 
 TOP = "top face (the chain ends below the domain's top)"
-
-
-def scenario(name: str) -> Scenario:
-    if ":" in name:
-        k, s = name.split(":")
-        return random_forest(int(k), seed=int(s))
-    return load_scenario(name)
 
 
 def prefix_status(sc: Scenario, frames: tuple, slabs: list, box: tuple, opts: CellOptions, k: int) -> tuple[str, float]:

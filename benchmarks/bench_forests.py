@@ -26,25 +26,18 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _forests import scenario  # noqa: E402
 
 from uavcert.barrier import search_barrier  # noqa: E402
 from uavcert.campaign import process_map  # noqa: E402
 from uavcert.cells import CellOptions  # noqa: E402
-from uavcert.forests import random_forest  # noqa: E402
 from uavcert.obstruction import initial_samples, split_sides  # noqa: E402
 from uavcert.region import passing_pieces, verify_region  # noqa: E402
-from uavcert.scenario import Scenario, load_scenario  # noqa: E402
+from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
 
 RANDOM = [(3, 1), (3, 2), (4, 2), (4, 5), (4, 7), (5, 3), (5, 4), (6, 4), (6, 8), (6, 9)]
 QUICK = ["forest3", "3:2"]
-
-
-def scenario(name: str) -> Scenario:
-    if ":" in name:
-        k, s = name.split(":")
-        return random_forest(int(k), seed=int(s))
-    return load_scenario(name)
 
 
 def baseline_seconds(sc: Scenario, opts: CellOptions) -> float:
