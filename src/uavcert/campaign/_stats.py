@@ -111,7 +111,8 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``{"groups": {label: {...}}, "pairs": [{...}], "n_rows", "n_errors"}``. Each group
+        ``{"groups": {label: {...}}, "pairs": [{...}], "n_rows", "n_errors", "cells"}``
+        (``cells``: the rows hold region certificates). Each group
         has ``n``, ``n_error``, ``n_verified``, ``n_partial``, ``verified_rate`` with its Wilson interval,
         ``n_ruled_out`` (verifications whose initial set collides or straddles an obstacle in
         the true loop, so that no certificate of the true loop built on a continuous model
@@ -130,7 +131,7 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for r in rows:
         groups.setdefault(_group_label(r, several), []).append(r)
-    out: dict[str, Any] = {"groups": {}, "pairs": [], "n_rows": len(rows),
+    out: dict[str, Any] = {"groups": {}, "pairs": [], "n_rows": len(rows), "cells": _cells(rows),
                            "n_errors": sum(r["status"] == "error" for r in rows)}
     for label, rs in groups.items():
         good = [r for r in rs if r["status"] != "error"]
@@ -152,12 +153,13 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             g[metric] = {"mean": m, "lo": lo, "hi": hi, "n": int(np.sum(~np.isnan(vals))) if vals else 0}
         out["groups"][label] = g
     names = list(dict.fromkeys(r["controller"] for r in rows))
+    paired = _PAIR_METRICS if out["cells"] else _PAIR_METRICS[1:]  # X0's coverage first for region certificates
     for sensor in dict.fromkeys(r["sensor"] for r in rows):
         by = {(r["controller"], r["environment"]): r for r in rows if r["sensor"] == sensor and r["status"] != "error"}
         for a, b in itertools.combinations(names, 2):
             envs = sorted({e for (c, e) in by if c == a} & {e for (c, e) in by if c == b})
             pair: dict[str, Any] = {"a": a, "b": b, "sensor": sensor, "environments": len(envs)}
-            for metric in _paired(rows):
+            for metric in paired:
                 pair[metric] = paired_comparison([_float(by[(a, e)].get(metric, "")) for e in envs],
                                                  [_float(by[(b, e)].get(metric, "")) for e in envs])
             out["pairs"].append(pair)
@@ -165,11 +167,6 @@ def campaign_statistics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 
 _PAIR_METRICS = ("x0_coverage", "certified_fraction", "crash_rate")
-
-
-def _paired(rows: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
-    """The measures compared pairwise: X0's coverage first for region certificates."""
-    return (("x0_coverage",) if _cells(rows) else ()) + ("certified_fraction", "crash_rate")
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
@@ -186,7 +183,7 @@ def _ci(m: Mapping[str, Any], digits: int = 3) -> str:
 
 def format_statistics(stats: Mapping[str, Any]) -> list[str]:
     """The statistics as lines of plain text (what ``uavcert campaign`` prints)."""
-    cells = any(not math.isnan(g["x0_coverage"]["mean"]) for g in stats["groups"].values())
+    cells = bool(stats.get("cells"))
     x0 = f" {'X0 coverage [95% CI]':>28s}" if cells else ""
     lines = [f"{'controller':28s} {'tasks':>5s} {'err':>4s} {'verified':>9s} {'ruled out':>9s}{x0} "
              f"{'certified fraction [95% CI]':>28s} {'crash rate [95% CI]':>26s}"]
@@ -239,7 +236,7 @@ def write_summary(
     several = len({r["sensor"] for r in rows}) > 1
     if figures and rows:
         values: dict[str, dict[str, list[float]]] = {}
-        metrics = (("x0_coverage", "x0_tightness", "certified_fraction", "crash_rate") if _cells(rows)
+        metrics = (("x0_coverage", "x0_tightness", "certified_fraction", "crash_rate") if stats["cells"]
                    else ("certified_fraction", "crash_rate", "tightness"))
         for metric in metrics:
             values[metric] = {}
@@ -248,7 +245,7 @@ def write_summary(
                     values[metric].setdefault(_group_label(r, several), []).append(_float(r.get(metric, "")))
         paths["figure"] = plot_campaign_distributions(values, out / "campaign.png", title=config.name)
     e = html.escape
-    x0 = _cells(rows)
+    x0 = stats["cells"]
     head = ("controller", "tasks", "errors", "verified (95% CI)", "ruled out") + (("X0 coverage (95% CI)",) if x0
                                                                                   else ()) + (
         "certified fraction (95% CI)", "empirical crash rate (95% CI)", "tightness", "true-loop collisions",

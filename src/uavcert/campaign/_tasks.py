@@ -164,12 +164,13 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
     scenario = scenario_from_dict(payload["scenario"], source=f"{payload['task']}")
     opts = _verify_options(payload["fit"], payload["verify"])
     t0 = time.perf_counter()
-    safe: SafeSetEstimate | None
-    if payload.get("run_verify", True) and payload.get("cells") is not None:
-        _run_cells(scenario, cell_options(payload["cells"]), row)
-        safe = estimate_safe_fraction(scenario, opts.sampling.safe_set or 500, opts.sampling.seed, opts.simulate)
-        row["seconds_safe_set"] = time.perf_counter() - t0 - float(row["seconds_barriers"])
-    elif payload.get("run_verify", True):
+    run_verify, cells = payload.get("run_verify", True), payload.get("cells")
+    safe: SafeSetEstimate | None = None
+    if not run_verify:
+        row["status"] = "simulated"
+    elif cells is not None:
+        _run_cells(scenario, cell_options(cells), row)
+    else:
         row["certificate"] = "global"
         v = verify(scenario, opts)
         safe = v.safe
@@ -186,10 +187,10 @@ def _run_one(payload: Mapping[str, Any], row: dict[str, Any]) -> None:
         row["seconds_safe_set"] = v.seconds.get("safe_set", "")
         row["obstruction"] = v.obstruction
         row["reasons"] = "; ".join(v.reasons)[:500]
-    else:
+    if not run_verify or cells is not None:  # the global pipeline estimates the safe set itself
+        t1 = time.perf_counter()
         safe = estimate_safe_fraction(scenario, opts.sampling.safe_set or 500, opts.sampling.seed, opts.simulate)
-        row["status"] = "simulated"
-        row["seconds_safe_set"] = time.perf_counter() - t0
+        row["seconds_safe_set"] = time.perf_counter() - t1
     if safe is not None:
         row["safe_fraction"] = safe.fraction
         row["safe_lo"], row["safe_hi"] = safe.interval
