@@ -25,7 +25,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _forests import scenario  # noqa: E402
+from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
@@ -38,10 +38,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["forest3"])
     ap.add_argument("--scales", nargs="+", type=float, default=[0.0, 0.1, 0.25, 0.5])
-    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
-                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
+    add_margin(ap)
     args = ap.parse_args()
-    opts = CellOptions.trusted(**({"margin": tuple(args.margin)} if args.margin else {}))
+    opts = CellOptions.trusted(**margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad")
     print("| forest | band scale | largest band [rad/s] | joint program | exact proof | solve [s] | solve / scale 0 |")
     print("|---|---|---|---|---|---|---|")

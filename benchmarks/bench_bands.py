@@ -27,7 +27,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _forests import scenario  # noqa: E402
+from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.fit import fit_closed_loop  # noqa: E402
@@ -60,11 +60,10 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", default=["forest3", "3:2", "4:7", "5:4"])
     ap.add_argument("--pieces", action="store_true", help="the bands of smaller pieces of forest3's X0")
     ap.add_argument("--slab-length", type=float, default=None, help="slab length [m] (default the preset's, 2 m)")
-    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
-                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
+    add_margin(ap)
     args = ap.parse_args()
     opts = CellOptions.trusted(**({"slab_length": args.slab_length} if args.slab_length else {}),
-                               **({"margin": tuple(args.margin)} if args.margin else {}))
+                               **margin(args))
     if args.pieces:
         smaller_pieces(opts)
         return

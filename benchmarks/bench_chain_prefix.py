@@ -23,7 +23,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _forests import scenario  # noqa: E402
+from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
@@ -80,10 +80,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["3:1", "5:3", "6:8"])
     ap.add_argument("--method", default="paper", choices=["paper", "trusted"])
-    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
-                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
+    add_margin(ap)
     args = ap.parse_args()
-    opts = CellOptions.preset(args.method, **({"margin": tuple(args.margin)} if args.margin else {}))
+    opts = CellOptions.preset(args.method, **margin(args))
     print("| forest | method | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
           "heading range [rad] | obstacles in its sets | band [rad/s] | model flow max abs u / v "
           "| solves (k: status, s) | one slab [s] |")

@@ -21,6 +21,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _common import add_margin, margin  # noqa: E402
 
 import uavcert._sos as sos  # noqa: E402
 from uavcert import _clarabel  # noqa: E402
@@ -34,10 +35,10 @@ from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets  # noqa
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"))
+    add_margin(ap)
     args = ap.parse_args()
     sc = load_scenario("forest3")
-    opts = CellOptions.paper(**({"margin": tuple(args.margin)} if args.margin else {}))
+    opts = CellOptions.paper(**margin(args))
     pieces, _ = passing_pieces(sc, opts)
     box = pieces[0].box
     rng = np.random.default_rng([opts.seed, 11])  # the draws of region.certify_piece

@@ -26,7 +26,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _forests import scenario  # noqa: E402
+from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.barrier import search_barrier  # noqa: E402
 from uavcert.campaign import process_map  # noqa: E402
@@ -62,10 +62,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="processes for the pieces' chains")
     ap.add_argument("--true-loop", type=int, default=10000, help="true-loop runs from the certified set")
     ap.add_argument("--markdown", action="store_true")
-    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
-                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
+    add_margin(ap)
     args = ap.parse_args()
-    extra = {"margin": tuple(args.margin)} if args.margin else {}
+    extra = margin(args)
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
             "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")

@@ -1,0 +1,29 @@
+"""What the chain benchmarks share: forest names (a built-in, or ``K:SEED`` for ``random_forest(K, seed=SEED)``)
+and the ``--margin`` option of the tubes."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from uavcert.forests import random_forest
+from uavcert.scenario import Scenario, load_scenario
+
+
+def scenario(name: str) -> Scenario:
+    """``"forest3"`` -> the built-in; ``"4:7"`` -> the random forest of 4 obstacles, seed 7."""
+    if ":" in name:
+        k, s = name.split(":")
+        return random_forest(int(k), seed=int(s))
+    return load_scenario(name)
+
+
+def add_margin(ap: argparse.ArgumentParser) -> None:
+    """``--margin M RAD``: the tube margins across the flight [m] and in heading [rad]."""
+    ap.add_argument("--margin", nargs=2, type=float, default=None, metavar=("M", "RAD"),
+                    help="tube margins across the flight [m] and in heading [rad] (default the preset's)")
+
+
+def margin(args: argparse.Namespace) -> dict[str, Any]:
+    """``{"margin": (m, rad)}`` for ``CellOptions`` when ``--margin`` was given, else ``{}``."""
+    return {"margin": tuple(args.margin)} if args.margin else {}
