@@ -131,6 +131,7 @@ def free():
     return sc, verify_region(sc, TOY)
 
 
+@pytest.mark.slow
 def test_free_toy_answer_is_the_same_with_worker_processes(free):
     """The chains and the true-loop runs through a 2-process mapper: the same region answer."""
     from uavcert.campaign import process_map
@@ -234,6 +235,7 @@ def test_straddled_toy_forest_splits_into_two_classes():
     pieces, dropped = passing_pieces(sc, opts)
     assert {p.side for p in pieces} == {"L", "R"} and dropped
     assert passing_pieces(sc, opts.updated(psi_strips=1))[0] == ()  # x strips alone: every strip is mixed
+    assert passing_pieces(sc, TOY.updated(strips=8, runs=64, min_runs=4)) == (pieces, dropped)  # so the default grids
     rng = np.random.default_rng(9)
     for p in pieces:
         lo, hi = p.box
@@ -256,6 +258,7 @@ def test_straddled_toy_region_answer_is_honest():
     assert r.status == ("partial" if proved > 0 else "failed") and r.true_loop_collisions == 0
 
 
+@pytest.mark.slow
 def test_cli_verify_cells_writes_a_region_file_that_checks(tmp_path, capsys):
     """`uavcert verify --cells` on the obstacle-free toy: exit 0, a /2 file that `uavcert check` re-proves."""
     from uavcert.cli import main
@@ -304,6 +307,38 @@ def test_split_unposed_halves_until_posed_by_hand(monkeypatch):
     kept1, dropped1 = region.split_unposed(None, [piece], TOY.updated(split_depth=1))
     assert kept1 == (piece,) and dropped1 == ()
     assert region.split_unposed(None, [piece], TOY.updated(split_depth=None)) == ((piece,), ())
+
+
+def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatch):
+    """A stand-in classifier by hand. forest3's X0 is x [-1, 1] m, psi [-0.1, 0.1] rad, y [-10, -8] m: 0.8.
+
+    Strips that keep 0.76 of it (95 %) are the answer and the grid is never classified;
+    strips that keep 0.4 (50 %) make the grid classified, and the grid's 0.64 wins
+    (0.4 < 0.9 * 0.64); a grid of 0.42 loses to strips of 0.4 (0.4 >= 0.9 * 0.42).
+    """
+    import uavcert.region as region
+    from uavcert.cells import Piece
+
+    sc = load_scenario("forest3")
+    assert sc.initial_set.volume == pytest.approx(0.8)
+    calls = []
+
+    def stand_in(strip_keep, grid_keep):
+        def fake(scenario, opts):
+            calls.append(opts.psi_strips)
+            keep = strip_keep if opts.psi_strips == 1 else grid_keep
+            return (Piece((-1.0, -10.0, -0.1), (-1.0 + keep / 0.4, -8.0, 0.1), "L"),), ()
+        return fake
+
+    monkeypatch.setattr(region, "_grid_pieces", stand_in(0.76, 0.8))
+    assert region.passing_pieces(sc, TOY)[0][0].volume == pytest.approx(0.76) and calls == [1]
+    calls.clear()
+    monkeypatch.setattr(region, "_grid_pieces", stand_in(0.4, 0.64))
+    assert region.passing_pieces(sc, TOY)[0][0].volume == pytest.approx(0.64) and calls == [1, 4]
+    monkeypatch.setattr(region, "_grid_pieces", stand_in(0.4, 0.42))
+    assert region.passing_pieces(sc, TOY)[0][0].volume == pytest.approx(0.4)
+    calls.clear()
+    assert region.passing_pieces(sc, TOY.updated(psi_strips=1))[0][0].volume == pytest.approx(0.4) and calls == [1]
 
 
 @pytest.mark.slow

@@ -69,11 +69,12 @@ class CellOptions:
         Obstacles are grown by this [m]; certified trajectories keep this clearance
         (1.5 m; the :meth:`paper` preset 0 m, as the global paper method).
     strips, psi_strips
-        X0 is cut into a grid of this many cells in x and in psi (by default strips in x
-        only); a cell whose runs pass every obstacle on the same sides joins its class's
-        piece, a mixed cell is left out (the margin around a split line). A grid
-        (``psi_strips=4``) follows split lines that run across x and psi, at the cost of
-        more pieces, one chain each.
+        X0 is cut into ``strips`` strips in x; a strip whose runs pass every obstacle on the
+        same sides joins its class's piece, a mixed strip is left out (the margin around a
+        split line). Where the strips' pieces hold less than 90 % of X0 (split lines that
+        run across x and psi mix every strip, as on ``forest3-straddled``), a grid of
+        ``strips`` by ``psi_strips`` cells is classified too and kept when it holds more,
+        at the cost of more pieces, one chain each; ``psi_strips=1``: strips only.
     max_pieces
         At most this many pieces (the largest) get a chain; the rest are left out.
     split_depth
@@ -104,7 +105,7 @@ class CellOptions:
     samples: int = 3000
     collar: float = 1.5
     strips: int = 8
-    psi_strips: int = 1
+    psi_strips: int = 4
     max_pieces: int = 6
     split_depth: int | None = 2
     min_runs: int = 10

@@ -55,6 +55,9 @@ def _agree(a: list[set[int]], b: list[set[int]]) -> bool:
 
 Box = tuple[tuple[float, ...], tuple[float, ...]]
 
+STRIPS_ENOUGH = 0.9
+"""Strips in x whose pieces hold this fraction of X0 are the partition; below it the psi grid is tried too."""
+
 
 def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                                               list[list[list[set[int]] | None]], int]:
@@ -82,11 +85,13 @@ def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64
 def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """X0's pieces by passing class, and the boxes of X0 left out (mixed cells).
 
-    Two partitions are tried, strips in x only and the grid below; the strips are kept
-    when their pieces hold at least 90 % of the grid's volume (fewer chains to solve).
+    Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
+    (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
+    strip), the grid of ``opts.psi_strips`` rows in psi is tried too, and the strips are
+    kept when their pieces hold at least 90 % of the grid's volume (fewer chains to solve).
     """
     strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1))
-    if opts.psi_strips == 1:
+    if opts.psi_strips == 1 or sum(p.volume for p in strips[0]) >= STRIPS_ENOUGH * scenario.initial_set.volume:
         return strips
     grid = _grid_pieces(scenario, opts)
     kept = [sum(p.volume for p in pieces) for pieces, _ in (strips, grid)]
