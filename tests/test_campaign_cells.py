@@ -88,6 +88,34 @@ def test_global_task_keys_do_not_change_with_the_cells_column(tmp_path):
     assert c.key != legacy  # a region task is another task
 
 
+def test_region_task_keys_follow_the_resolved_settings(monkeypatch):
+    """The key of a region task holds every CellOptions field, defaults included: a [cells] table that spells
+    out a default is the same task, another value or a changed default is another task (its rows are re-run)."""
+    import uavcert.cells as cells
+    from uavcert.campaign import make_tasks
+
+    d = {"format": "uavcert.campaign/1", "environments": {"count": 1, "obstacles": [1, 1]},
+         "controllers": [{"kind": "reactive"}], "verify": {"enabled": False}}
+
+    def key(table):
+        (t,) = make_tasks(campaign_from_dict({**d, "cells": table}, source="g.toml"))
+        return t.key
+
+    base = key({})
+    assert key({"psi_strips": cells.CellOptions().psi_strips, "method": "paper"}) == base
+    assert key({"psi_strips": 1}) != base
+    monkeypatch.setattr(cells.CellOptions, "__init__", _with_default(cells.CellOptions.__init__, "psi_strips", 1))
+    assert key({}) == key({"psi_strips": 1}) != base
+
+
+def _with_default(init, name, value):
+    """``init`` with another default for keyword ``name`` (a stand-in for a changed default)."""
+    def changed(self, *args, **kwargs):
+        kwargs.setdefault(name, value)
+        init(self, *args, **kwargs)
+    return changed
+
+
 @pytest.fixture(scope="module")
 def free_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cells")

@@ -70,7 +70,8 @@ def environment(spec: EnvironmentSpec, index: int, base: Scenario | None = None)
 def _task_key(payload: Mapping[str, Any]) -> str:
     ident = {k: payload[k] for k in ("scenario", "fit", "verify", "run_verify", "error")}
     if payload.get("cells") is not None:  # only then: the keys of global campaigns stay as they were
-        ident["cells"] = payload["cells"]
+        # every setting the task runs with, defaults included: a changed default is another task
+        ident["cells"] = dataclasses.asdict(cell_options(payload["cells"]))
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
