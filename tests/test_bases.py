@@ -303,6 +303,7 @@ def test_resolve_follows_the_scenario_and_the_option():
             VerifyOptions.trusted(**bad)
 
 
+@pytest.mark.slow
 def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse):
     import json
 
@@ -327,6 +328,7 @@ def test_sparse_corridor_verifies_and_its_file_rechecks_exactly(corridor_sparse)
     assert bases and all(b.shape[0] > 0 for b in bases)
 
 
+@pytest.mark.slow
 def test_sparse_corridor_true_runs_keep_the_collar(corridor_sparse):
     """Independent of the proof: true-loop runs from the certified set keep the 0.5 m collar."""
 
@@ -386,6 +388,7 @@ def test_cli_says_when_it_uses_the_sparse_bases(tmp_path, capsys):
     assert "fit p5/q2 on 3000 samples" in text and "does not depend" not in text and "1.5 m collar" in text
 
 
+@pytest.mark.slow
 def test_report_says_which_fit_and_bases_it_used(corridor_sparse, tmp_path, coarse_figures):
     from uavcert.report import write_report
 

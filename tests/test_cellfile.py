@@ -208,6 +208,7 @@ def test_the_checker_loads_no_pydrake():
     assert out.returncode == 0, out.stderr
 
 
+@pytest.mark.slow
 def test_trusted_file_retests_every_band(tmp_path):
     from uavcert.region import verify_region
 

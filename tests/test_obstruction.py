@@ -112,6 +112,7 @@ def test_split_search_batches_several_obstacles_with_known_jumps(monkeypatch):
         split_search(scene, sides, starts, points=0)
 
 
+@pytest.mark.slow
 def test_verify_fails_the_trusted_method_on_a_colliding_start_of_the_initial_set():
     # A thin initial set across the head-on square's tie (x = 0, psi = 0): starts near the
     # tie fly into the square, so no certificate of the true loop exists.
@@ -142,6 +143,7 @@ def test_split_search_needs_a_straddle():
     assert split_search(scene, split_sides(scene, one_side), one_side) is None
 
 
+@pytest.mark.slow
 def test_split_search_on_forest3_straddled_closes_in_on_a_jump_of_the_true_loop():
     # forest3-straddled's initial set (the old forest3 layout) passes obstacle 0 on both sides.
     # The search shrinks the pair to two starts 1e-12 apart that still pass on opposite sides,
@@ -185,6 +187,7 @@ def test_forest3_straddled_is_straddled_at_obstacle_0():
     assert sides.reason() is not None and "obstacle 0" in sides.reason()
 
 
+@pytest.mark.slow
 def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set(tmp_path):
     # The square sits dead ahead of the middle of the initial set: by continuity a fitted
     # (continuous) model flies some start into it.
@@ -223,6 +226,7 @@ def test_obstruction_samples_is_validated():
         VerifyOptions.paper(obstruction_samples=-1)
 
 
+@pytest.mark.slow
 def test_the_precheck_lp_runs_under_its_time_limit(monkeypatch):
     seen = []
     real = stages.sampled_feasibility

@@ -93,6 +93,7 @@ def test_check_rejects_a_missing_barrier(corridor_paper, tmp_path):
     assert not res.ok and any("no barrier" in r for r in res.reasons)
 
 
+@pytest.mark.slow
 def test_report_writes_one_level_set_figure_per_heading(corridor_paper, tmp_path, coarse_figures):
     v, _ = corridor_paper
     figs = write_report(v, tmp_path, psi_slices=(0.0, 0.4))

@@ -68,6 +68,7 @@ def test_exact_unsafe_set_is_the_union_of_all_translations():
         assert all(inside(x, y) for x, y in p[:20])
 
 
+@pytest.mark.slow
 def test_certificate_covers_every_translation():
     s = one_obstacle(1.0)
     v = verify(s, VerifyOptions.paper(fit=FitOptions(samples=4000), check_samples=2000, volume_samples=20000,

@@ -126,6 +126,7 @@ def test_disturbance_band_makes_the_program_harder():
     assert sol.status is not SearchStatus.FOUND
 
 
+@pytest.mark.slow
 def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
     """A seeded run whose first certificate is reported with counterexamples ends with none.
 
@@ -161,6 +162,7 @@ def test_refinement_loop_adds_counterexamples_and_stops_when_none(monkeypatch):
     assert v.verified and v.true_loop.collisions == 0
 
 
+@pytest.mark.slow
 def test_unproved_band_is_not_written_and_a_planted_one_is_rejected(tmp_path):
     """A model band only appears in the file when the proof used it (robust)."""
     opts = VerifyOptions.paper(fit=FitOptions(kinematics="exact", q_degree=2, samples=3000),
@@ -178,6 +180,7 @@ def test_unproved_band_is_not_written_and_a_planted_one_is_rejected(tmp_path):
     assert not res.ok and any("band was not proved" in r for r in res.reasons)
 
 
+@pytest.mark.slow
 def test_robust_run_with_true_loop_collisions_is_not_verified(monkeypatch):
     """The band is the certificate's one assumption: a colliding true-loop run refutes it."""
     real = stages.true_loop_check
@@ -211,6 +214,7 @@ def test_guards_outside_the_grown_walls_verify_and_recheck_from_the_file(corrido
     assert not check_certificate(wrong).ok
 
 
+@pytest.mark.slow
 def test_a_collision_of_the_last_round_is_not_dropped_by_a_smaller_final_check(monkeypatch):
     """The rounds run refine_samples true-loop runs; the final check with fewer runs (here 10) must not
     forget collisions that the last round saw among its 100: the starts of 10 runs are the first 10 of 100."""
