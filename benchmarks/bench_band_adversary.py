@@ -1,0 +1,232 @@
+"""Can any certificate hold for the trusted chain's inclusion? An adversary inside the psi' band (issue 16).
+
+A necessary test, cheaper than any SOS program and independent of the barrier's form. The
+trusted chain of a piece claims that *every* trajectory of the inclusion
+
+    x' = -v sin psi,  y' = v cos psi,  psi' = m_k(w) + e,  |e| <= scale * band_k
+
+(m_k the slab's cubic psi' model, band_k its measured band, w the slab's tube coordinates)
+that starts in the piece stays in the chain of tubes and away from every obstacle grown by
+the collar until it leaves the domain's x-y box. One trajectory of the inclusion that
+leaves a tube sideways (where x is still inside the domain), enters a grown obstacle, or
+reaches the top of a last tube that ends below the domain's top refutes the claim for
+that scale: no barrier of any degree or form certifies it. The adversary plays
+bang-bang ``e = sigma * scale * band_k`` with five feedback policies (sigma = +1, -1,
+the sign that pushes the heading offset v outward, the sign that pushes the cross
+offset u outward, and a random telegraph switching every 0.1 s on average), RK4 with
+dt = 0.005 s, from 300 uniform starts of the piece and its 8 corners. The kinematics
+are exact (the certificate's Chebyshev interpolation error would only widen the
+inclusion, so every escape found here is an escape there too).
+
+Printed per forest (trusted preset, first piece, the tubes and models of
+``region.certify_piece``): the largest band, then for each scale the fraction of starts
+from which some policy escapes, the smallest scale with an escape, and at the largest
+scale the fraction of starts from which a trajectory enters a grown obstacle (inside the
+tubes, where the models hold; the other escapes leave the tubes sideways). Scale 0 is
+the model's own flow (an escape there means the tubes are wrong for the model, not the
+band). The last column is the time over the first scale's pass in the same process.
+
+``--reach-tubes ROUNDS`` asks whether tubes shaped to the inclusion could hold it: each
+round refits every slab's tube (same y range, same margins) to the true runs and the
+states that the inclusion at x1 reaches (constant bands, or with ``--pointwise`` the
+pointwise one; trajectories not stopped at the tubes, each slab's model used beyond its
+tube), refits the models and their errors, and runs the confined adversary again. A row
+per round: the tubes' largest half-widths and heading range, the largest band, the
+escapes and those into a grown obstacle; "diverged" where the reach is not finite (a
+cubic model used far beyond its tube grows without bound).
+
+``--pointwise`` replaces each slab's constant band by the model's own error at the state,
+``|psi'_true(s) - m_k(w)|``: the tightest state-dependent band there is. Any band that a
+certificate could use (a polynomial envelope >= the error) contains this inclusion, so an
+escape here refutes every state-dependent band too.
+
+Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_band_adversary.py [--only forest3 3:2]
+        [--scales 0 0.01 0.02 0.03 0.05 0.1 0.25 1] [--margin 0.6 0.2] [--pointwise]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from _common import add_margin, margin, scenario  # noqa: E402
+
+from uavcert.cells import CellOptions  # noqa: E402
+from uavcert.geometry import distance_to_polygon  # noqa: E402
+from uavcert.region import passing_pieces, split_unposed  # noqa: E402
+from uavcert.scenario import Scenario  # noqa: E402
+from uavcert.simulate import closed_loop_field  # noqa: E402
+from uavcert.tubes import Slab, _fit_frame, _propagate, fit_slab, heading_range, piece_corners, plan_frames  # noqa: E402
+
+FloatArray = np.ndarray
+POLICIES = ("+", "-", "v out", "u out", "telegraph")
+DT = 0.005
+
+
+def _slab_of(slabs: list[Slab], y: FloatArray) -> FloatArray:
+    """Index of the slab whose y range holds each y (the last one beyond its top)."""
+    tops = np.array([s.frame.c[1] + s.frame.A[1][1] for s in slabs])
+    return np.minimum(np.searchsorted(tops, y, side="left"), len(slabs) - 1)
+
+
+def _rates(sc: Scenario, slabs: list[Slab], s: FloatArray, sigma: FloatArray, scale: float,
+           pointwise: bool) -> FloatArray:
+    """The inclusion's rates for the adversary's signs ``sigma`` (the band constant per slab, or |error| here)."""
+    v = sc.aircraft.speed
+    out = np.empty_like(s)
+    out[:, 0], out[:, 1] = -v * np.sin(s[:, 2]), v * np.cos(s[:, 2])
+    k = _slab_of(slabs, s[:, 1])
+    true = closed_loop_field(sc, s)[:, 2] if pointwise else None
+    for j in np.unique(k):
+        m = k == j
+        sl = slabs[j]
+        model = sl.model.evaluate(sl.frame.to_w(s[m]))
+        band = np.abs(true[m] - model) if true is not None else sl.band
+        out[m, 2] = model + sigma[m] * scale * band
+    return out
+
+
+def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, collar: float,
+            rng: np.random.Generator, pointwise: bool = False, record: list | None = None,
+            confine: bool = True) -> tuple[FloatArray, FloatArray]:
+    """Per start, whether some policy's trajectory of the inclusion escapes, and whether one enters a grown obstacle.
+
+    ``record``: every 4th step's states are appended to it; ``confine=False``: leaving a
+    tube does not end a trajectory (each slab's model is used beyond its tube), for the
+    reach of the inclusion.
+    """
+    n, p = len(starts), len(POLICIES)
+    s = np.repeat(starts, p, axis=0)
+    pol = np.tile(np.arange(p), n)
+    tele = rng.choice([-1.0, 1.0], size=len(s))
+    alive = np.ones(len(s), dtype=bool)
+    bad = np.zeros(len(s), dtype=bool)
+    crash = np.zeros(len(s), dtype=bool)
+    top, dom = slabs[-1].frame.c[1] + slabs[-1].frame.A[1][1], sc.domain
+    for step in range(int(4 * (dom.y[1] - dom.y[0]) / (sc.aircraft.speed * DT)) + 10):
+        idx = np.flatnonzero(alive)
+        if not len(idx):
+            break
+        cur = s[idx]
+        if record is not None and step % 4 == 0:
+            record.append(cur.copy())
+        k = _slab_of(slabs, cur[:, 1])
+        w = np.empty_like(cur)
+        for j in np.unique(k):
+            m = k == j
+            w[m] = slabs[j].frame.to_w(cur[m])
+        flip = rng.random(len(idx)) < DT / 0.1
+        tele[idx[flip]] *= -1
+        pi = pol[idx]
+        sigma = np.select([pi == 0, pi == 1, pi == 2, pi == 3],
+                          [np.ones(len(idx)), -np.ones(len(idx)), np.sign(w[:, 2]) + (w[:, 2] == 0),
+                           -np.sign(w[:, 0]) - (w[:, 0] == 0)], tele[idx])
+        inside_x = (cur[:, 0] >= dom.x[0]) & (cur[:, 0] <= dom.x[1])
+        out_tube = inside_x & ((np.abs(w[:, 0]) > 1) | (np.abs(w[:, 2]) > 1)) & confine
+        hit = np.zeros(len(idx), dtype=bool)
+        for poly in sc.polygons:
+            hit |= distance_to_polygon(cur[:, :2], poly) < collar
+        ended = cur[:, 1] >= top
+        crash[idx] |= hit
+        bad[idx] |= out_tube | hit | (ended & inside_x & (top < dom.y[1] - 1e-9))
+        done = out_tube | hit | ended | ~inside_x
+        alive[idx[done]] = False
+        live = ~done
+        c, sg = cur[live], sigma[live]
+        k1 = _rates(sc, slabs, c, sg, scale, pointwise)
+        k2 = _rates(sc, slabs, c + 0.5 * DT * k1, sg, scale, pointwise)
+        k3 = _rates(sc, slabs, c + 0.5 * DT * k2, sg, scale, pointwise)
+        k4 = _rates(sc, slabs, c + DT * k3, sg, scale, pointwise)
+        s[idx[live]] = c + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return bad.reshape(n, p).any(axis=1), crash.reshape(n, p).any(axis=1)
+
+
+def reach_tubes(sc: Scenario, opts: CellOptions, slabs: list[Slab], starts: FloatArray, rounds: int,
+                pointwise: bool) -> None:
+    """Tubes refitted to the reach of the inclusion at x1, ``rounds`` times; a row per round."""
+    true_seen, _ = _propagate(sc, starts, sc.domain.y[1])
+    for it in range(1, rounds + 1):
+        reach: list = []
+        escapes(sc, slabs, starts, 1.0, opts.collar, np.random.default_rng([opts.seed, 31]), pointwise, reach, False)
+        states = np.concatenate(reach + [true_seen])
+        frames = []
+        for sl in slabs:
+            a, b = sl.frame.c[1] - sl.frame.A[1][1], sl.frame.c[1] + sl.frame.A[1][1]
+            part = states[(states[:, 1] >= a) & (states[:, 1] <= b)]
+            if not np.all(np.isfinite(part)) or np.max(np.abs(part[:, 2])) > np.pi:
+                print(f"| {sc.name} | {it} | diverged | - | - | - | - | - |", flush=True)
+                return
+            frames.append(_fit_frame(part, a, b, opts.margin))
+        rng = np.random.default_rng([opts.seed, 11, it])
+        slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, True) for f in frames]
+        bad, crash = escapes(sc, slabs, starts, 1.0, opts.collar, np.random.default_rng([opts.seed, 31]), pointwise)
+        heads = [heading_range(f) for f in frames]
+        print(f"| {sc.name} | {it} | {max(f.A[0][0] for f in frames):.2f} | {max(f.A[2][2] for f in frames):.2f} | "
+              f"[{min(h[0] for h in heads):.2f}, {max(h[1] for h in heads):.2f}] | "
+              f"{max(s.band for s in slabs):.2f} | {np.mean(bad):.2f} | {np.mean(crash):.2f} |", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--only", nargs="+", default=["forest3", "3:2", "4:2", "4:7", "5:4", "6:4", "6:9"])
+    ap.add_argument("--scales", nargs="+", type=float, default=[0.0, 0.01, 0.02, 0.03, 0.05, 0.1, 0.25, 1.0])
+    ap.add_argument("--starts", type=int, default=300)
+    ap.add_argument("--pointwise", action="store_true",
+                    help="the band at each state is the model's own |error| there (the tightest state-dependent band)")
+    ap.add_argument("--reach-tubes", type=int, default=0, metavar="ROUNDS",
+                    help="instead: refit the tubes to the reach of the inclusion (x1) this many rounds")
+    add_margin(ap)
+    args = ap.parse_args()
+    opts = CellOptions.trusted(**margin(args))
+    print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad; collar {opts.collar:g} m; "
+          f"policies {', '.join(POLICIES)}")
+    if args.reach_tubes:
+        print("band: " + ("the pointwise |error| of the model" if args.pointwise else "each slab's constant band"))
+        print("| forest | round | largest r_x [m] | largest r_psi [rad] | headings [rad] | largest band [rad/s] | "
+              "escapes (x1) | into an obstacle |")
+        print("|---|---|---|---|---|---|---|---|")
+    head = " | ".join(f"x{c:g}" for c in args.scales)
+    if not args.reach_tubes:
+        print("band: " + ("the pointwise |error| of the model (state-dependent)" if args.pointwise else
+                          "each slab's constant band"))
+        print(f"| forest | slabs | largest band [rad/s] | {head} | first scale with an escape | "
+              "into an obstacle at the largest scale | time / scale 0 |")
+        print("|---|---|---|" + "---|" * len(args.scales) + "---|---|---|")
+    for name in args.only:
+        sc = scenario(name)
+        pieces, _ = passing_pieces(sc, opts)
+        pieces, _ = split_unposed(sc, pieces, opts)
+        if not pieces:
+            print(f"| {sc.name} | - | - |" + " - |" * len(args.scales) + " no piece | - |", flush=True)
+            continue
+        box = pieces[0].box
+        rng = np.random.default_rng([opts.seed, 11])  # the draws of region.certify_piece
+        frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
+        slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, True) for f in frames]
+        lo, hi = (np.asarray(b, dtype=float) for b in box)
+        draw = np.random.default_rng([opts.seed, 29])
+        starts = np.concatenate([draw.uniform(lo, hi, size=(args.starts, 3)), piece_corners((lo, hi))])
+        if args.reach_tubes:
+            reach_tubes(sc, opts, slabs, starts, args.reach_tubes, args.pointwise)
+            continue
+        cells, first, base = [], "none", float("nan")
+        for scale in args.scales:
+            t0 = time.perf_counter()
+            bad, crash = escapes(sc, slabs, starts, scale, opts.collar, np.random.default_rng([opts.seed, 31]),
+                                 args.pointwise)
+            sec = time.perf_counter() - t0
+            base = sec if np.isnan(base) else base
+            cells.append(f"{np.mean(bad):.2f}")
+            if bad.any() and first == "none":
+                first = f"{scale:g}"
+        into = f"{np.mean(crash):.2f}"
+        print(f"| {sc.name} | {len(slabs)} | {max(s.band for s in slabs):.2f} | {' | '.join(cells)} | {first} | "
+              f"{into} | {sec / base:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
