@@ -351,7 +351,7 @@ def test_split_unposed_drops_the_quarter_whose_flight_turns_sideways():
     from uavcert.tubes import _propagate
 
     sc = random_forest(4, seed=5)
-    opts = CellOptions.paper()
+    opts = CellOptions.paper(psi_strips=1)  # x strips only: one piece (the default grid cuts it in psi first)
     pieces, _ = passing_pieces(sc, opts)
     kept, dropped = split_unposed(sc, pieces, opts)
     assert len(pieces) == 1 and kept and dropped and pieces[0] not in kept
