@@ -2,9 +2,10 @@
 
 :func:`verify_region` is readable in one screen:
 
-1. :func:`passing_pieces`: X0 is cut into strips in x; true-loop runs from each strip say on
-   which side they pass every obstacle; neighbouring strips of one class form a piece, and
-   a strip whose runs disagree is left out (the margin around a split line).
+1. :func:`passing_pieces`: X0 is cut into strips in x (and, where they keep too little, a
+   grid in x and psi); true-loop runs from each strip say on which side they pass every
+   obstacle; neighbouring strips of one class form a piece, and a strip whose runs
+   disagree is left out (the margin around a split line).
    :func:`split_unposed` halves a piece whose tubes would leave the guarded heading range.
 2. :func:`certify_piece` per piece (in parallel through ``mapper``): tubes from the
    piece's true-loop runs, a psi' model (and band) per slab, the joint SOS program of all
