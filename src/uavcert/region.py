@@ -281,7 +281,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     pieces, dropped = passing_pieces(scenario, opts)
     pieces, more = split_unposed(scenario, pieces, opts)
     dropped += more
-    say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} boxes of X0 left out)")
+    say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} boxes of X0 left out); solving their "
+        "chains, one joint SOS program each (1.5-6 min per chain on one core)")
     chains = tuple(run(certify_piece, [(scenario, p, opts) for p in pieces]))
     rng = np.random.default_rng([opts.seed, 13])
     x0 = scenario.initial_set.sample(rng, opts.coverage_samples)
