@@ -75,7 +75,7 @@ def _slab_of(slabs: list[Slab], y: FloatArray) -> FloatArray:
 
 def _rates(sc: Scenario, slabs: list[Slab], s: FloatArray, sigma: FloatArray, scale: float,
            pointwise: bool) -> FloatArray:
-    """The inclusion's rates for the adversary's signs ``sigma`` (the band constant per slab, or |error| here)."""
+    """The inclusion's rates [m/s, m/s, rad/s] for the adversary's signs ``sigma`` (band per slab, or |error| here)."""
     v = sc.aircraft.speed
     out = np.empty_like(s)
     out[:, 0], out[:, 1] = -v * np.sin(s[:, 2]), v * np.cos(s[:, 2])
@@ -94,6 +94,9 @@ def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, c
             rng: np.random.Generator, pointwise: bool = False, record: list | None = None,
             confine: bool = True) -> tuple[FloatArray, FloatArray]:
     """Per start, whether some policy's trajectory of the inclusion escapes, and whether one enters a grown obstacle.
+
+    ``starts``: ``(n, 3)`` states [m, m, rad]; ``collar`` [m]. A trajectory that becomes
+    non-finite or is still flying when the step limit runs out counts as an escape.
 
     ``record``: every 4th step's states are appended to it; ``confine=False``: leaving a
     tube does not end a trajectory (each slab's model is used beyond its tube), for the
@@ -131,9 +134,10 @@ def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, c
         for poly in sc.polygons:
             hit |= distance_to_polygon(cur[:, :2], poly) < collar
         ended = cur[:, 1] >= top
+        lost = ~np.all(np.isfinite(cur), axis=1)  # a state that is not finite is no safe exit
         crash[idx] |= hit
-        bad[idx] |= out_tube | hit | (ended & inside_x & (top < dom.y[1] - 1e-9))
-        done = out_tube | hit | ended | ~inside_x
+        bad[idx] |= out_tube | hit | lost | (ended & inside_x & (top < dom.y[1] - 1e-9))
+        done = out_tube | hit | ended | ~inside_x | lost
         alive[idx[done]] = False
         live = ~done
         c, sg = cur[live], sigma[live]
@@ -142,6 +146,7 @@ def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, c
         k3 = _rates(sc, slabs, c + 0.5 * DT * k2, sg, scale, pointwise)
         k4 = _rates(sc, slabs, c + DT * k3, sg, scale, pointwise)
         s[idx[live]] = c + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    bad |= alive  # still flying when the step limit ran out: not shown safe
     return bad.reshape(n, p).any(axis=1), crash.reshape(n, p).any(axis=1)
 
 
@@ -157,7 +162,7 @@ def reach_tubes(sc: Scenario, opts: CellOptions, slabs: list[Slab], starts: Floa
         for sl in slabs:
             a, b = sl.frame.c[1] - sl.frame.A[1][1], sl.frame.c[1] + sl.frame.A[1][1]
             part = states[(states[:, 1] >= a) & (states[:, 1] <= b)]
-            if not np.all(np.isfinite(part)) or np.max(np.abs(part[:, 2])) > np.pi:
+            if not np.all(np.isfinite(states)) or not len(part) or np.max(np.abs(part[:, 2])) > np.pi:
                 print(f"| {sc.name} | {it} | diverged | - | - | - | - | - |", flush=True)
                 return
             frames.append(_fit_frame(part, a, b, opts.margin))
@@ -181,6 +186,7 @@ def main() -> None:
                     help="instead: refit the tubes to the reach of the inclusion (x1) this many rounds")
     add_margin(ap)
     args = ap.parse_args()
+    args.scales = sorted(args.scales)
     opts = CellOptions.trusted(**margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad; collar {opts.collar:g} m; "
           f"policies {', '.join(POLICIES)}")

@@ -235,7 +235,7 @@ def test_straddled_toy_forest_splits_into_two_classes():
     pieces, dropped = passing_pieces(sc, opts)
     assert {p.side for p in pieces} == {"L", "R"} and dropped
     assert passing_pieces(sc, opts.updated(psi_strips=1))[0] == ()  # x strips alone: every strip is mixed
-    assert passing_pieces(sc, TOY.updated(strips=8, runs=64, min_runs=4)) == (pieces, dropped)  # so the default grids
+    assert CellOptions().psi_strips == 4  # so the default classifies this grid where the strips keep nothing
     rng = np.random.default_rng(9)
     for p in pieces:
         lo, hi = p.box
@@ -313,8 +313,9 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
     """A stand-in classifier by hand. forest3's X0 is x [-1, 1] m, psi [-0.1, 0.1] rad, y [-10, -8] m: 0.8.
 
     Strips that keep 0.76 of it (95 %) are the answer and the grid is never classified;
-    strips that keep 0.4 (50 %) make the grid classified, and the grid's 0.64 wins
-    (0.4 < 0.9 * 0.64); a grid of 0.42 loses to strips of 0.4 (0.4 >= 0.9 * 0.42).
+    strips that keep 0.704 (88 %) or 0.4 make the grid classified: its 0.64 wins over 0.4
+    (0.4 < 0.9 * 0.64), and loses to 0.704 (>= 0.9 * 0.76); a grid of 0.42 loses to strips of
+    0.4 (0.4 >= 0.9 * 0.42). The winner's pieces come with its own left-out boxes.
     """
     import uavcert.region as region
     from uavcert.cells import Piece
@@ -327,18 +328,21 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
         def fake(scenario, opts):
             calls.append(opts.psi_strips)
             keep = strip_keep if opts.psi_strips == 1 else grid_keep
-            return (Piece((-1.0, -10.0, -0.1), (-1.0 + keep / 0.4, -8.0, 0.1), "L"),), ()
+            box = ((float(opts.psi_strips), 0.0, 0.0), (1.0, 1.0, 1.0))  # names the partition
+            return (Piece((-1.0, -10.0, -0.1), (-1.0 + keep / 0.4, -8.0, 0.1), "L"),), (box,)
         return fake
 
-    monkeypatch.setattr(region, "_grid_pieces", stand_in(0.76, 0.8))
-    assert region.passing_pieces(sc, TOY)[0][0].volume == pytest.approx(0.76) and calls == [1]
-    calls.clear()
-    monkeypatch.setattr(region, "_grid_pieces", stand_in(0.4, 0.64))
-    assert region.passing_pieces(sc, TOY)[0][0].volume == pytest.approx(0.64) and calls == [1, 4]
-    monkeypatch.setattr(region, "_grid_pieces", stand_in(0.4, 0.42))
-    assert region.passing_pieces(sc, TOY)[0][0].volume == pytest.approx(0.4)
-    calls.clear()
-    assert region.passing_pieces(sc, TOY.updated(psi_strips=1))[0][0].volume == pytest.approx(0.4) and calls == [1]
+    def answer(strip_keep, grid_keep, opts=TOY):
+        calls.clear()
+        monkeypatch.setattr(region, "_grid_pieces", stand_in(strip_keep, grid_keep))
+        pieces, dropped = region.passing_pieces(sc, opts)
+        return round(pieces[0].volume, 9), dropped[0][0][0], list(calls)
+
+    assert answer(0.76, 0.8) == (0.76, 1.0, [1])
+    assert answer(0.704, 0.76) == (0.704, 1.0, [1, 4])
+    assert answer(0.4, 0.64) == (0.64, 4.0, [1, 4])
+    assert answer(0.4, 0.42) == (0.4, 1.0, [1, 4])
+    assert answer(0.4, 0.64, TOY.updated(psi_strips=1)) == (0.4, 1.0, [1])
 
 
 @pytest.mark.slow

@@ -74,7 +74,7 @@ class CellOptions:
         split line). Where the strips' pieces hold less than 90 % of X0 (split lines that
         run across x and psi mix every strip, as on ``forest3-straddled``), a grid of
         ``strips`` by ``psi_strips`` cells is classified too and kept unless the strips'
-        pieces hold at least 90 % of its volume (it costs more pieces, one chain each);
+        pieces hold at least 90 % of what its pieces hold (it costs more pieces, one chain each);
         ``psi_strips=1``: strips only.
     max_pieces
         At most this many pieces (the largest) get a chain; the rest are left out.

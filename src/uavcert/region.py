@@ -89,7 +89,8 @@ def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, 
     Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
     (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
     strip), the grid of ``opts.psi_strips`` rows in psi is tried too, and the strips are
-    kept when their pieces hold at least 90 % of the grid's volume (fewer chains to solve).
+    kept when their pieces hold at least 90 % of what the grid's pieces hold (fewer chains
+    to solve).
     """
     strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1))
     if opts.psi_strips == 1 or sum(p.volume for p in strips[0]) >= STRIPS_ENOUGH * scenario.initial_set.volume:
