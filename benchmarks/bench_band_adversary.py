@@ -57,10 +57,10 @@ from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.geometry import distance_to_polygon  # noqa: E402
-from uavcert.region import passing_pieces, split_unposed  # noqa: E402
+from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.simulate import closed_loop_field  # noqa: E402
-from uavcert.tubes import Slab, _fit_frame, _propagate, fit_slab, heading_range, piece_corners, plan_frames  # noqa: E402
+from uavcert.tubes import Slab, _fit_frame, _propagate, fit_slab, heading_range, piece_corners  # noqa: E402
 
 FloatArray = np.ndarray
 POLICIES = ("+", "-", "v out", "u out", "telegraph")
@@ -210,9 +210,7 @@ def main() -> None:
             print(f"| {sc.name} | - | - |" + " - |" * len(args.scales) + " no piece | - |", flush=True)
             continue
         box = pieces[0].box
-        rng = np.random.default_rng([opts.seed, 11])  # the draws of region.certify_piece
-        frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
-        slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, True) for f in frames]
+        _, slabs = plan_piece(sc, box, opts)
         lo, hi = (np.asarray(b, dtype=float) for b in box)
         draw = np.random.default_rng([opts.seed, 29])
         starts = np.concatenate([draw.uniform(lo, hi, size=(args.starts, 3)), piece_corners((lo, hi))])

@@ -24,14 +24,13 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
 from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
 from uavcert.chainproof import prove_chain  # noqa: E402
-from uavcert.region import passing_pieces  # noqa: E402
-from uavcert.tubes import chain_faults, fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
+from uavcert.region import passing_pieces, plan_piece  # noqa: E402
+from uavcert.tubes import chain_faults, slab_problem, slab_sets  # noqa: E402
 
 
 def main() -> None:
@@ -51,9 +50,7 @@ def main() -> None:
             print(f"| {sc.name} | - | - | no piece | - | - | - |")
             continue
         box = pieces[0].box
-        rng = np.random.default_rng([opts.seed, 11])  # the draws of region.certify_piece
-        frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
-        slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, True) for f in frames]
+        frames, slabs = plan_piece(sc, box, opts)
         faults = chain_faults(sc, frames, box)
         if faults:
             print(f"| {sc.name} | - | - | not posed: {faults[0]} | - | - | - |")

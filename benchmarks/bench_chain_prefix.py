@@ -27,14 +27,12 @@ from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
-from uavcert.region import passing_pieces, split_unposed  # noqa: E402
+from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.tubes import (  # noqa: E402
     _propagate,
-    fit_slab,
     heading_range,
     piece_corners,
-    plan_frames,
     slab_problem,
     slab_sets,
 )
@@ -95,10 +93,7 @@ def main() -> None:
             print(f"| {sc.name} | {args.method} | no piece |" + " - |" * 10)
             continue
         box = pieces[0].box
-        rng = np.random.default_rng([opts.seed, 11])
-        frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
-        slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, args.method == "trusted")
-                 for f in frames]
+        frames, slabs = plan_piece(sc, box, opts)
         log = []
         lo, hi = 0, len(frames)  # prefix lo feasible (empty), prefix hi assumed infeasible (the whole chain)
         status, sec = prefix_status(sc, frames, slabs, box, opts, hi)

@@ -20,7 +20,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
 from _common import add_margin, margin  # noqa: E402
 
 import uavcert._sos as sos  # noqa: E402
@@ -28,9 +27,9 @@ from uavcert import _clarabel  # noqa: E402
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
 from uavcert.chainproof import prove_chain  # noqa: E402
-from uavcert.region import passing_pieces  # noqa: E402
+from uavcert.region import passing_pieces, plan_piece  # noqa: E402
 from uavcert.scenario import load_scenario  # noqa: E402
-from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
+from uavcert.tubes import slab_problem, slab_sets  # noqa: E402
 
 
 def main() -> None:
@@ -41,9 +40,7 @@ def main() -> None:
     opts = CellOptions.paper(**margin(args))
     pieces, _ = passing_pieces(sc, opts)
     box = pieces[0].box
-    rng = np.random.default_rng([opts.seed, 11])  # the draws of region.certify_piece
-    frames = plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
-    slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, False) for f in frames]
+    frames, slabs = plan_piece(sc, box, opts)
     sets = [slab_sets(sc, frames, k, box, opts.collar) for k in range(len(frames))]
     turn = [abs(f.matrix[2, 1]) > 0.05 for f in frames]
     around = [6 if any(turn[max(0, k - 1):k + 2]) else 4 for k in range(len(frames))]

@@ -32,9 +32,9 @@ from uavcert.chainproof import prove_chain
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
-from uavcert.tubes import chain_faults, fit_slab, piece_corners, plan_frames, slab_problem, slab_sets
+from uavcert.tubes import Frame, Slab, chain_faults, fit_slab, piece_corners, plan_frames, slab_problem, slab_sets
 
-__all__ = ["passing_pieces", "split_unposed", "certify_piece", "verify_region", "sample_cells"]
+__all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
@@ -201,15 +201,26 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     return tuple(out[:opts.max_pieces]), tuple(dropped)
 
 
+def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray],
+               opts: CellOptions) -> tuple[tuple[Frame, ...], tuple[Slab, ...]]:
+    """The tubes of a piece ``box`` of X0 and each slab's psi' model (with its band for the trusted method).
+
+    The draws (seed ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that
+    calls this sees the chain that ``verify_region`` solves.
+    """
+    rng = np.random.default_rng([opts.seed, 11])
+    frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng)
+    slabs = tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
+                  for f in frames)
+    return frames, slabs
+
+
 def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
     """Tubes, local models, the joint program and its exact proof for one piece (a picklable job)."""
     scenario, piece, opts = job
     t0 = time.perf_counter()
-    rng = np.random.default_rng([opts.seed, 11])
     box = piece.box
-    frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng)
-    slabs = tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
-                  for f in frames)
+    frames, slabs = plan_piece(scenario, box, opts)
     if not frames:
         return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0)
     faults = chain_faults(scenario, frames, box)
