@@ -73,19 +73,27 @@ def _slab_of(slabs: list[Slab], y: FloatArray) -> FloatArray:
     return np.minimum(np.searchsorted(tops, y, side="left"), len(slabs) - 1)
 
 
+def _local(slabs: list[Slab], s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Each state's slab index and its coordinates w in that slab's frame."""
+    k = _slab_of(slabs, s[:, 1])
+    w = np.empty_like(s)
+    for j in np.unique(k):
+        w[k == j] = slabs[j].frame.to_w(s[k == j])
+    return k, w
+
+
 def _rates(sc: Scenario, slabs: list[Slab], s: FloatArray, sigma: FloatArray, scale: float,
            pointwise: bool) -> FloatArray:
     """The inclusion's rates [m/s, m/s, rad/s] for the adversary's signs ``sigma`` (band per slab, or |error| here)."""
     v = sc.aircraft.speed
     out = np.empty_like(s)
     out[:, 0], out[:, 1] = -v * np.sin(s[:, 2]), v * np.cos(s[:, 2])
-    k = _slab_of(slabs, s[:, 1])
+    k, w = _local(slabs, s)
     true = closed_loop_field(sc, s)[:, 2] if pointwise else None
     for j in np.unique(k):
         m = k == j
-        sl = slabs[j]
-        model = sl.model.evaluate(sl.frame.to_w(s[m]))
-        band = np.abs(true[m] - model) if true is not None else sl.band
+        model = slabs[j].model.evaluate(w[m])
+        band = np.abs(true[m] - model) if true is not None else slabs[j].band
         out[m, 2] = model + sigma[m] * scale * band
     return out
 
@@ -117,11 +125,7 @@ def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, c
         cur = s[idx]
         if record is not None and step % 4 == 0:
             record.append(cur.copy())
-        k = _slab_of(slabs, cur[:, 1])
-        w = np.empty_like(cur)
-        for j in np.unique(k):
-            m = k == j
-            w[m] = slabs[j].frame.to_w(cur[m])
+        _, w = _local(slabs, cur)
         flip = rng.random(len(idx)) < DT / 0.1
         tele[idx[flip]] *= -1
         pi = pol[idx]
@@ -190,15 +194,14 @@ def main() -> None:
     opts = CellOptions.trusted(**margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad; collar {opts.collar:g} m; "
           f"policies {', '.join(POLICIES)}")
+    print("band: " + ("the pointwise |error| of the model (state-dependent)" if args.pointwise else
+                      "each slab's constant band"))
     if args.reach_tubes:
-        print("band: " + ("the pointwise |error| of the model" if args.pointwise else "each slab's constant band"))
         print("| forest | round | largest r_x [m] | largest r_psi [rad] | headings [rad] | largest band [rad/s] | "
               "escapes (x1) | into an obstacle |")
         print("|---|---|---|---|---|---|---|---|")
-    head = " | ".join(f"x{c:g}" for c in args.scales)
-    if not args.reach_tubes:
-        print("band: " + ("the pointwise |error| of the model (state-dependent)" if args.pointwise else
-                          "each slab's constant band"))
+    else:
+        head = " | ".join(f"x{c:g}" for c in args.scales)
         print(f"| forest | slabs | largest band [rad/s] | {head} | first scale with an escape | "
               "into an obstacle at the largest scale | time / scale 0 |")
         print("|---|---|---|" + "---|" * len(args.scales) + "---|---|---|")

@@ -57,7 +57,8 @@ def _agree(a: list[set[int]], b: list[set[int]]) -> bool:
 Box = tuple[tuple[float, ...], tuple[float, ...]]
 
 STRIPS_ENOUGH = 0.9
-"""Strips in x whose pieces hold this fraction of X0 are the partition; below it the psi grid is tried too."""
+"""Strips in x whose pieces hold this fraction of X0 are the partition; below it the psi grid is tried
+too, and the strips still win when they hold this fraction of what the grid's pieces hold."""
 
 
 def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64], NDArray[np.float64],
@@ -89,15 +90,15 @@ def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, 
     Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
     (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
     strip), the grid of ``opts.psi_strips`` rows in psi is tried too, and the strips are
-    kept when their pieces hold at least 90 % of what the grid's pieces hold (fewer chains
-    to solve).
+    kept when their pieces hold at least that fraction of what the grid's pieces hold
+    (fewer chains to solve).
     """
     strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1))
-    if opts.psi_strips == 1 or sum(p.volume for p in strips[0]) >= STRIPS_ENOUGH * scenario.initial_set.volume:
+    held = sum(p.volume for p in strips[0])
+    if opts.psi_strips == 1 or held >= STRIPS_ENOUGH * scenario.initial_set.volume:
         return strips
     grid = _grid_pieces(scenario, opts)
-    kept = [sum(p.volume for p in pieces) for pieces, _ in (strips, grid)]
-    return strips if kept[0] >= 0.9 * kept[1] else grid
+    return strips if held >= STRIPS_ENOUGH * sum(p.volume for p in grid[0]) else grid
 
 
 def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
