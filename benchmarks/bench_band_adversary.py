@@ -40,13 +40,21 @@ cubic model used far beyond its tube grows without bound).
 certificate could use (a polynomial envelope >= the error) contains this inclusion, so an
 escape here refutes every state-dependent band too.
 
+``--envelope DEG`` replaces it by a polynomial envelope ``delta_k(w)`` of degree DEG per
+slab, the band a certificate could carry (:func:`fit_envelope`: the LP envelope of least
+mean above the errors on fresh tube samples, raised by its largest held-out excess, so
+it makes the constant band's statistical statement). ``--model-degree`` changes the
+degree of the slab models (the trusted preset's 3).
+
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_band_adversary.py [--only forest3 3:2]
-        [--scales 0 0.01 0.02 0.03 0.05 0.1 0.25 1] [--margin 0.6 0.2] [--pointwise]
+        [--scales 0 0.01 0.02 0.03 0.05 0.1 0.25 1] [--margin 0.6 0.2] [--pointwise | --envelope DEG]
+        [--model-degree 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -54,13 +62,27 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 from _common import add_margin, margin, scenario  # noqa: E402
+from scipy.optimize import linprog  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.geometry import distance_to_polygon  # noqa: E402
+from uavcert.polynomial import (  # noqa: E402
+    Polynomial,  # noqa: E402
+    monomial_exponents,
+    vandermonde,
+)
 from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.simulate import closed_loop_field  # noqa: E402
-from uavcert.tubes import Slab, _fit_frame, _propagate, fit_slab, heading_range, piece_corners  # noqa: E402
+from uavcert.tubes import (  # noqa: E402
+    Slab,
+    _fit_frame,
+    _propagate,
+    fit_slab,
+    heading_range,
+    piece_corners,
+    tube_samples,
+)
 
 FloatArray = np.ndarray
 POLICIES = ("+", "-", "v out", "u out", "telegraph")
@@ -83,8 +105,12 @@ def _local(slabs: list[Slab], s: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def _rates(sc: Scenario, slabs: list[Slab], s: FloatArray, sigma: FloatArray, scale: float,
-           pointwise: bool) -> FloatArray:
-    """The inclusion's rates [m/s, m/s, rad/s] for the adversary's signs ``sigma`` (band per slab, or |error| here)."""
+           pointwise: bool, envelopes: list[Polynomial] | None = None) -> FloatArray:
+    """The inclusion's rates [m/s, m/s, rad/s] for the adversary's signs ``sigma``.
+
+    The band: each slab's constant, its envelope ``max(delta_k(w), 0)`` (``envelopes``), or
+    the model's |error| at the state (``pointwise``).
+    """
     v = sc.aircraft.speed
     out = np.empty_like(s)
     out[:, 0], out[:, 1] = -v * np.sin(s[:, 2]), v * np.cos(s[:, 2])
@@ -93,14 +119,19 @@ def _rates(sc: Scenario, slabs: list[Slab], s: FloatArray, sigma: FloatArray, sc
     for j in np.unique(k):
         m = k == j
         model = slabs[j].model.evaluate(w[m])
-        band = np.abs(true[m] - model) if true is not None else slabs[j].band
+        if true is not None:
+            band = np.abs(true[m] - model)
+        elif envelopes is not None:
+            band = np.maximum(envelopes[j].evaluate(w[m]), 0.0)
+        else:
+            band = slabs[j].band
         out[m, 2] = model + sigma[m] * scale * band
     return out
 
 
 def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, collar: float,
             rng: np.random.Generator, pointwise: bool = False, record: list | None = None,
-            confine: bool = True) -> tuple[FloatArray, FloatArray]:
+            confine: bool = True, envelopes: list[Polynomial] | None = None) -> tuple[FloatArray, FloatArray]:
     """Per start, whether some policy's trajectory of the inclusion escapes, and whether one enters a grown obstacle.
 
     ``starts``: ``(n, 3)`` states [m, m, rad]; ``collar`` [m]. A trajectory that becomes
@@ -145,13 +176,62 @@ def escapes(sc: Scenario, slabs: list[Slab], starts: FloatArray, scale: float, c
         alive[idx[done]] = False
         live = ~done
         c, sg = cur[live], sigma[live]
-        k1 = _rates(sc, slabs, c, sg, scale, pointwise)
-        k2 = _rates(sc, slabs, c + 0.5 * DT * k1, sg, scale, pointwise)
-        k3 = _rates(sc, slabs, c + 0.5 * DT * k2, sg, scale, pointwise)
-        k4 = _rates(sc, slabs, c + DT * k3, sg, scale, pointwise)
+        k1 = _rates(sc, slabs, c, sg, scale, pointwise, envelopes)
+        k2 = _rates(sc, slabs, c + 0.5 * DT * k1, sg, scale, pointwise, envelopes)
+        k3 = _rates(sc, slabs, c + 0.5 * DT * k2, sg, scale, pointwise, envelopes)
+        k4 = _rates(sc, slabs, c + DT * k3, sg, scale, pointwise, envelopes)
         s[idx[live]] = c + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     bad |= alive  # still flying when the step limit ran out: not shown safe
     return bad.reshape(n, p).any(axis=1), crash.reshape(n, p).any(axis=1)
+
+
+def fit_envelope(w: FloatArray, err: FloatArray, w_held: FloatArray, err_held: FloatArray,
+                 degree: int) -> tuple[Polynomial, int]:
+    """A polynomial ``delta(w)`` of ``degree`` above the errors ``err`` [rad/s] at ``w``, raised to hold out-of-sample.
+
+    The LP ``min sum_i delta(w_i)`` subject to ``delta(w_i) >= |err_i|`` (the envelope
+    with the least mean over the tube's samples), then its constant term raised by the
+    largest excess ``|err_j| - delta(w_j)`` on the held-out samples (if positive). So
+    ``|error| <= delta`` on every held-out sample, and with confidence 0.95 on at least a
+    fraction ``1 - ln(20) / len(w_held)`` of the tube: the statement of the constant band
+    (degree 0 gives the largest error over both sets). Returns the envelope and the
+    number of held-out samples behind it.
+    """
+    mons = monomial_exponents(3, degree)
+    vand = vandermonde(w, mons)
+    res = linprog(vand.mean(axis=0), A_ub=-vand, b_ub=-np.abs(err), bounds=[(None, None)] * len(mons),
+                  method="highs")
+    coef = np.asarray(res.x, dtype=np.float64) if res.status == 0 else np.zeros(len(mons))
+    if res.status != 0:
+        coef[0] = float(np.max(np.abs(err))) if len(err) else 0.0
+    env = Polynomial(mons, coef)
+    excess = float(np.max(np.abs(err_held) - env.evaluate(w_held))) if len(w_held) else math.inf
+    if excess > 0:
+        coef = coef.copy()
+        coef[0] += excess * (1 + 1e-9)
+        env = Polynomial(mons, coef)
+    return env, len(w_held)
+
+
+def slab_envelopes(sc: Scenario, slabs: list[Slab], opts: CellOptions, degree: int) -> tuple[list[Polynomial],
+                                                                                        float, float]:
+    """Each slab's error envelope of ``degree`` (:func:`uavcert.tubes.fit_envelope`, fresh samples of its tube).
+
+    Also returns the largest mean envelope and the largest mean constant band [rad/s]
+    over the slabs (means on the fitting samples).
+    """
+    rng = np.random.default_rng([opts.seed, 37])
+    out, env_mean, band_mean = [], 0.0, 0.0
+    for sl in slabs:
+        w, st = tube_samples(sc, sl.frame, opts.samples, rng, opts.collar)
+        wt, stt = tube_samples(sc, sl.frame, opts.samples, rng, opts.collar)
+        err = closed_loop_field(sc, st)[:, 2] - sl.model.evaluate(w)
+        errt = closed_loop_field(sc, stt)[:, 2] - sl.model.evaluate(wt)
+        env, _ = fit_envelope(w, err, wt, errt, degree)
+        out.append(env)
+        env_mean = max(env_mean, float(np.mean(np.maximum(env.evaluate(w), 0.0))))
+        band_mean = max(band_mean, sl.band)
+    return out, env_mean, band_mean
 
 
 def reach_tubes(sc: Scenario, opts: CellOptions, slabs: list[Slab], starts: FloatArray, rounds: int,
@@ -186,15 +266,21 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=300)
     ap.add_argument("--pointwise", action="store_true",
                     help="the band at each state is the model's own |error| there (the tightest state-dependent band)")
+    ap.add_argument("--envelope", type=int, default=None, metavar="DEG",
+                    help="the band at each state is the slab's fitted error envelope of this degree in w")
     ap.add_argument("--reach-tubes", type=int, default=0, metavar="ROUNDS",
                     help="instead: refit the tubes to the reach of the inclusion (x1) this many rounds")
+    ap.add_argument("--model-degree", type=int, default=CellOptions.model_degree,
+                    help="degree of each slab's psi' model (the trusted preset's: %(default)s)")
     add_margin(ap)
     args = ap.parse_args()
     args.scales = sorted(args.scales)
-    opts = CellOptions.trusted(**margin(args))
+    opts = CellOptions.trusted(model_degree=args.model_degree, **margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad; collar {opts.collar:g} m; "
+          f"psi' models of degree {opts.model_degree}; "
           f"policies {', '.join(POLICIES)}")
     print("band: " + ("the pointwise |error| of the model (state-dependent)" if args.pointwise else
+                      f"each slab's error envelope of degree {args.envelope} in w" if args.envelope is not None else
                       "each slab's constant band"))
     if args.reach_tubes:
         print("| forest | round | largest r_x [m] | largest r_psi [rad] | headings [rad] | largest band [rad/s] | "
@@ -220,18 +306,22 @@ def main() -> None:
         if args.reach_tubes:
             reach_tubes(sc, opts, slabs, starts, args.reach_tubes, args.pointwise)
             continue
+        envs, label = None, f"{max(s.band for s in slabs):.2f}"
+        if args.envelope is not None:
+            envs, env_mean, band_max = slab_envelopes(sc, list(slabs), opts, args.envelope)
+            label = f"{band_max:.2f} (largest mean envelope {env_mean:.2f})"
         cells, first, base = [], "none", float("nan")
         for scale in args.scales:
             t0 = time.perf_counter()
-            bad, crash = escapes(sc, slabs, starts, scale, opts.collar, np.random.default_rng([opts.seed, 31]),
-                                 args.pointwise)
+            bad, crash = escapes(sc, list(slabs), starts, scale, opts.collar, np.random.default_rng([opts.seed, 31]),
+                                 args.pointwise, envelopes=envs)
             sec = time.perf_counter() - t0
             base = sec if np.isnan(base) else base
             cells.append(f"{np.mean(bad):.2f}")
             if bad.any() and first == "none":
                 first = f"{scale:g}"
         into = f"{np.mean(crash):.2f}"
-        print(f"| {sc.name} | {len(slabs)} | {max(s.band for s in slabs):.2f} | {' | '.join(cells)} | {first} | "
+        print(f"| {sc.name} | {len(slabs)} | {label} | {' | '.join(cells)} | {first} | "
               f"{into} | {sec / base:.2f} |", flush=True)
 
 

@@ -9,6 +9,7 @@ import json
 import math
 import platform
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -554,6 +555,37 @@ def test_worker_processes_run_one_blas_thread_each():
         assert _blas_threads(0) == [2]
         assert process_map(2)(_blas_threads, [0, 1]) == [[1], [1]]
         assert [r for _, r, _ in execute(_blas_threads, [0, 1], workers=2)] == [[1], [1]]
+
+
+def _wait_for(job: tuple[str, float]) -> bool:
+    """Wait up to ``job[1]`` s for the file ``job[0]`` to exist (no file name: return at once)."""
+    import pathlib
+
+    path, limit = job
+    t0 = time.monotonic()
+    while path and not pathlib.Path(path).exists():
+        if time.monotonic() - t0 > limit:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def test_process_imap_yields_each_result_while_later_tasks_still_run(tmp_path):
+    """The second task waits for a file the caller writes only after it got the first result.
+
+    A map that returned its results all at once would let the second task time out
+    (False); in order and lazily it sees the file (True).
+    """
+    from uavcert.campaign import process_imap
+
+    flag = tmp_path / "got-first"
+    got = []
+    for res in process_imap(2)(_wait_for, [("", 0.0), (str(flag), 30.0)]):
+        got.append(res)
+        flag.touch()
+    assert got == [True, True]
+    assert list(process_imap(1)(abs, [-1, -2, 3])) == [1, 2, 3]
+    assert list(process_imap(2)(abs, [-4])) == [4]
 
 
 @pytest.mark.parametrize(("change", "where"), [

@@ -133,14 +133,23 @@ def free():
 
 @pytest.mark.slow
 def test_free_toy_answer_is_the_same_with_worker_processes(free):
-    """The chains and the true-loop runs through a 2-process mapper: the same region answer."""
-    from uavcert.campaign import process_map
+    """The chains and the true-loop runs through 2-process mappers: the same region answer.
+
+    With the lazy mapper each chain is named in a progress line as it is done.
+    """
+    from uavcert.campaign import process_imap, process_map
     from uavcert.region import verify_region
 
     sc, r = free
     p = verify_region(sc, TOY, mapper=process_map(2))
     assert (p.status, p.coverage, p.true_loop_runs, p.true_loop_collisions) == (
         r.status, r.coverage, r.true_loop_runs, r.true_loop_collisions)
+    said: list[str] = []
+    q = verify_region(sc, TOY, mapper=process_imap(2), progress=said.append)
+    assert (q.status, q.coverage) == (r.status, r.coverage)
+    lines = [m for m in said if m.startswith("chain ")]
+    assert [m.split(" ")[1] for m in lines] == [f"{i + 1}/{len(r.chains)}" for i in range(len(r.chains))]
+    assert all(("proved" in m) == c.certified for m, c in zip(lines, r.chains, strict=True))
     for a, b in zip(p.chains, r.chains, strict=True):
         assert all(np.array_equal(x.coefficients, y.coefficients) for x, y in zip(a.barriers, b.barriers, strict=True))
 

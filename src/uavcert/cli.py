@@ -386,12 +386,12 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
         return EXIT_USAGE
     out = prepare_out_dir(args.out if args.out is not None else Path("out") / output_folder_name(scenario))
     _check_not_folder(out / "certificate.json", "--out")
-    from uavcert.campaign import process_map
+    from uavcert.campaign import process_imap
     from uavcert.cellfile import write_region_certificate
     from uavcert.region import verify_region
 
     try:
-        r = verify_region(scenario, opts, mapper=process_map(args.workers),
+        r = verify_region(scenario, opts, mapper=process_imap(args.workers),
                           progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
     except ValueError as exc:
         print(f"uavcert verify: error: {exc}", file=sys.stderr)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -37,7 +37,9 @@ from uavcert.tubes import Frame, Slab, chain_faults, fit_slab, piece_corners, pl
 __all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
-Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
+"""``map``-like: the results in the jobs' order, as a list or yielded one by one (then each chain is
+reported as it is done)."""
 
 
 def _sides(side: NDArray[np.int8]) -> list[set[int]]:
@@ -272,6 +274,18 @@ TRUE_LOOP_CHUNKS = 2
 independent, so the counts are those of one batch)."""
 
 
+def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions, run: Mapper,
+                  say: Callable[[str], None]) -> tuple[ChainResult, ...]:
+    """:func:`certify_piece` for every piece through ``run``, saying each chain's answer as it comes."""
+    chains: list[ChainResult] = []
+    for ch in run(certify_piece, [(scenario, p, opts) for p in pieces]):
+        chains.append(ch)
+        answer = "proved" if ch.certified else ch.why()
+        say(f"chain {len(chains)}/{len(pieces)} (class {ch.piece.side}, "
+            f"{ch.piece.volume / scenario.initial_set.volume:.1%} of X0): {answer} ({ch.seconds:.0f} s)")
+    return tuple(chains)
+
+
 def verify_region(scenario: Scenario, options: CellOptions | None = None, *, mapper: Mapper | None = None,
                   progress: Callable[[str], None] | None = None) -> RegionVerification:
     """Certify the region of X0 that slab chains can prove safe; see the module docstring.
@@ -294,9 +308,10 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     pieces, dropped = passing_pieces(scenario, opts)
     pieces, more = split_unposed(scenario, pieces, opts)
     dropped += more
-    say(f"{len(pieces)} pieces of X0 by passing class ({len(dropped)} boxes of X0 left out); solving their "
-        "chains, one joint SOS program each (1.5-6 min per chain on one core)")
-    chains = tuple(run(certify_piece, [(scenario, p, opts) for p in pieces]))
+    say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class ({len(dropped)} "
+        f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "
+        "each (1.5-6 min per chain on one core)")
+    chains = _solve_chains(scenario, pieces, opts, run, say)
     rng = np.random.default_rng([opts.seed, 13])
     x0 = scenario.initial_set.sample(rng, opts.coverage_samples)
     inside = region_mask(scenario, chains, x0)
@@ -308,7 +323,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     dom_frac = float(np.mean(region_mask(scenario, chains, dom)))
     say("true loop from the certified set")
     starts = sample_cells(scenario, chains, opts.true_loop, rng)
-    parts = run(_true_loop, [(scenario, c, opts.collar) for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)])
+    chunks = [c for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)]
+    parts = list(run(_true_loop, [(scenario, c, opts.collar) for c in chunks]))
     runs, bad = sum(p[0] for p in parts), sum(p[1] for p in parts)
     covered = sum(c.piece.volume for c in chains if c.certified) / scenario.initial_set.volume
     reasons = []

@@ -5,7 +5,8 @@ Modules: ``_engine`` (local process pools, Dask), ``_config`` (the campaign file
 HTML summary), ``_tune`` (gain search).
 
 The rest of the package never starts processes itself; it takes a ``mapper`` (a function
-like ``map``) and this module supplies real ones (:func:`process_map`).
+like ``map``) and this module supplies real ones (:func:`process_map`, and
+:func:`process_imap`, which yields each result as it is done).
 
 A **campaign** (``uavcert campaign CONFIG.toml --out DIR``) draws random forests from a
 distribution, pairs each with every controller (and sensor) of the config, and runs one
@@ -42,6 +43,7 @@ from uavcert.campaign._config import cell_options as cell_options
 from uavcert.campaign._config import load_campaign as load_campaign
 from uavcert.campaign._engine import default_workers as default_workers
 from uavcert.campaign._engine import execute as execute
+from uavcert.campaign._engine import process_imap as process_imap
 from uavcert.campaign._engine import process_map as process_map
 from uavcert.campaign._stats import campaign_statistics as campaign_statistics
 from uavcert.campaign._stats import format_statistics as format_statistics
@@ -63,6 +65,7 @@ from uavcert.campaign._tune import tune as tune
 from uavcert.campaign._tune import write_tuned as write_tuned
 
 __all__ = [
+    "process_imap",
     "process_map",
     "default_workers",
     "execute",

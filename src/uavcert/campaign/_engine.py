@@ -16,7 +16,7 @@ from typing import Any
 
 from uavcert.errors import ScenarioError
 
-__all__ = ["default_workers", "process_map", "execute", "restore_malloc_thresholds"]
+__all__ = ["default_workers", "process_map", "process_imap", "execute", "restore_malloc_thresholds"]
 
 def default_workers() -> int:
     """Number of usable cores (``os.sched_getaffinity`` where available)."""
@@ -178,6 +178,39 @@ def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], S
             raise
         pool.shutdown(wait=True)
         return results
+
+    return run
+
+
+def process_imap(workers: int | None = None) -> Callable[[Callable[[Any], Any], Sequence[Any]], Iterator[Any]]:
+    """As :func:`process_map`, but the function yields each result, in order, as soon as it is done.
+
+    So a caller can report progress while the later tasks still run (``verify_region``
+    names each chain as it is proved). All tasks are submitted at once; leaving the
+    iteration early, a Ctrl-C or a task that raises kills the workers at once.
+
+    Examples
+    --------
+    >>> list(process_imap(2)(abs, [-1, -2, 3]))
+    [1, 2, 3]
+    """
+    n_workers = workers or default_workers()
+
+    def run(fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        jobs = list(items)
+        if n_workers <= 1 or len(jobs) <= 1:
+            for x in jobs:
+                yield fn(x)
+            return
+        pool = _new_pool(min(n_workers, len(jobs)))
+        try:
+            futures = [pool.submit(fn, x) for x in jobs]
+            for fut in futures:
+                yield fut.result()
+        except BaseException:  # Ctrl-C, a task raised, or the caller stopped iterating
+            _kill_workers(pool)
+            raise
+        pool.shutdown(wait=True)
 
     return run
 
