@@ -215,10 +215,10 @@ def fit_envelope(w: FloatArray, err: FloatArray, w_held: FloatArray, err_held: F
 
 def slab_envelopes(sc: Scenario, slabs: list[Slab], opts: CellOptions, degree: int) -> tuple[list[Polynomial],
                                                                                         float, float]:
-    """Each slab's error envelope of ``degree`` (:func:`uavcert.tubes.fit_envelope`, fresh samples of its tube).
+    """Each slab's error envelope of ``degree`` (:func:`fit_envelope`, fresh samples of its tube).
 
-    Also returns the largest mean envelope and the largest mean constant band [rad/s]
-    over the slabs (means on the fitting samples).
+    Also returns the largest mean envelope over the slabs (means on the fitting samples)
+    and the largest constant band [rad/s].
     """
     rng = np.random.default_rng([opts.seed, 37])
     out, env_mean, band_mean = [], 0.0, 0.0
@@ -264,16 +264,20 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", default=["forest3", "3:2", "4:2", "4:7", "5:4", "6:4", "6:9"])
     ap.add_argument("--scales", nargs="+", type=float, default=[0.0, 0.01, 0.02, 0.03, 0.05, 0.1, 0.25, 1.0])
     ap.add_argument("--starts", type=int, default=300)
-    ap.add_argument("--pointwise", action="store_true",
-                    help="the band at each state is the model's own |error| there (the tightest state-dependent band)")
-    ap.add_argument("--envelope", type=int, default=None, metavar="DEG",
-                    help="the band at each state is the slab's fitted error envelope of this degree in w")
+    band = ap.add_mutually_exclusive_group()
+    band.add_argument("--pointwise", action="store_true",
+                      help="the band at each state is the model's own |error| there (the tightest state-dependent "
+                           "band)")
+    band.add_argument("--envelope", type=int, default=None, metavar="DEG",
+                      help="the band at each state is the slab's fitted error envelope of this degree in w")
     ap.add_argument("--reach-tubes", type=int, default=0, metavar="ROUNDS",
                     help="instead: refit the tubes to the reach of the inclusion (x1) this many rounds")
     ap.add_argument("--model-degree", type=int, default=CellOptions.model_degree,
                     help="degree of each slab's psi' model (the trusted preset's: %(default)s)")
     add_margin(ap)
     args = ap.parse_args()
+    if args.envelope is not None and args.reach_tubes:
+        ap.error("--envelope does not apply with --reach-tubes (constant or --pointwise bands only)")
     args.scales = sorted(args.scales)
     opts = CellOptions.trusted(model_degree=args.model_degree, **margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad; collar {opts.collar:g} m; "

@@ -6,16 +6,19 @@ This prints, for the first passing piece of each forest (the tubes and models of
 
 Per slab whose band is at least 0.5 rad/s: the quantiles of the model's |error| on 6,000
 fresh samples of the tube (outside the obstacles grown by the collar), and the largest
-*jump* of the true field there: ``|psi'(s + h) - psi'(s)|`` for steps of 1 cm and 1 mm in
-x and of 1e-4 and 1e-5 rad in psi. A jump that stays when the step shrinks tenfold is a
-discontinuity (a ray passing an obstacle's silhouette): no continuous model, of any
-degree, can have an error below half of it on both sides. "share with a jump": the
-fraction of samples with a jump above 0.05 rad/s.
+*jump* of the true field there, ``|psi'(s + h) - psi'(s)|``, for steps h of 1 cm in x or
+1e-4 rad in psi, and again for steps ten times smaller (1 mm, 1e-5 rad). A jump that stays
+when the step shrinks tenfold is a discontinuity (a ray passing an obstacle's
+silhouette): no continuous model, of any degree, can have an error below half of it on
+both sides. "share with a jump": the fraction of samples with a jump above 0.05 rad/s at
+the smaller steps.
 
 Then per forest, the largest band over the slabs and the median error of the worst slab
 for models of degree 3, 5 and 7 on slabs of 2 m and 1 m (the frames of ``plan_frames``
-with certify_piece's seed; 3,000 fit and 3,000 held-out samples per slab), with the time
-of the fits over the degree-3, 2 m fits in the same process.
+with certify_piece's seed, but the fits drawn with a seed of their own, so the degree-3,
+2 m bands differ a little from those of the first table; 3,000 fit and 3,000 held-out
+samples per slab), with the time of the fits over the degree-3, 2 m fits in the same
+process.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_band_shape.py [--only forest3 3:2]
 """
@@ -37,17 +40,17 @@ from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.simulate import closed_loop_field  # noqa: E402
 from uavcert.tubes import Slab, fit_slab, plan_frames, tube_samples  # noqa: E402
 
-STEPS = ((0, 1e-2), (0, 1e-3), (2, 1e-4), (2, 1e-5))
-"""(state index, step): 1 cm and 1 mm in x, 1e-4 and 1e-5 rad in psi."""
+STEPS = ((0, 1e-2), (2, 1e-4))
+"""(state index, step): 1 cm in x, 1e-4 rad in psi (and, divided by ``shrink``, smaller ones)."""
 
 
-def largest_jump(sc: Scenario, s: np.ndarray) -> np.ndarray:
-    """Per state [m, m, rad], the largest change of the true psi' [rad/s] over the :data:`STEPS`."""
+def largest_jump(sc: Scenario, s: np.ndarray, shrink: float = 1.0) -> np.ndarray:
+    """Per state [m, m, rad], the largest change of the true psi' [rad/s] over the :data:`STEPS` / ``shrink``."""
     f0 = closed_loop_field(sc, s)[:, 2]
     out = np.zeros(len(s))
     for j, h in STEPS:
         d = np.zeros(3)
-        d[j] = h
+        d[j] = h / shrink
         out = np.maximum(out, np.abs(closed_loop_field(sc, s + d)[:, 2] - f0))
     return out
 
@@ -61,9 +64,9 @@ def shape_rows(sc: Scenario, slabs: tuple[Slab, ...], collar: float) -> None:
         w, s = tube_samples(sc, sl.frame, 6000, rng, collar)
         err = np.abs(closed_loop_field(sc, s)[:, 2] - sl.model.evaluate(w))
         q = np.quantile(err, [0.5, 0.9, 0.99, 1.0])
-        jump = largest_jump(sc, s)
+        coarse, fine = largest_jump(sc, s), largest_jump(sc, s, 10.0)
         print(f"| {sc.name} | {k} | {sl.band:.2f} | " + " | ".join(f"{v:.2f}" for v in q) +
-              f" | {jump.max():.2f} | {np.mean(jump > 0.05):.3f} |", flush=True)
+              f" | {coarse.max():.2f} | {fine.max():.2f} | {np.mean(fine > 0.05):.3f} |", flush=True)
 
 
 def degree_rows(sc: Scenario, box: tuple[np.ndarray, np.ndarray], opts: CellOptions) -> None:
@@ -95,9 +98,9 @@ def main() -> None:
         sc = scenario(name)
         pieces, _ = split_unposed(sc, passing_pieces(sc, opts)[0], opts)
         posed[name] = (sc, pieces[0].box) if pieces else None
-    print("| forest | slab | band [rad/s] | median error | 90 % | 99 % | largest | largest jump [rad/s] | "
-          "share with a jump > 0.05 |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| forest | slab | band [rad/s] | median error | 90 % | 99 % | largest | largest jump, 1 cm / 1e-4 rad "
+          "[rad/s] | largest jump, 1 mm / 1e-5 rad | share with a jump > 0.05 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for got in posed.values():
         if got is not None:
             _, slabs = plan_piece(got[0], got[1], opts)

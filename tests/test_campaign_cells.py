@@ -104,6 +104,8 @@ def test_region_task_keys_follow_the_resolved_settings(monkeypatch):
     base = key({})
     assert key({"psi_strips": cells.CellOptions().psi_strips, "method": "paper"}) == base
     assert key({"psi_strips": 1}) != base
+    assert key({"domain_rounds": 2}) != base
+    assert key({"domain_stop": 0.5}) == base == key({"domain_rounds": 0})  # growth off: its settings play no part
     monkeypatch.setattr(cells.CellOptions, "__init__", _with_default(cells.CellOptions.__init__, "psi_strips", 1))
     assert key({}) == key({"psi_strips": 1}) != base
 

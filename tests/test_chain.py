@@ -291,6 +291,14 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["verify", "forest3", "--cells", "--slab-length", "0.1"])
     assert exc.value.code == 2
+    capsys.readouterr()
+    assert main(["verify", "forest3", "--grow-domain", "2", "--slab-length", "3"]) == 2
+    assert capsys.readouterr().err.strip() == ("uavcert verify: error: --slab-length, --grow-domain apply only "
+                                               "with --cells")
+    for rounds in ("0", "33", "two"):
+        with pytest.raises(SystemExit) as exc:
+            main(["verify", "forest3", "--cells", "--grow-domain", rounds])
+        assert exc.value.code == 2
 
 
 # ----------------------------------------------------------------------------- pieces whose tubes cannot be posed
@@ -334,7 +342,8 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
     calls = []
 
     def stand_in(strip_keep, grid_keep):
-        def fake(scenario, opts):
+        def fake(scenario, opts, box):
+            assert box == (tuple(scenario.initial_set.lower), tuple(scenario.initial_set.upper))  # X0 by default
             calls.append(opts.psi_strips)
             keep = strip_keep if opts.psi_strips == 1 else grid_keep
             box = ((float(opts.psi_strips), 0.0, 0.0), (1.0, 1.0, 1.0))  # names the partition
@@ -379,3 +388,94 @@ def test_split_unposed_drops_the_quarter_whose_flight_turns_sideways():
 
     assert all(turn(p.lower, p.upper) < 1.0 for p in kept)
     assert max(turn(lo, hi) for lo, hi in dropped) > 1.3
+
+
+# ----------------------------------------------------------------------------- growth beyond X0
+
+
+def test_seed_boxes_by_hand():
+    """forest3: X0 is x in [-1, 1] m, the domain x in [-12, 12] m; round r seeds the r-th width of 2 m beside X0."""
+    from uavcert.region import seed_boxes
+
+    sc = load_scenario("forest3")
+    y, psi = tuple(sc.initial_set.y), tuple(sc.initial_set.psi)
+
+    def xs(r):
+        return [(lo[0], hi[0]) for lo, hi in seed_boxes(sc, r)]
+
+    assert xs(1) == [(-3.0, -1.0), (1.0, 3.0)]
+    assert xs(6) == [(-12.0, -11.0), (11.0, 12.0)]  # clipped to the domain, 1 m >= a quarter of 2 m
+    assert xs(7) == []
+    (lo, hi), _ = seed_boxes(sc, 2)
+    assert (lo[1], hi[1], lo[2], hi[2]) == (y[0], y[1], psi[0], psi[1])
+
+
+@pytest.fixture(scope="module")
+def grown(free):
+    """The free toy grown by two rounds of seeds beside X0."""
+    from uavcert.region import verify_region
+
+    sc, _ = free
+    return sc, verify_region(sc, TOY.updated(domain_rounds=2))
+
+
+def test_growth_certifies_the_seeds_and_leaves_the_x0_answer_alone(free, grown):
+    """No obstacle: every seed beside X0 must be certified whole, and X0's answer must not count the seeds."""
+    sc, r = free
+    _, g = grown
+    ini = sc.initial_set
+    seeds = [c for c in g.chains if c.piece.overlap(ini.lower, ini.upper) == 0]
+    assert len(g.chains) == len(r.chains) + len(seeds) and seeds
+    assert all(c.certified for c in seeds)
+    assert (g.status, g.covered_volume, g.coverage) == ("verified", 1.0, 1.0)
+    rng = np.random.default_rng(3)
+    for lo, hi in [((-5.0, -10.0, -0.1), (-3.0, -8.0, 0.1)), ((1.0, -10.0, -0.1), (3.0, -8.0, 0.1))]:
+        assert g.certified_mask(rng.uniform(lo, hi, size=(500, 3))).all()  # round 2 left, round 1 right
+    assert g.domain_fraction > r.domain_fraction
+    assert g.true_loop_collisions == 0
+    assert "seeded beside X0" in str(g)
+    for a, b in zip(g.chains[:len(r.chains)], r.chains, strict=True):  # X0's chains come first, as without growth
+        assert a.piece == b.piece
+        assert all(np.array_equal(x.coefficients, y.coefficients) for x, y in zip(a.barriers, b.barriers, strict=True))
+
+
+def test_region_status_by_hand():
+    from uavcert.cells import region_status
+
+    assert region_status(1.0, 1.0, "paper", 0) == "verified"
+    assert region_status(0.4, 0.45, "paper", 3) == "partial"  # the paper reading notes true-loop collisions only
+    assert region_status(0.4, 0.45, "trusted", 1) == "failed"
+    assert region_status(0.0, 0.02, "paper", 0) == "partial"  # only a seed's tube reaches into X0
+    assert region_status(0.0, 0.0, "trusted", 0) == "failed"
+
+
+def test_grown_file_is_reproved_and_a_piece_outside_the_domain_is_refused(grown, tmp_path):
+    from uavcert.cellcheck import check_region_certificate
+    from uavcert.cellfile import write_region_certificate
+    from uavcert.tubes import chain_faults
+
+    sc, g = grown
+    path = write_region_certificate(g, tmp_path / "certificate.json")
+    chk = check_region_certificate(path, samples=2000)
+    assert chk.ok, chk.reasons
+    seed = next(c for c in g.chains if c.piece.lower[0] >= sc.initial_set.x[1])
+    frames = tuple(s.frame for s in seed.slabs)
+    lo, hi = seed.piece.box
+    assert chain_faults(sc, frames, (lo, hi)) == []
+    beyond = (lo + np.array([30.0, 0.0, 0.0]), hi + np.array([30.0, 0.0, 0.0]))
+    assert "the piece is not a box inside the domain" in chain_faults(sc, frames, beyond)
+
+
+@pytest.mark.slow
+def test_growth_stops_after_a_round_that_adds_too_little(free):
+    """``domain_stop = 1`` (the whole domain) cannot be met by any round: only round 1 is seeded."""
+    from uavcert.region import verify_region
+
+    sc, r = free
+    said: list[str] = []
+    g = verify_region(sc, TOY.updated(domain_rounds=3, domain_stop=1.0), progress=said.append)
+    ini = sc.initial_set
+    seeds = [c.piece for c in g.chains if c.piece.overlap(ini.lower, ini.upper) == 0]
+    assert seeds and all(-3.0 <= p.lower[0] and p.upper[0] <= 3.0 for p in seeds)
+    assert any(m.startswith("growth round 1:") for m in said)
+    assert not any(m.startswith("growth round 2") for m in said)

@@ -23,7 +23,7 @@ from uavcert.problem import SosCertificate
 from uavcert.scenario import Scenario
 from uavcert.tubes import Slab
 
-__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask"]
+__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status"]
 
 FloatArray = NDArray[np.float64]
 
@@ -34,9 +34,15 @@ LIMITS: dict[str, tuple[float, float]] = {
     "degree": (2, 12), "model_degree": (0, 8), "runs": (1, 20_000), "samples": (10, 200_000),
     "strips": (1, 64), "psi_strips": (1, 64), "max_pieces": (1, 64), "min_runs": (1, 20_000), "split_depth": (0, 6),
     "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000), "seed": (0, 2**32 - 1),
+    "domain_rounds": (0, 32), "domain_stop": (0.0, 1.0),
 }
 """Ranges of the :class:`CellOptions` fields [inclusive]: outside them a program or a sample
 array would not fit in memory (or the slabs would be too short for y to act as a clock)."""
+
+GROWTH_MAX_SLABS = 380
+"""Growth beyond X0 (:attr:`CellOptions.domain_rounds`) seeds no chain that could take the proved
+slabs past this many: a proved slab of degree 6 takes about 0.55 MB of the region file
+(10.4 MB for forest3's 19 slabs), and ``uavcert check`` reads at most 256 MiB."""
 
 
 @dataclass(frozen=True)
@@ -95,6 +101,18 @@ class CellOptions:
         Uniform samples of X0 for the coverage interval.
     seed
         Seed of every random draw.
+    domain_rounds
+        Grow the certified set beyond X0 (funnels seeded from the domain, as LQR-trees
+        cover a state space): after X0's chains, up to this many rounds each seed the
+        next box of X0's size to the left and to the right of what is seeded so far, in
+        the domain's rows of X0's y and psi ranges, and classify and chain them like X0.
+        A round whose proved cells add less than ``domain_stop`` of the domain (on
+        uniform samples) ends the growth, and so do :data:`GROWTH_MAX_SLABS` proved slabs
+        (the file's size). None or 0: X0 only. The X0 coverage counts the certified cells
+        inside X0 (the seeds' too), the status and ``covered_volume`` the parts of proved
+        pieces inside X0.
+    domain_stop
+        The smallest gain in the certified fraction of the domain that lets the growth go on.
     """
 
     method: str = "trusted"
@@ -115,11 +133,13 @@ class CellOptions:
     true_loop: int = 10000
     coverage_samples: int = 20000
     seed: int = 0
+    domain_rounds: int | None = None
+    domain_stop: float = 1e-3
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        for name in ("slab_length", "collar", "gram_margin"):
+        for name in ("slab_length", "collar", "gram_margin", "domain_stop"):
             v = getattr(self, name)
             lo, hi = LIMITS[name]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
@@ -130,11 +150,11 @@ class CellOptions:
             lo, hi = LIMITS[name]
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
-        if self.split_depth is not None:
-            lo, hi = LIMITS["split_depth"]
-            if isinstance(self.split_depth, bool) or not isinstance(self.split_depth, int) or not (
-                    lo <= self.split_depth <= hi):
-                raise ValueError(f"split_depth must be None or an integer in [{lo}, {hi}], got {self.split_depth!r}")
+        for name in ("split_depth", "domain_rounds"):
+            v = getattr(self, name)
+            lo, hi = LIMITS[name]
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi):
+                raise ValueError(f"{name} must be None or an integer in [{lo}, {hi}], got {v!r}")
         if len(self.margin) != 2 or not all(isinstance(m, (int, float)) and math.isfinite(m) and 0 < m <= 10
                                             for m in self.margin):
             raise ValueError(f"margin must be two numbers in (0, 10] (m, rad), got {self.margin!r}")
@@ -166,7 +186,7 @@ class CellOptions:
 
 @dataclass(frozen=True)
 class Piece:
-    """A box of X0 (``lower``, ``upper`` in m, m, rad) whose runs share one passing class ``side``.
+    """A box of X0 or a seed beside it (``lower``, ``upper`` in m, m, rad); its runs share one passing class ``side``.
 
     ``side``: one letter per obstacle, ``L`` passed on the left, ``R`` on the right, ``-``
     missed (as :func:`uavcert.obstruction.split_sides` reads it).
@@ -187,6 +207,11 @@ class Piece:
         """Volume [m^2 rad]."""
         lo, hi = self.box
         return float(np.prod(hi - lo))
+
+    def overlap(self, lower: FloatArray, upper: FloatArray) -> float:
+        """Volume [m^2 rad] of the piece's intersection with the box [lower, upper] (0 for a seed beside X0)."""
+        lo, hi = self.box
+        return float(np.prod(np.clip(np.minimum(hi, upper) - np.maximum(lo, lower), 0.0, None)))
 
 
 @dataclass(frozen=True)
@@ -246,6 +271,19 @@ class ChainResult:
         return out & (s[:, 0] >= dom.x[0]) & (s[:, 0] <= dom.x[1]) & (s[:, 1] >= dom.y[0]) & (s[:, 1] <= dom.y[1])
 
 
+def region_status(covered: float, coverage: float, method: str, collisions: int) -> str:
+    """The answer's status from the X0 volume fraction in proved pieces and the sampled X0 coverage.
+
+    ``verified``: the proved pieces cover X0; ``partial``: some of X0 is certified, by
+    proved pieces or by other chains' cells (a seed's tube may reach into X0);
+    ``failed``: none, or a trusted answer whose true-loop runs from certified states
+    collided (its band assumption fails there).
+    """
+    if method == "trusted" and collisions:
+        return "failed"
+    return "verified" if covered >= 1.0 - 1e-12 else ("partial" if covered > 0 or coverage > 0 else "failed")
+
+
 def region_mask(scenario: Scenario, chains: tuple[ChainResult, ...], states: FloatArray) -> NDArray[np.bool_]:
     """Which states some certified chain's cells contain."""
     s = np.asarray(states, dtype=float).reshape(-1, 3)
@@ -267,7 +305,8 @@ class RegionVerification:
     coverage, coverage_interval, coverage_samples
         Fraction of X0 certified, from uniform samples of X0 (95 % Wilson interval).
     covered_volume
-        Fraction of X0's volume in proved pieces (exact: the pieces are boxes).
+        Fraction of X0's volume in proved pieces (exact: the pieces are boxes; seeds beside
+        X0 count for nothing here).
     safe_fraction
         Truly safe fraction of X0 (true-loop Monte Carlo, the same samples' runs).
     domain_fraction
@@ -310,7 +349,9 @@ class RegionVerification:
         for ch in self.chains:
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
-            lines.append(f"  piece x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
+            ini = self.scenario.initial_set
+            seed = " (seeded beside X0)" if p.overlap(ini.lower, ini.upper) == 0 else ""
+            lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "
                          f"{len(ch.slabs)} slabs{band}: {ch.why()} ({ch.seconds:.0f} s)")
         if self.dropped:

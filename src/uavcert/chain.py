@@ -1,4 +1,4 @@
-"""The chain certificate of one piece of X0: every slab's barrier in ONE SOS program, then an exact proof.
+"""The chain certificate of one piece (of X0, or a seed): every slab's barrier in ONE SOS program, then its exact proof.
 
 :mod:`uavcert.tubes` gives the slabs and their exact sets. Here all barriers B_0 ... B_n
 are unknowns of a single program (their conditions are linear in all of them jointly,

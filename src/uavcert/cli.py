@@ -2,15 +2,15 @@
 
 Exit codes (docs/format-additions.md): 0 success (for ``verify``: verified), 1 ran but no
 certificate or the run failed, 2 bad input or usage. Errors print as one line. Every
-argument is checked before any work starts: counts against :data:`COUNT_LIMITS`, output
-paths (:func:`prepare_out_dir`, :func:`prepare_out_file`) and the solver's availability.
+argument is checked before any work starts: counts against
+:data:`uavcert.cliargs.COUNT_LIMITS`, output paths (:func:`prepare_out_dir`,
+:func:`prepare_out_file`) and the solver's availability.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -20,10 +20,20 @@ from typing import Any
 import numpy as np
 
 from uavcert.cells import CellOptions
+from uavcert.cliargs import (
+    _collar,
+    _count,
+    _dt,
+    _headings,
+    _nonneg_int,
+    _positive_int,
+    _slab_length,
+    _solver,
+)
 from uavcert.errors import CertificateError, ScenarioError, UavcertError, UsageError
 from uavcert.forests import random_forest
-from uavcert.options import COUNT_LIMIT, PRESETS, SEED_LIMIT, VerifyOptions
-from uavcert.scenario import LIMITS, Scenario, builtin_names, load_scenario, output_folder_name, write_scenario
+from uavcert.options import PRESETS, VerifyOptions
+from uavcert.scenario import Scenario, builtin_names, load_scenario, output_folder_name, write_scenario
 from uavcert.simulate import (
     Outcome,
     SimulateOptions,
@@ -35,25 +45,6 @@ from uavcert.solvers import SOLVERS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
-COUNT_LIMITS = {
-    "samples": COUNT_LIMIT,  # --n, --samples, --true-loop, --safe-samples
-    "trajectories": 10_000,  # simulate --trajectories
-    "obstacles": int(LIMITS["obstacles"]),  # scenario random --obstacles
-    "seed": SEED_LIMIT,  # every --seed
-    "degree": 20,  # --degree, --p-degree, --q-degree
-    "rounds": 100,  # --refine, --alternate
-    "workers": 1024,  # --workers
-    "psi_slices": 100,  # headings in --psi-slices
-}
-"""The largest value of each counted argument (docs/format-additions.md, "Limits")."""
-
-DT_RANGE = (1e-5, 1.0)
-"""simulate --dt must lie in this range [s]."""
-
-COLLAR_MAX = 1e6
-"""verify --collar must lie in [0, COLLAR_MAX] [m]."""
-
-
 def _default(cls: type, name: str) -> Any:
     """A dataclass field's default, so that CLI defaults follow the library's."""
     return {f.name: f.default for f in dataclasses.fields(cls)}[name]
@@ -64,93 +55,6 @@ class _Parser(argparse.ArgumentParser):
         """One line on stderr, naming the command and pointing to its help, and exit 2."""
         print(f"{self.prog}: error: {message} (see '{self.prog} --help')", file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
-
-
-def _whole(text: str, lowest: int, limit: str) -> int:
-    """``text`` as a whole number in ``[lowest, COUNT_LIMITS[limit]]``."""
-    if len(text) > 30:  # int() of a million digits is slow; nothing allowed is this long
-        raise argparse.ArgumentTypeError(f"must be <= {COUNT_LIMITS[limit]}, got a {len(text)}-character number")
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < lowest:
-        raise argparse.ArgumentTypeError(f"must be >= {lowest}, got {value}")
-    if value > COUNT_LIMITS[limit]:
-        raise argparse.ArgumentTypeError(f"must be <= {COUNT_LIMITS[limit]}, got {value}")
-    return value
-
-
-def _count(limit: str, lowest: int = 1) -> Any:
-    """An argparse type: a whole number in ``[lowest, COUNT_LIMITS[limit]]``."""
-
-    def parse(text: str) -> int:
-        return _whole(text, lowest, limit)
-
-    parse.__name__ = f"{limit} count"
-    return parse
-
-
-def _positive_int(text: str) -> int:
-    return _whole(text, 1, "samples")
-
-
-def _headings(text: str) -> tuple[float, ...]:
-    """``"0,0.3,-0.3"`` -> ``(0.0, 0.3, -0.3)`` [rad]: finite numbers, at least one."""
-    try:
-        values = tuple(float(t) for t in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated headings in rad, got {text!r}") from None
-    if not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"headings must be finite numbers [rad], got {text!r}")
-    if len(values) > COUNT_LIMITS["psi_slices"]:
-        raise argparse.ArgumentTypeError(f"at most {COUNT_LIMITS['psi_slices']} headings, got {len(values)}")
-    return values
-
-
-def _nonneg_int(text: str) -> int:
-    return _whole(text, 0, "samples")
-
-
-def _dt(text: str) -> float:
-    """The RK4 step [s]: a number in :data:`DT_RANGE`."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value > 0 and np.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    if not DT_RANGE[0] <= value <= DT_RANGE[1]:
-        raise argparse.ArgumentTypeError(f"must be in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s, got {text}")
-    return value
-
-
-def _collar(text: str) -> float:
-    """The collar [m]: a finite number in ``[0, COLLAR_MAX]``."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (np.isfinite(value) and 0 <= value <= COLLAR_MAX):
-        raise argparse.ArgumentTypeError(f"must be a number in [0, {COLLAR_MAX:g}] m, got {text}")
-    return value
-
-
-def _solver(text: str) -> str:
-    """A solver name of :data:`uavcert.solvers.SOLVERS` that is usable here (a licence, if it needs one).
-
-    Availability is asked of pydrake (``available()`` and ``enabled()``, no solve), only when
-    ``--solver`` is given.
-    """
-    if text not in SOLVERS:
-        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(SOLVERS)})")
-    from uavcert._sos import available_solvers
-
-    usable = available_solvers()
-    if text not in usable:
-        raise argparse.ArgumentTypeError(
-            f"solver {text!r} is not available here (not built in, or no licence); available: {', '.join(usable)}")
-    return text
 
 
 def _why(exc: OSError) -> str:
@@ -237,6 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "0 (paper) or 1.5 (trusted)")
     ver.add_argument("--slab-length", type=_slab_length, default=None,
                      help=f"with --cells: slab length along y [m] (default {CellOptions().slab_length:g})")
+    ver.add_argument("--grow-domain", type=_count("grow_rounds"), default=None, metavar="ROUNDS",
+                     help="with --cells: grow the certified set beyond X0, up to ROUNDS rounds of chains seeded "
+                          "from boxes of X0's size beside it (each round 2 seeds, 1.5-6 min per chain); stops when "
+                          "a round adds less than 0.1 %% of the domain")
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
@@ -356,16 +264,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _slab_length(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a length in metres, got {text!r}") from None
-    if not (math.isfinite(v) and 0.25 <= v <= 100.0):
-        raise argparse.ArgumentTypeError(f"must be between 0.25 and 100 m, got {text!r}")
-    return v
-
-
 def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     """``uavcert verify --cells``: the region pipeline (:func:`uavcert.region.verify_region`)."""
     unused = [flag for flag, v in (("--p-degree", args.p_degree), ("--q-degree", args.q_degree),
@@ -374,11 +272,13 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
                                    ("--solver", args.solver), ("--safe-samples", args.safe_samples)) if v is not None]
     if unused or args.psi_slices != (0.0,):
         print(f"uavcert verify: error: {', '.join(unused or ['--psi-slices'])} does not apply with --cells "
-              "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --workers)",
+              "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --grow-domain, "
+              "--workers)",
               file=sys.stderr)
         return EXIT_USAGE
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
-                                 ("collar", args.collar), ("true_loop", args.true_loop)) if v is not None}
+                                 ("collar", args.collar), ("true_loop", args.true_loop),
+                                 ("domain_rounds", args.grow_domain)) if v is not None}
     try:
         opts = CellOptions.preset(args.method, **changes)
     except ValueError as exc:
@@ -413,6 +313,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.cells:
         return _cmd_verify_cells(args, scenario)
+    only_cells = [f for f, v in (("--slab-length", args.slab_length), ("--grow-domain", args.grow_domain))
+                  if v is not None]
+    if only_cells:
+        print(f"uavcert verify: error: {', '.join(only_cells)} apply only with --cells", file=sys.stderr)
+        return EXIT_USAGE
     try:
         fit_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed), ("p_degree", args.p_degree),
                                          ("q_degree", args.q_degree), ("solver", args.solver)) if v is not None}

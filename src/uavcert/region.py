@@ -11,6 +11,9 @@
    piece's true-loop runs, a psi' model (and band) per slab, the joint SOS program of all
    slabs (:func:`uavcert.chain.solve_chain`) and its exact proof
    (:func:`uavcert.chainproof.prove_chain`).
+   With ``CellOptions.domain_rounds``, :func:`grow_domain` then seeds boxes of X0's size
+   beside it, round after round, and chains them the same way (the certified set grows
+   into the domain; the coverage of X0 counts X0 only).
 3. The answer: coverage of X0 by the proved chains' cells (uniform samples, Wilson
    interval), the truly safe fraction of X0, the certified fraction of the domain, and
    true-loop runs from certified states (collisions and collar breaks counted).
@@ -26,15 +29,34 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.cells import CellOptions, ChainResult, Piece, RegionVerification, region_mask
+from uavcert.cells import (
+    GROWTH_MAX_SLABS,
+    CellOptions,
+    ChainResult,
+    Piece,
+    RegionVerification,
+    region_mask,
+    region_status,
+)
 from uavcert.chain import solve_chain
 from uavcert.chainproof import prove_chain
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
-from uavcert.tubes import Frame, Slab, chain_faults, fit_slab, piece_corners, plan_frames, slab_problem, slab_sets
+from uavcert.tubes import (
+    Frame,
+    Slab,
+    chain_faults,
+    fit_slab,
+    piece_corners,
+    plan_frames,
+    slab_edges,
+    slab_problem,
+    slab_sets,
+)
 
-__all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "verify_region", "sample_cells"]
+__all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "seed_boxes", "grow_domain",
+           "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
@@ -63,19 +85,19 @@ STRIPS_ENOUGH = 0.9
 too, and the strips still win when they hold this fraction of what the grid's pieces hold."""
 
 
-def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                              list[list[list[set[int]] | None]], int]:
-    """The grid of X0 (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed)."""
-    ini = scenario.initial_set
+def _classify(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                                        list[list[list[set[int]] | None]], int]:
+    """The grid of ``box`` (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed)."""
+    blo, bhi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
     rng = np.random.default_rng([opts.seed, 7])
-    xe = np.linspace(ini.x[0], ini.x[1], opts.strips + 1)
-    pe = np.linspace(ini.psi[0], ini.psi[1], opts.psi_strips + 1)
+    xe = np.linspace(blo[0], bhi[0], opts.strips + 1)
+    pe = np.linspace(blo[2], bhi[2], opts.psi_strips + 1)
     per = max(opts.runs // (opts.strips * opts.psi_strips), opts.min_runs)
     grid: list[list[list[set[int]] | None]] = []
     for j in range(opts.psi_strips):
         row: list[list[set[int]] | None] = []
         for i in range(opts.strips):
-            lo, hi = ini.lower.copy(), ini.upper.copy()
+            lo, hi = blo.copy(), bhi.copy()
             lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
             starts = np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])
             res = split_sides(scenario, starts)
@@ -86,8 +108,11 @@ def _classify(scenario: Scenario, opts: CellOptions) -> tuple[NDArray[np.float64
     return xe, pe, grid, per
 
 
-def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+def passing_pieces(scenario: Scenario, opts: CellOptions, box: Box | None = None) -> tuple[tuple[Piece, ...],
+                                                                                         tuple[Box, ...]]:
     """X0's pieces by passing class, and the boxes of X0 left out (mixed cells).
+
+    ``box``: classify this box (lower, upper) instead of X0 (a seed of the domain).
 
     Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
     (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
@@ -95,18 +120,20 @@ def passing_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, 
     kept when their pieces hold at least that fraction of what the grid's pieces hold
     (fewer chains to solve).
     """
-    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1))
+    ini = scenario.initial_set
+    whole: Box = box if box is not None else (tuple(ini.lower), tuple(ini.upper))
+    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1), whole)
     held = sum(p.volume for p in strips[0])
-    if opts.psi_strips == 1 or held >= STRIPS_ENOUGH * scenario.initial_set.volume:
+    if opts.psi_strips == 1 or held >= STRIPS_ENOUGH * float(np.prod(np.subtract(whole[1], whole[0]))):
         return strips
-    grid = _grid_pieces(scenario, opts)
+    grid = _grid_pieces(scenario, opts, whole)
     return strips if held >= STRIPS_ENOUGH * sum(p.volume for p in grid[0]) else grid
 
 
-def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+def _grid_pieces(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """The pieces of one grid partition (see :func:`passing_pieces`).
 
-    X0 is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
+    The box (X0 or a seed) is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
     with ``max(opts.runs // cells, opts.min_runs)`` uniform true-loop runs (seed
     ``opts.seed``) and runs from its 8 corners (the tubes are fitted to runs from the
     piece's corners too). A cell is kept when no run collides and no obstacle is passed on both
@@ -116,8 +143,8 @@ def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ..
     At most ``opts.max_pieces`` pieces are kept, the largest first. A piece's ``side``
     names, per obstacle, L, R or - (missed).
     """
-    ini = scenario.initial_set
-    xe, pe, grid, per = _classify(scenario, opts)
+    ylo, yhi = float(box[0][1]), float(box[1][1])
+    xe, pe, grid, per = _classify(scenario, opts, box)
     runs_: list[tuple[int, int, int, list[set[int]]]] = []  # (row, i0, i1, sides)
     dropped: list[Box] = []
     for j, row in enumerate(grid):
@@ -131,8 +158,7 @@ def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ..
                 cur = [x | y for x, y in zip(cur, nxt, strict=True)]
                 k += 1
             if cur is None:
-                dropped.append(((float(xe[i]), float(ini.y[0]), float(pe[j])),
-                                (float(xe[i + 1]), float(ini.y[1]), float(pe[j + 1]))))
+                dropped.append(((float(xe[i]), ylo, float(pe[j])), (float(xe[i + 1]), yhi, float(pe[j + 1]))))
             else:
                 runs_.append((j, i, k + 1, cur))
             i = k + 1
@@ -144,7 +170,7 @@ def _grid_pieces(scenario: Scenario, opts: CellOptions) -> tuple[tuple[Piece, ..
                 break
         else:
             boxes.append((j, j + 1, i0, i1, sides))
-    pieces = [Piece((float(xe[a0]), float(ini.y[0]), float(pe[r0])), (float(xe[a1]), float(ini.y[1]), float(pe[r1])),
+    pieces = [Piece((float(xe[a0]), ylo, float(pe[r0])), (float(xe[a1]), yhi, float(pe[r1])),
                     _key(sides), per * (a1 - a0) * (r1 - r0)) for r0, r1, a0, a1, sides in boxes]
     pieces.sort(key=lambda p: -p.volume)
     for p in pieces[opts.max_pieces:]:
@@ -206,7 +232,7 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
 
 def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray],
                opts: CellOptions) -> tuple[tuple[Frame, ...], tuple[Slab, ...]]:
-    """The tubes of a piece ``box`` of X0 and each slab's psi' model (with its band for the trusted method).
+    """The tubes of a piece ``box`` (of X0 or a seed) and each slab's psi' model (and band, for the trusted method).
 
     The draws (seed ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that
     calls this sees the chain that ``verify_region`` solves.
@@ -275,15 +301,78 @@ independent, so the counts are those of one batch)."""
 
 
 def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions, run: Mapper,
-                  say: Callable[[str], None]) -> tuple[ChainResult, ...]:
+                  say: Callable[[str], None], label: str = "chain") -> tuple[ChainResult, ...]:
     """:func:`certify_piece` for every piece through ``run``, saying each chain's answer as it comes."""
     chains: list[ChainResult] = []
     for ch in run(certify_piece, [(scenario, p, opts) for p in pieces]):
         chains.append(ch)
         answer = "proved" if ch.certified else ch.why()
-        say(f"chain {len(chains)}/{len(pieces)} (class {ch.piece.side}, "
-            f"{ch.piece.volume / scenario.initial_set.volume:.1%} of X0): {answer} ({ch.seconds:.0f} s)")
+        p = ch.piece
+        where = (f"{p.volume / scenario.initial_set.volume:.1%} of X0" if label == "chain"
+                 else f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad")
+        say(f"{label} {len(chains)}/{len(pieces)} (class {p.side}, {where}): {answer} ({ch.seconds:.0f} s)")
     return tuple(chains)
+
+
+GROWTH_PROBES = 50_000
+"""Uniform samples of the domain on which each growth round's gain is measured."""
+
+
+def seed_boxes(scenario: Scenario, round_: int) -> list[Box]:
+    """The seeds of growth round ``round_`` (1, 2, ...): boxes (lower, upper) [m, m, rad] of X0's size beside it.
+
+    Each has X0's y and psi ranges and X0's width in x, the ``round_``-th to the left and
+    to the right of X0, clipped to the domain (a clipped box narrower than a quarter of X0's
+    width is dropped).
+    """
+    ini, dom = scenario.initial_set, scenario.domain
+    width = float(ini.x[1] - ini.x[0])
+    out: list[Box] = []
+    for a, b in ((ini.x[0] - round_ * width, ini.x[0] - (round_ - 1) * width),
+                 (ini.x[1] + (round_ - 1) * width, ini.x[1] + round_ * width)):
+        a, b = max(float(a), float(dom.x[0])), min(float(b), float(dom.x[1]))
+        if b - a >= width / 4:
+            out.append(((a, float(ini.y[0]), float(ini.psi[0])), (b, float(ini.y[1]), float(ini.psi[1]))))
+    return out
+
+
+def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOptions, run: Mapper,
+                say: Callable[[str], None]) -> tuple[ChainResult, ...]:
+    """Chains seeded beside X0, round after round (:attr:`CellOptions.domain_rounds`); the seeds' chains only.
+
+    Each round's boxes (:func:`seed_boxes`) are cut into pieces by passing class like X0
+    (:func:`passing_pieces`, :func:`split_unposed`) and chained. The growth stops after
+    a round whose proved cells add less than ``opts.domain_stop`` to the certified fraction
+    of the domain (:data:`GROWTH_PROBES` uniform samples), or that has no piece; a round
+    seeds no more chains than keep the proved slabs within
+    :data:`~uavcert.cells.GROWTH_MAX_SLABS` (the file's size).
+    """
+    probe = scenario.domain.sample(np.random.default_rng([opts.seed, 17]), GROWTH_PROBES)
+    have = region_mask(scenario, tuple(chains), probe)
+    per_chain = len(slab_edges(scenario, opts.slab_length)) - 1
+    proved = sum(len(c.slabs) for c in chains if c.certified)
+    out: list[ChainResult] = []
+    for r in range(1, (opts.domain_rounds or 0) + 1):
+        pieces = [p for box in seed_boxes(scenario, r)
+                  for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts)[0]]
+        room = max(GROWTH_MAX_SLABS - proved, 0) // max(per_chain, 1)
+        if not pieces or not room:
+            say(f"growth round {r}: " + ("no seed beside X0 has a piece of one passing class" if not pieces else
+                                         f"{proved} proved slabs: more would outgrow the file") + "; the growth stops")
+            break
+        pieces = pieces[:room]
+        say(f"growth round {r}: {len(pieces)} seeded piece{'' if len(pieces) == 1 else 's'} beside X0")
+        new = _solve_chains(scenario, pieces, opts, run, say, label="seeded chain")
+        out += new
+        proved += sum(len(c.slabs) for c in new if c.certified)
+        got = region_mask(scenario, new, probe)
+        gain = float(np.mean(got & ~have))
+        have |= got
+        say(f"growth round {r}: {sum(c.certified for c in new)} of {len(new)} proved; the certified fraction "
+            f"of the domain grew by {gain:.4f}")
+        if gain < opts.domain_stop:
+            break
+    return tuple(out)
 
 
 def verify_region(scenario: Scenario, options: CellOptions | None = None, *, mapper: Mapper | None = None,
@@ -312,6 +401,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
         f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "
         "each (1.5-6 min per chain on one core)")
     chains = _solve_chains(scenario, pieces, opts, run, say)
+    if opts.domain_rounds:
+        chains += grow_domain(scenario, chains, opts, run, say)
     rng = np.random.default_rng([opts.seed, 13])
     x0 = scenario.initial_set.sample(rng, opts.coverage_samples)
     inside = region_mask(scenario, chains, x0)
@@ -326,7 +417,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     chunks = [c for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)]
     parts = list(run(_true_loop, [(scenario, c, opts.collar) for c in chunks]))
     runs, bad = sum(p[0] for p in parts), sum(p[1] for p in parts)
-    covered = sum(c.piece.volume for c in chains if c.certified) / scenario.initial_set.volume
+    ini = scenario.initial_set
+    covered = sum(c.piece.overlap(ini.lower, ini.upper) for c in chains if c.certified) / ini.volume
     reasons = []
     if bad and opts.method == "paper":
         reasons.append(f"{bad} true-loop runs from certified states collided or came closer than the collar: the "
@@ -334,9 +426,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     elif bad:
         reasons.append(f"{bad} true-loop runs from certified states collided or came closer than the collar: "
                        "the band assumption fails there")
-    status = "verified" if covered >= 1.0 - 1e-12 else ("partial" if covered > 0 else "failed")
-    if opts.method == "trusted" and bad:
-        status = "failed"
+    status = region_status(covered, cov, opts.method, bad)
     if status != "verified" and not any(c.certified for c in chains):
         reasons.append("no piece certified: " + "; ".join(sorted({c.why() for c in chains})) if chains
                        else "no piece of X0 has runs that all pass every obstacle on the same sides")

@@ -1,8 +1,9 @@
 """Tubes along the flight: the slabs, frames, local models and exact sets of a chain certificate.
 
 A *chain* certifies one box ``piece`` of the initial set X0 (the states of one passing
-class). The flight is cut into slabs in y (the aircraft's heading stays in the guarded
-range, so y grows along every trajectory and acts as a clock). Slab k has a *tube* W_k,
+class), or of a seed beside X0 when the certified set is grown. The flight is cut into
+slabs in y (the aircraft's heading stays in the guarded range, so y grows along every
+trajectory and acts as a clock). Slab k has a *tube* W_k,
 a sheared box given by an affine :class:`Frame` ``s = A w + c`` with w in ``[-1, 1]^3``::
 
     x   = c_x + r_x u + s_x t        (u: across the flight)
@@ -14,7 +15,7 @@ and ``c`` is a multiple of 1/64 (exact in binary), and every set below is exact 
 rationals (:class:`~uavcert.rational.RationalPolynomial`, in w). The proof of a chain
 (:mod:`uavcert.chain`) imposes on each slab's barrier B_k:
 
-* slab 0: ``B_0 <= 0`` on the piece of X0 (``"initial"``);
+* slab 0: ``B_0 <= 0`` on the piece (``"initial"``);
 * ``B_k >= 1`` on each *unsafe piece*: the four sideways faces ``u = +-1``, ``v = +-1``
   (where they lie inside the domain's x range: leaving the x-y box is a safe exit), the
   part of the top face ``t = 1`` outside the next tube (the whole top face for a last
@@ -209,14 +210,17 @@ def slab_edges(scenario: Scenario, length: float) -> list[float]:
 def chain_faults(scenario: Scenario, frames: tuple[Frame, ...], piece: tuple[FloatArray, FloatArray]) -> list[str]:
     """What would break the chain argument in the frames' shape, checked exactly (empty: none).
 
-    The piece lies in X0 and in slab 0's tube; each slab ends exactly where the next one
-    starts; every tube's headings lie in [-HEADING_LIMIT, HEADING_LIMIT] rad.
+    The piece is a box inside the domain (a piece of X0, or a seed beside it when the
+    certified set is grown) and inside slab 0's tube; each slab ends exactly where the next
+    one starts; every tube's headings lie in [-HEADING_LIMIT, HEADING_LIMIT] rad. Where
+    the piece lies does not matter to the chain argument (its cells are invariant
+    whatever the piece).
     """
     out = []
-    ini = scenario.initial_set
+    dom = scenario.domain
     lo, hi = (np.asarray(p, dtype=float) for p in piece)
-    if not (np.all(lo >= ini.lower) and np.all(hi <= ini.upper) and np.all(lo < hi)):
-        out.append("the piece is not a box inside X0")
+    if not (np.all(lo >= dom.lower) and np.all(hi <= dom.upper) and np.all(lo < hi)):
+        out.append("the piece is not a box inside the domain")
     a0, c0 = frames[0].exact()
     inv = frames[0].exact_inverse()
     for corner in piece_corners((lo, hi)):
@@ -373,7 +377,7 @@ def slab_sets(scenario: Scenario, frames: tuple[Frame, ...], k: int, piece: tupl
               collar: float) -> dict[str, object]:
     """The exact sets of slab ``k`` (see the module docstring), all in slab k's w.
 
-    Keys: ``"initial"`` (slab 0: the piece of X0; else None), ``"unsafe"`` (a list of
+    Keys: ``"initial"`` (slab 0: the piece; else None), ``"unsafe"`` (a list of
     pieces, each a list of set polynomials), ``"domain"`` (the tube), ``"handover"`` (the
     top face inside the next tube, or None for the last slab) and ``"next"`` (``w_{k+1}``
     as polynomials of ``w_k``, or None). ``"labels"``: a name per unsafe piece.

@@ -71,7 +71,11 @@ def _task_key(payload: Mapping[str, Any]) -> str:
     ident = {k: payload[k] for k in ("scenario", "fit", "verify", "run_verify", "error")}
     if payload.get("cells") is not None:  # only then: the keys of global campaigns stay as they were
         # every setting the task runs with, defaults included: a changed default is another task
-        ident["cells"] = dataclasses.asdict(cell_options(payload["cells"]))
+        cells = dataclasses.asdict(cell_options(payload["cells"]))
+        if not cells["domain_rounds"]:  # growth off (None or 0): the keys of the files before growth stay
+            cells.pop("domain_rounds")
+            cells.pop("domain_stop")
+        ident["cells"] = cells
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
