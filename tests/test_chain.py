@@ -479,3 +479,24 @@ def test_growth_stops_after_a_round_that_adds_too_little(free):
     assert seeds and all(-3.0 <= p.lower[0] and p.upper[0] <= 3.0 for p in seeds)
     assert any(m.startswith("growth round 1:") for m in said)
     assert not any(m.startswith("growth round 2") for m in said)
+
+
+def test_a_chain_stopped_by_a_numerical_error_is_solved_again_with_the_fallback(free, monkeypatch):
+    """The first solve is made to end "numerical": the chain must be re-solved with Drake's Clarabel and proved."""
+    import uavcert._sos as sos
+    from uavcert.chain import NUMERICAL_FALLBACK, solve_chain
+    from uavcert.chainproof import prove_chain
+
+    sc, r = free
+    _, sets, probs = _rebuilt(sc, r.chains[0])
+    real, called = sos.solve, []
+
+    def first_fails(prog, name, options=None):
+        called.append(name)
+        return (None, "numerical", 0.0) if len(called) == 1 else real(prog, name, options)
+
+    monkeypatch.setattr(sos, "solve", first_fails)
+    sol = solve_chain(probs, sets)
+    assert called == ["clarabel", NUMERICAL_FALLBACK] == ["clarabel", "drake-clarabel"]
+    assert sol.found and "; then " in sol.solver
+    assert prove_chain(probs, sets, sol.barriers, sol.certificates).ok

@@ -82,8 +82,16 @@ def _mono(x: list, exps: tuple[int, ...]):  # type: ignore[no-untyped-def]
     return out
 
 
+NUMERICAL_FALLBACK = "drake-clarabel"
+"""Where the first solve of a chain stops on a numerical error, it is solved again with Drake's own
+Clarabel (QDLDL instead of faer): on a forest3 seed piece that faer stopped on after 127 s it
+solved in 430 s, and the exact proof passed (docs/results.md, "Numerical errors")."""
+
+
 def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | None = None) -> ChainSolution:
     """Build and solve the joint program of a chain; never claims anything (see :func:`uavcert.chainproof.prove_chain`).
+
+    A first solve that ends ``"numerical"`` is retried once with :data:`NUMERICAL_FALLBACK`.
 
     ``problems[k]``, ``sets[k]``: :func:`uavcert.tubes.slab_problem` and
     :func:`uavcert.tubes.slab_sets` of slab k.
@@ -105,8 +113,8 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
         all_conds.append(conds)
     build = time.perf_counter() - t0
     first = "clarabel" if solver is None else solver
-    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, None)
-    name = attempts[-1][2]
+    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, NUMERICAL_FALLBACK)
+    name = attempts[-1][2] if len(attempts) == 1 else "; then ".join(a[2] for a in attempts)
     if status != "solved" or result is None:
         return ChainSolution(status, solver=name, seconds=seconds, build_seconds=build)
     barriers = tuple(_sos.from_drake(result.GetSolution(b), x) for b in bars)
