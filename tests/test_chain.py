@@ -500,3 +500,18 @@ def test_a_chain_stopped_by_a_numerical_error_is_solved_again_with_the_fallback(
     assert called == ["clarabel", NUMERICAL_FALLBACK] == ["clarabel", "drake-clarabel"]
     assert sol.found and "; then " in sol.solver
     assert prove_chain(probs, sets, sol.barriers, sol.certificates).ok
+
+
+def test_growth_stops_at_the_domain_edge_without_solving_anything():
+    """A domain 0.25 m wider than X0 on each side: round 1's seeds are narrower than a quarter of X0's width."""
+    from uavcert.region import grow_domain, seed_boxes
+
+    sc = _toy([], x=(-1.25, 1.25))
+    assert seed_boxes(sc, 1) == []
+    said: list[str] = []
+
+    def never(fn, jobs):
+        raise AssertionError("no chain may be solved")
+
+    assert grow_domain(sc, (), TOY.updated(domain_rounds=2), never, said.append) == ()
+    assert said == ["growth round 1: the seeds reach past the domain's x range; the growth stops"]

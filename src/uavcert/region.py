@@ -353,12 +353,14 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
     proved = sum(len(c.slabs) for c in chains if c.certified)
     out: list[ChainResult] = []
     for r in range(1, (opts.domain_rounds or 0) + 1):
-        pieces = [p for box in seed_boxes(scenario, r)
-                  for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts)[0]]
+        seeds = seed_boxes(scenario, r)
+        pieces = [p for box in seeds for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts)[0]]
         room = max(GROWTH_MAX_SLABS - proved, 0) // max(per_chain, 1)
         if not pieces or not room:
-            say(f"growth round {r}: " + ("no seed beside X0 has a piece of one passing class" if not pieces else
-                                         f"{proved} proved slabs: more would outgrow the file") + "; the growth stops")
+            why = ("the seeds reach past the domain's x range" if not seeds else
+                   "no seed has a piece of one passing class" if not pieces else
+                   f"{proved} proved slabs: more would outgrow the file")
+            say(f"growth round {r}: {why}; the growth stops")
             break
         pieces = pieces[:room]
         say(f"growth round {r}: {len(pieces)} seeded piece{'' if len(pieces) == 1 else 's'} beside X0")
