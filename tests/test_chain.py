@@ -106,6 +106,11 @@ def test_cell_options_check_their_values():
         CellOptions(slab_length=0.0)
     with pytest.raises(ValueError, match="margin"):
         CellOptions(margin=(0.3, -0.1))
+    with pytest.raises(ValueError, match=r"domain_rounds must be None or an integer in \[0, 32\], got 33"):
+        CellOptions(domain_rounds=33)
+    with pytest.raises(ValueError, match="domain_stop"):
+        CellOptions(domain_stop=1.5)
+    assert CellOptions(domain_rounds=0).domain_rounds == 0
 
 
 # ----------------------------------------------------------------------------- the solver and the proof
