@@ -84,8 +84,8 @@ def _mono(x: list, exps: tuple[int, ...]):  # type: ignore[no-untyped-def]
 
 NUMERICAL_FALLBACK = "drake-clarabel"
 """Where the first solve of a chain stops on a numerical error, it is solved again with Drake's own
-Clarabel (QDLDL instead of faer): on a forest3 seed piece that faer stopped on after 127 s it
-solved in 430 s, and the exact proof passed (docs/results.md, "Numerical errors of chain programs")."""
+Clarabel (QDLDL instead of faer): on a forest3 seed piece that faer stopped on after 110-127 s it
+solved in 430-556 s, and the exact proof passed (docs/results.md, "Numerical errors of chain programs")."""
 
 
 def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | None = None) -> ChainSolution:
