@@ -346,10 +346,10 @@ class RegionVerification:
         o = self.options
         lines = [f"region certificate ({o.method} method, slabs of {o.slab_length:g} m, degree {o.degree}, "
                  f"collar {o.collar:g} m)"]
+        ini = self.scenario.initial_set
         for ch in self.chains:
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
-            ini = self.scenario.initial_set
             seed = " (seeded beside X0)" if p.overlap(ini.lower, ini.upper) == 0 else ""
             lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "

@@ -301,16 +301,19 @@ independent, so the counts are those of one batch)."""
 
 
 def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions, run: Mapper,
-                  say: Callable[[str], None], label: str = "chain") -> tuple[ChainResult, ...]:
+                  say: Callable[[str], None]) -> tuple[ChainResult, ...]:
     """:func:`certify_piece` for every piece through ``run``, saying each chain's answer as it comes."""
+    ini = scenario.initial_set
     chains: list[ChainResult] = []
     for ch in run(certify_piece, [(scenario, p, opts) for p in pieces]):
         chains.append(ch)
         answer = "proved" if ch.certified else ch.why()
         p = ch.piece
-        where = (f"{p.volume / scenario.initial_set.volume:.1%} of X0" if label == "chain"
-                 else f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad")
-        say(f"{label} {len(chains)}/{len(pieces)} (class {p.side}, {where}): {answer} ({ch.seconds:.0f} s)")
+        in_x0 = p.overlap(ini.lower, ini.upper)
+        what, where = (("chain", f"{in_x0 / ini.volume:.1%} of X0") if in_x0 > 0 else
+                       ("seeded chain", f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, "
+                                        f"psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad"))
+        say(f"{what} {len(chains)}/{len(pieces)} (class {p.side}, {where}): {answer} ({ch.seconds:.0f} s)")
     return tuple(chains)
 
 
@@ -364,7 +367,7 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
             break
         pieces = pieces[:room]
         say(f"growth round {r}: {len(pieces)} seeded piece{'' if len(pieces) == 1 else 's'} beside X0")
-        new = _solve_chains(scenario, pieces, opts, run, say, label="seeded chain")
+        new = _solve_chains(scenario, pieces, opts, run, say)
         out += new
         proved += sum(len(c.slabs) for c in new if c.certified)
         got = region_mask(scenario, new, probe)

@@ -164,20 +164,10 @@ def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], S
     >>> process_map(2)(abs, [-1, -2, 3])
     [1, 2, 3]
     """
-    n_workers = workers or default_workers()
+    lazy = process_imap(workers)
 
     def run(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
-        jobs = list(items)
-        if n_workers <= 1 or len(jobs) <= 1:
-            return [fn(x) for x in jobs]
-        pool = _new_pool(min(n_workers, len(jobs)))
-        try:
-            results = list(pool.map(fn, jobs))
-        except BaseException:  # Ctrl-C, or a task raised: the other workers stop now
-            _kill_workers(pool)
-            raise
-        pool.shutdown(wait=True)
-        return results
+        return list(lazy(fn, items))
 
     return run
 
