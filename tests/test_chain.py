@@ -444,6 +444,30 @@ def test_growth_certifies_the_seeds_and_leaves_the_x0_answer_alone(free, grown):
         assert all(np.array_equal(x.coefficients, y.coefficients) for x, y in zip(a.barriers, b.barriers, strict=True))
 
 
+def test_region_figure_names_the_seeded_chains(grown, tmp_path, monkeypatch):
+    """The title counts the seeded chains (no overlap with X0) and the legend names their dotted tubes."""
+    import uavcert.region_report as rr
+
+    sc, g = grown
+    ini = sc.initial_set
+    seeds = sum(c.piece.overlap(ini.lower, ini.upper) == 0 for c in g.chains)
+    seen = {}
+
+    def keep(fig, plt, path):
+        ax = fig.axes[0]
+        seen["title"] = ax.get_title()
+        seen["legend"] = [t.get_text() for t in ax.get_legend().get_texts()]
+        seen["dotted"] = sum(line.get_linestyle() == ":" for line in ax.get_lines())
+        plt.close(fig)
+        return path
+
+    monkeypatch.setattr(rr, "_save", keep)
+    rr.plot_region(g, tmp_path / "region.png", grid=15, runs=3)
+    assert f"{len(g.chains)} chains proved ({seeds} of {seeds} seeded beyond X0)" in seen["title"]
+    assert "tubes of chains seeded beyond X0" in seen["legend"]
+    assert seen["dotted"] == sum(len(c.slabs) for c in g.chains if c.piece.overlap(ini.lower, ini.upper) == 0)
+
+
 def test_region_status_by_hand():
     from uavcert.cells import region_status
 

@@ -3,7 +3,8 @@
 :func:`plot_region` draws the positions certified at some heading (light green: the
 projection of the cells onto the x-y plane, over 41 headings of the domain's range) and at
 one heading (dark green), the states of that heading from which the true loop collides
-(red, one run per grid point), the tubes' outlines, the obstacles, X0 and true-loop runs
+(red, one run per grid point), the tubes' outlines (dotted blue: chains seeded beyond X0 by
+the growth), the obstacles, X0 and true-loop runs
 from certified states.
 """
 
@@ -43,10 +44,13 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
                   zorder=1)
     ax.pcolormesh(gx, gy, np.where(cert, 1.0, np.nan), cmap=ListedColormap(["#2e8b2e"]), shading="auto",
                   alpha=0.9, zorder=1)
-    for ch in r.chains:
+    ini = sc.initial_set
+    seeded = [ch.piece.overlap(ini.lower, ini.upper) == 0 for ch in r.chains]
+    for ch, seed in zip(r.chains, seeded, strict=True):
         for slab in ch.slabs:
             corners = slab.frame.to_s(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0], [-1, -1, 0]], float))
-            ax.plot(corners[:, 0], corners[:, 1], color="0.35" if ch.certified else "tab:red", lw=0.5, zorder=2)
+            colour = ("tab:blue" if seed else "0.35") if ch.certified else "tab:red"
+            ax.plot(corners[:, 0], corners[:, 1], color=colour, lw=0.5, zorder=2, ls=":" if seed else "-")
     draw_scene(ax, sc)
     from uavcert.region import sample_cells
 
@@ -56,17 +60,24 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
         assert res.trajectories is not None
         for tr in res.trajectories:
             ax.plot(tr[:, 0], tr[:, 1], color="k", lw=0.5, alpha=0.5, zorder=3)
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color="#b9e4b9", label="certified at some heading"),
-                       Patch(color="#2e8b2e", label=f"certified at psi = {heading:.2f} rad"),
-                       Patch(color="#f4a6a6", label=f"true loop collides (psi = {heading:.2f} rad)"),
-                       Patch(facecolor="none", edgecolor="0.35", label="tubes of proved chains"),
-                       Patch(facecolor="none", edgecolor="tab:red", label="tubes of unproved chains"),
-                       Patch(color="#7fd17f", label="initial set X0")], loc="upper center",
-              bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8, frameon=False)
+    handles = [Patch(color="#b9e4b9", label="certified at some heading"),
+               Patch(color="#2e8b2e", label=f"certified at psi = {heading:.2f} rad"),
+               Patch(color="#f4a6a6", label=f"true loop collides (psi = {heading:.2f} rad)"),
+               Patch(facecolor="none", edgecolor="0.35", label="tubes of proved chains"),
+               Patch(facecolor="none", edgecolor="tab:red", label="tubes of unproved chains"),
+               Patch(color="#7fd17f", label="initial set X0"),
+               Line2D([], [], color="k", lw=0.5, label="true-loop runs from certified states")]
+    if any(seeded):
+        handles.insert(5, Line2D([], [], color="tab:blue", lw=0.8, ls=":", label="tubes of chains seeded beyond X0"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8, frameon=False)
     lo, hi = r.coverage_interval
+    proved = sum(c.certified for c in r.chains)
+    grown = sum(seeded)
+    seeds_proved = sum(c.certified for c, s in zip(r.chains, seeded, strict=True) if s)
+    of_seeds = f" ({seeds_proved} of {grown} seeded beyond X0)" if grown else ""
     ax.set_title(f"{sc.name}: {r.status}, X0 coverage {r.coverage:.2f} [{lo:.2f}, {hi:.2f}], "
-                 f"{r.options.method} method\n{sum(c.certified for c in r.chains)} of {len(r.chains)} chains proved; "
-                 f"black: true-loop runs from certified states", fontsize=10)
+                 f"{r.options.method} method\n{proved} of {len(r.chains)} chains proved{of_seeds}", fontsize=10)
     return _save(fig, plt, path)
