@@ -14,7 +14,7 @@ The last column is the time over a baseline solved in the same process: slab 0's
 program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first slab).
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
-        [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2]
+        [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2] [--slab-length 2]
 """
 
 from __future__ import annotations
@@ -62,9 +62,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="processes for the pieces' chains")
     ap.add_argument("--true-loop", type=int, default=10000, help="true-loop runs from the certified set")
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--slab-length", type=float, default=None, help="slab length along y [m] (default the preset's)")
     add_margin(ap)
     args = ap.parse_args()
-    extra = margin(args)
+    extra = margin(args) | ({"slab_length": args.slab_length} if args.slab_length else {})
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
             "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")

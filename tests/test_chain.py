@@ -468,6 +468,34 @@ def test_region_figure_names_the_seeded_chains(grown, tmp_path, monkeypatch):
     assert seen["dotted"] == sum(len(c.slabs) for c in g.chains if c.piece.overlap(ini.lower, ini.upper) == 0)
 
 
+def test_next_steps_follow_why_the_chains_failed(free):
+    """A verified answer suggests nothing; each failure kind of an X0 chain gets its own hint."""
+    from dataclasses import replace
+
+    from uavcert.cells import ChainResult
+
+    sc, r = free
+    assert r.status == "verified" and r.next_steps() == [] and "next:" not in str(r)
+    piece = r.chains[0].piece
+    slabs = r.chains[0].slabs  # paper slabs: no band
+
+    def steps(status, method="paper", chains=None, **kw):
+        fail = replace(r, status="failed", options=r.options.updated(method=method), **kw,
+                       chains=(ChainResult(piece, slabs, status),) if chains is None else chains)
+        return " | ".join(fail.next_steps())
+
+    assert "--slab-length 1" in steps("infeasible") and "trusted psi' bands" not in steps("infeasible")
+    assert "trusted psi' bands (up to 0.00 rad/s here)" in steps("infeasible", "trusted")
+    assert "--seed" in steps("numerical") and "--slab-length" not in steps("numerical")
+    assert "guarded headings" in steps("not posed: slab 3: the tube's headings leave [-1.5, 1.5] rad")
+    assert "both sides" in steps("infeasible", chains=())
+    assert "max_pieces" in steps("numerical", dropped=(((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),))
+    assert "local models miss" in steps("numerical", true_loop_collisions=3)
+    beyond = [tuple(v + 20.0 for v in b) for b in (piece.lower, piece.upper)]  # no overlap with X0: not counted
+    seed = replace(piece, lower=beyond[0], upper=beyond[1])
+    assert steps("infeasible", chains=(ChainResult(seed, slabs, "infeasible"),)).startswith("every box of X0")
+
+
 def test_region_status_by_hand():
     from uavcert.cells import region_status
 

@@ -366,8 +366,42 @@ class RegionVerification:
         lines.append(f"true loop from the certified set: {self.true_loop_collisions} of {self.true_loop_runs} runs "
                      f"collided or broke the collar")
         lines += [f"note: {r}" for r in self.reasons]
+        lines += [f"next: {t}" for t in self.next_steps()]
         lines.append(f"status: {self.status} ({self.seconds:.0f} s)")
         return lines
+
+    def next_steps(self) -> list[str]:
+        """What to try where X0 is not all certified (empty when verified), from why its chains failed."""
+        if self.status == "verified":
+            return []
+        ini, o = self.scenario.initial_set, self.options
+        x0 = [c for c in self.chains if c.piece.overlap(ini.lower, ini.upper) > 0]
+        failed = [c for c in x0 if not c.certified]
+        status = {c.status for c in failed}
+        out = []
+        if not x0:
+            out.append("every box of X0 holds runs that pass some obstacle on both sides: a smaller initial set "
+                       "on one side of the split")
+        if "infeasible" in status and o.method == "trusted":
+            band = max((c.max_band for c in failed), default=0.0)
+            out.append(f"the trusted psi' bands (up to {band:.2f} rad/s here) are far wider than a forest's chain "
+                       "tolerates (about 0.15-0.2 rad/s measured, docs/results.md); --method paper certifies about "
+                       "the local models, and its answer is checked against the true loop")
+        elif "infeasible" in status:
+            out.append("infeasible chains: on the random forests measured, 1 m slabs (--slab-length 1) and wider "
+                       "tubes did not help (docs/results.md); a smaller initial set gives narrower tubes")
+        if any(c.status.startswith("not posed") for c in failed):
+            out.append("some flight turns beyond the guarded headings or leaves its first tube: a smaller initial "
+                       "set, or one whose headings point along the flight")
+        if "numerical" in status:
+            out.append("the solvers stopped on numerical errors (after the retry): --seed N draws other tubes")
+        if self.dropped:
+            out.append("boxes of X0 were left out: the pieces of X0 are limited to max_pieces "
+                       f"({o.max_pieces}; CellOptions in the Python API) and to boxes of one passing class")
+        if self.true_loop_collisions and o.method == "paper":
+            out.append("true-loop runs from certified states collided: the local models miss the true loop there; "
+                       "the trusted method bounds that miss")
+        return out
 
     def __str__(self) -> str:
         return "\n".join(self.summary_lines())
