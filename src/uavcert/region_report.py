@@ -4,8 +4,7 @@
 projection of the cells onto the x-y plane, over 41 headings of the domain's range) and at
 one heading (dark green), the states of that heading from which the true loop collides
 (red, one run per grid point), the tubes' outlines (dotted blue: chains seeded beyond X0 by
-the growth), the obstacles, X0 and true-loop runs
-from certified states.
+the growth), the obstacles, X0 and true-loop runs from certified states.
 """
 
 from __future__ import annotations
