@@ -384,12 +384,13 @@ class RegionVerification:
                        "on one side of the split")
         if "infeasible" in status and o.method == "trusted":
             band = max((c.max_band for c in failed), default=0.0)
-            out.append(f"the trusted psi' bands (up to {band:.2f} rad/s here) are far wider than a forest's chain "
-                       "tolerates (about 0.15-0.2 rad/s measured, docs/results.md); --method paper certifies about "
-                       "the local models, and its answer is checked against the true loop")
+            out.append(f"the trusted psi' bands (up to {band:.2f} rad/s here) may be wider than the chain tolerates "
+                       "(on forests about 0.15-0.2 rad/s, docs/results.md); --method paper certifies about the "
+                       "local models, and its answer is checked against the true loop")
         elif "infeasible" in status:
             out.append("infeasible chains: on the random forests measured, 1 m slabs (--slab-length 1) and wider "
-                       "tubes did not help (docs/results.md); a smaller initial set gives narrower tubes")
+                       "tubes did not help (docs/results.md); a smaller initial set narrows the tubes where its "
+                       "runs stay together")
         if any(c.status.startswith("not posed") for c in failed):
             out.append("some flight turns beyond the guarded headings or leaves its first tube: a smaller initial "
                        "set, or one whose headings point along the flight")
