@@ -15,6 +15,7 @@ program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
         [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2] [--slab-length 2]
+        [--max-pieces 6]
 """
 
 from __future__ import annotations
@@ -63,9 +64,11 @@ def main() -> None:
     ap.add_argument("--true-loop", type=int, default=10000, help="true-loop runs from the certified set")
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--slab-length", type=float, default=None, help="slab length along y [m] (default the preset's)")
+    ap.add_argument("--max-pieces", type=int, default=None, help="pieces of X0 at most (default the preset's)")
     add_margin(ap)
     args = ap.parse_args()
-    extra = margin(args) | ({"slab_length": args.slab_length} if args.slab_length else {})
+    extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces))
+                            if v is not None}
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
             "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")
