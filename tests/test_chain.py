@@ -450,7 +450,7 @@ def test_region_figure_names_the_seeded_chains(grown, tmp_path, monkeypatch):
 
     sc, g = grown
     ini = sc.initial_set
-    seeds = sum(c.piece.overlap(ini.lower, ini.upper) == 0 for c in g.chains)
+    seeded = [c for c in g.chains if c.piece.overlap(ini.lower, ini.upper) == 0]
     seen = {}
 
     def keep(fig, plt, path):
@@ -463,9 +463,11 @@ def test_region_figure_names_the_seeded_chains(grown, tmp_path, monkeypatch):
 
     monkeypatch.setattr(rr, "_save", keep)
     rr.plot_region(g, tmp_path / "region.png", grid=15, runs=3)
-    assert f"{len(g.chains)} chains proved ({seeds} of {seeds} seeded beyond X0)" in seen["title"]
+    proved = sum(c.certified for c in g.chains)
+    seeds = f"{sum(c.certified for c in seeded)} of {len(seeded)} seeded beyond X0"
+    assert f"{proved} of {len(g.chains)} chains proved ({seeds})" in seen["title"]
     assert "tubes of chains seeded beyond X0" in seen["legend"]
-    assert seen["dotted"] == sum(len(c.slabs) for c in g.chains if c.piece.overlap(ini.lower, ini.upper) == 0)
+    assert seen["dotted"] == sum(len(c.slabs) for c in seeded) > 0
 
 
 def test_next_steps_follow_why_the_chains_failed(free):
