@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.obstruction import split_sides  # noqa: E402
 from uavcert.scenario import Scenario, load_scenario  # noqa: E402
-from uavcert.tubes import HEADING_LIMIT, _propagate, heading_range, piece_corners, plan_frames, slab_edges  # noqa: E402
+from uavcert.tubes import HEADING_LIMIT, _propagate, heading_range, piece_corners, plan_frames, slab_states  # noqa: E402
 
 GRID = np.array([16, 8, 8])
 
@@ -66,18 +66,10 @@ def largest_box(sc: Scenario, cells: list[tuple]) -> tuple[np.ndarray, np.ndarra
 
 
 def psi_on_u_ranges(sc: Scenario, box: tuple, length: float, opts: CellOptions) -> list[tuple[float, float, float]]:
-    """Per slab: the heading range and r_psi of a frame with psi = c + s_psi t + g u + r_psi v (least squares)."""
-    rng = np.random.default_rng([opts.seed, 11])
-    corners = piece_corners(box)
-    cur = np.concatenate([rng.uniform(box[0], box[1], size=(opts.runs, 3)), corners])
-    edges = slab_edges(sc, length)
+    """Per slab: the heading range and r_psi of a frame with psi = c + s_psi t + g u + r_psi v (least squares),
+    fitted to the states of :func:`uavcert.tubes.slab_states` (those of ``plan_frames``)."""
     out = []
-    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
-        seen, cross = _propagate(sc, cur, b)
-        st = np.concatenate([seen, cur] + ([corners] if k == 0 else []))
-        st = st[(st[:, 1] >= a - 1e-9) & (st[:, 1] <= b + 1e-9)]
-        if len(st) < 10:
-            break
+    for a, b, st in slab_states(sc, box, length, opts.runs, np.random.default_rng([opts.seed, 11])):
         t = (st[:, 1] - (a + b) / 2) / ((b - a) / 2)
         design = np.column_stack([np.ones_like(t), t])
         ex = st[:, 0] - design @ np.linalg.lstsq(design, st[:, 0], rcond=None)[0]
@@ -87,9 +79,6 @@ def psi_on_u_ranges(sc: Scenario, box: tuple, length: float, opts: CellOptions) 
         rp = float(np.max(np.abs(st[:, 2] - d3 @ cp))) + opts.margin[1]
         half = abs(cp[1]) + abs(cp[2]) + rp
         out.append((float(cp[0] - half), float(cp[0] + half), rp))
-        if not len(cross):
-            break
-        cur = cross
     return out
 
 

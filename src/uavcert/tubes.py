@@ -37,6 +37,7 @@ here: the checker (:mod:`uavcert.cellcheck`) rebuilds every set from these funct
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -52,7 +53,7 @@ from uavcert.scenario import Scenario
 from uavcert.sets import exact_obstacle_sets
 from uavcert.simulate import _rk4_step, closed_loop_field
 
-__all__ = ["Frame", "Slab", "slab_edges", "plan_frames", "fit_slab", "substitute", "frame_map",
+__all__ = ["Frame", "Slab", "slab_edges", "slab_states", "plan_frames", "fit_slab", "substitute", "frame_map",
            "slab_problem", "slab_sets", "handover_target", "tube_samples", "piece_corners", "chain_faults",
            "heading_range", "QUANTUM"]
 
@@ -283,28 +284,37 @@ def piece_corners(piece: tuple[FloatArray, FloatArray]) -> FloatArray:
     return np.array(np.meshgrid(*[[lo[j], hi[j]] for j in range(3)], indexing="ij")).reshape(3, -1).T
 
 
-def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
-                margin: tuple[float, float], runs: int, rng: np.random.Generator) -> tuple[Frame, ...]:
-    """One frame per slab, fitted to true-loop runs from ``runs`` uniform starts of ``piece`` and its corners.
+def slab_states(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float, runs: int,
+                rng: np.random.Generator) -> Iterator[tuple[float, float, FloatArray]]:
+    """Per slab: its faces' y [m] and the true-loop states ``(m, 3)`` in it.
 
-    The chain ends early where every run has left the domain's x range.
+    The runs start from ``runs`` uniform states of ``piece`` and its 8 corners (slab 0 also
+    holds the corners themselves). Stops at the first slab with fewer than 10 states, or
+    after the last slab any run reaches (every run has left the domain's x range).
     """
     lo, hi = (np.asarray(p, dtype=float) for p in piece)
     corners = piece_corners((lo, hi))
     cur = np.concatenate([rng.uniform(lo, hi, size=(runs, 3)), corners])
-    frames = []
     edges = slab_edges(scenario, length)
     for k, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
         seen, cross = _propagate(scenario, cur, b)
         st = np.concatenate([seen, cur] + ([corners] if k == 0 else []))
         st = st[(st[:, 1] >= a - 1e-9) & (st[:, 1] <= b + 1e-9)]
         if len(st) < 10:
-            break
-        frames.append(_fit_frame(st, a, b, margin))
+            return
+        yield a, b, st
         if not len(cross):
-            break
+            return
         cur = cross
-    return tuple(frames)
+
+
+def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
+                margin: tuple[float, float], runs: int, rng: np.random.Generator) -> tuple[Frame, ...]:
+    """One frame per slab, fitted to true-loop runs from ``runs`` uniform starts of ``piece`` and its corners.
+
+    The chain ends early where every run has left the domain's x range (:func:`slab_states`).
+    """
+    return tuple(_fit_frame(st, a, b, margin) for a, b, st in slab_states(scenario, piece, length, runs, rng))
 
 
 def tube_samples(scenario: Scenario, frame: Frame, n: int, rng: np.random.Generator,
