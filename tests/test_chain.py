@@ -498,6 +498,25 @@ def test_next_steps_follow_why_the_chains_failed(free):
     assert steps("infeasible", chains=(ChainResult(seed, slabs, "infeasible"),)).startswith("every box of X0")
 
 
+def test_sample_cells_finds_n_states_in_thin_cells(free, monkeypatch):
+    """Cells that keep a few per cent of their tubes' draws (fewer than 1 in 4) still give n states, all certified."""
+    from uavcert.cells import ChainResult
+    from uavcert.region import sample_cells
+
+    sc, r = free
+    whole = ChainResult.mask
+
+    def thin(self, scenario, states):
+        s = np.asarray(states, dtype=float).reshape(-1, 3)
+        return whole(self, scenario, s) & (np.abs(s[:, 2]) < 0.05)  # a thin slice in psi
+
+    monkeypatch.setattr(ChainResult, "mask", thin)
+    got = sample_cells(sc, r.chains, 2000, np.random.default_rng(0))
+    assert got.shape == (2000, 3)
+    assert np.all(np.abs(got[:, 2]) < 0.05) and r.certified_mask(got).all()
+    assert len(np.unique(got, axis=0)) == 2000
+
+
 def test_region_status_by_hand():
     from uavcert.cells import region_status
 

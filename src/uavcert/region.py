@@ -270,17 +270,30 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
                        proof.grams, sol.solver, time.perf_counter() - t0, sol.seconds, proof.seconds)
 
 
+SAMPLE_ROUNDS = 8
+"""Rounds of draws :func:`sample_cells` makes at most before it returns fewer states than asked."""
+
+
 def sample_cells(scenario: Scenario, chains: Sequence[ChainResult], n: int, rng: np.random.Generator) -> FloatArray:
-    """Up to ``n`` states drawn uniformly from the cells of the certified chains (each tube alike)."""
-    pool = []
-    for ch in chains:
-        if not ch.certified:
-            continue
-        for slab in ch.slabs:
-            s = slab.frame.to_s(rng.uniform(-1, 1, size=(max(n // max(len(ch.slabs), 1), 50) * 4, 3)))
-            pool.append(s[ch.mask(scenario, s)])
-    if not pool:
+    """``n`` states drawn uniformly from the cells of the certified chains (each tube alike).
+
+    Each round draws 4 states per wanted state, spread over the tubes, and keeps those in
+    the cells; rounds repeat until ``n`` are kept, so thin cells get as many runs as thick
+    ones. Fewer than ``n`` come back only when :data:`SAMPLE_ROUNDS` rounds do not find
+    them (no certified chain: none).
+    """
+    proved = [ch for ch in chains if ch.certified]
+    if not proved:
         return np.zeros((0, 3))
+    pool, have = [], 0
+    for _ in range(SAMPLE_ROUNDS):
+        for ch in proved:
+            for slab in ch.slabs:
+                s = slab.frame.to_s(rng.uniform(-1, 1, size=(max(n // max(len(ch.slabs), 1), 50) * 4, 3)))
+                pool.append(s[ch.mask(scenario, s)])
+                have += len(pool[-1])
+        if have >= n:
+            break
     allp = np.concatenate(pool)
     return allp[rng.permutation(len(allp))[:n]]
 
