@@ -337,6 +337,12 @@ class RegionVerification:
         """Coverage of X0 over its truly safe fraction."""
         return self.coverage / self.safe_fraction if self.safe_fraction > 0 else float("nan")
 
+    @property
+    def seeded(self) -> tuple[bool, ...]:
+        """Per chain: whether its piece was seeded beyond X0 by the growth (it shares no volume with X0)."""
+        ini = self.scenario.initial_set
+        return tuple(c.piece.overlap(ini.lower, ini.upper) == 0 for c in self.chains)
+
     def certified_mask(self, states: FloatArray) -> NDArray[np.bool_]:
         """Which ``(n, 3)`` states are certified."""
         return region_mask(self.scenario, self.chains, states)
@@ -346,11 +352,10 @@ class RegionVerification:
         o = self.options
         lines = [f"region certificate ({o.method} method, slabs of {o.slab_length:g} m, degree {o.degree}, "
                  f"collar {o.collar:g} m)"]
-        ini = self.scenario.initial_set
-        for ch in self.chains:
+        for ch, seeded in zip(self.chains, self.seeded, strict=True):
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
-            seed = " (seeded beside X0)" if p.overlap(ini.lower, ini.upper) == 0 else ""
+            seed = " (seeded beside X0)" if seeded else ""
             lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "
                          f"{len(ch.slabs)} slabs{band}: {ch.why()} ({ch.seconds:.0f} s)")
@@ -374,8 +379,8 @@ class RegionVerification:
         """What to try where X0 is not all certified (empty when verified), from why its chains failed."""
         if self.status == "verified":
             return []
-        ini, o = self.scenario.initial_set, self.options
-        x0 = [c for c in self.chains if c.piece.overlap(ini.lower, ini.upper) > 0]
+        o = self.options
+        x0 = [c for c, seeded in zip(self.chains, self.seeded, strict=True) if not seeded]
         failed = [c for c in x0 if not c.certified]
         status = {c.status for c in failed}
         out = []

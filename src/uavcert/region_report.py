@@ -43,8 +43,7 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
                   zorder=1)
     ax.pcolormesh(gx, gy, np.where(cert, 1.0, np.nan), cmap=ListedColormap(["#2e8b2e"]), shading="auto",
                   alpha=0.9, zorder=1)
-    ini = sc.initial_set
-    seeded = [ch.piece.overlap(ini.lower, ini.upper) == 0 for ch in r.chains]
+    seeded = r.seeded
     for ch, seed in zip(r.chains, seeded, strict=True):
         for slab in ch.slabs:
             corners = slab.frame.to_s(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0], [-1, -1, 0]], float))
