@@ -1,8 +1,10 @@
 """Closed-loop vector-field evaluations per second on forest3 (101 rays), one core.
 
-Prints the library's batched kernel next to two baselines run in the same process:
-a straightforward per-state loop (numpy over rays x edges, one state at a time) and
-a batched pure-numpy Cyrus-Beck version. Ratios are against the per-state loop.
+Prints the library's batched kernel next to three baselines run in the same process:
+a straightforward per-state loop (numpy over rays x edges, one state at a time), a
+batched pure-numpy Cyrus-Beck version, and the library's field with the range weight
+computed on every ray as before 2026-12-17 (bit for bit the same field). Ratios are
+against the per-state loop.
 
 Run:  python benchmarks/bench_field.py [--n 200000]
 """
@@ -19,6 +21,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from uavcert import controller  # noqa: E402
 from uavcert.controller import reactive_yaw_rate  # noqa: E402
 from uavcert.scenario import load_scenario  # noqa: E402
 from uavcert.sensing import pack_obstacles, ray_directions  # noqa: E402
@@ -60,6 +63,24 @@ def batched_numpy(scenario, states, chunk=2048):
     )
 
 
+def dense_range_weight(ranges, c3):
+    """The range weight as uavcert computed it before 2026-12-17: on every ray, hit or not."""
+    r = np.asarray(ranges, dtype=float)
+    hit = np.isfinite(r)
+    rho = np.where(hit, r, 0.0) / c3
+    return np.where(hit, (1.0 - rho) ** 2 / (1.0 + rho**3), 0.0)
+
+
+def with_dense_weight(scenario, states):
+    """:func:`closed_loop_field` with :func:`dense_range_weight` in place of the library's."""
+    lean = controller.range_weight
+    controller.range_weight = dense_range_weight
+    try:
+        return closed_loop_field(scenario, states)
+    finally:
+        controller.range_weight = lean
+
+
 def rate(fn, scenario, states, repeats=3):
     best = np.inf
     for _ in range(repeats):
@@ -83,10 +104,12 @@ def main() -> None:
     r_loop = rate(per_state_loop, s, states[: args.n_loop], repeats=1)
     r_numpy = rate(batched_numpy, s, states[: args.n // 4], repeats=1)
     r_kernel = rate(closed_loop_field, s, states)
+    r_dense = rate(with_dense_weight, s, states)
+    assert np.array_equal(with_dense_weight(s, states[:5000]), got), "the two range weights disagree"
     print(f"forest3, {s.sensor.rays} rays, {sum(len(p.offsets) for p in s.polygons)} edges, one core")
     print(f"{'method':34s} {'evals/s':>12s} {'ratio':>8s}")
     for name, r in (("per-state loop (baseline)", r_loop), ("batched numpy", r_numpy),
-                    ("uavcert.closed_loop_field", r_kernel)):
+                    ("closed_loop_field, dense weight", r_dense), ("uavcert.closed_loop_field", r_kernel)):
         print(f"{name:34s} {r:12.3g} {r / r_loop:8.1f}x")
     print(f"target 2e5 evals/s: {'met' if r_kernel >= 2e5 else 'NOT met'}")
 

@@ -42,6 +42,9 @@ def test_range_weight_values():
     np.testing.assert_allclose(range_weight(r, c3), [1.0, 2.0 / 9.0, 0.0, 1.0 / 9.0, 4.0 / 28.0, 0.0], rtol=1e-15)
     rr = np.linspace(0, 30, 61)
     np.testing.assert_allclose(range_weight(rr, 12.0), [g_hand(x, 12.0) for x in rr], rtol=1e-14)
+    # A batch of readings (states x rays) with misses among the hits keeps its shape.
+    grid = np.array([[3.0, INF, 6.0], [INF, INF, 12.0]])
+    np.testing.assert_allclose(range_weight(grid, c3), [[2.0 / 9.0, 0.0, 0.0], [0.0, 0.0, 1.0 / 9.0]], rtol=1e-15)
 
 
 def test_one_ray_hand_value():

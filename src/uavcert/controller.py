@@ -84,8 +84,11 @@ def range_weight(ranges: FloatArray, c3: float) -> FloatArray:
     """
     r = np.asarray(ranges, dtype=float)
     hit = np.isfinite(r)
-    rho = np.where(hit, r, 0.0) / c3
-    return np.where(hit, (1.0 - rho) ** 2 / (1.0 + rho**3), 0.0)
+    out = np.zeros(r.shape)
+    # Only the rays that hit (in forests about a fifth): the same arithmetic on fewer numbers.
+    rho = r[hit] / c3
+    out[hit] = (1.0 - rho) ** 2 / (1.0 + rho**3)
+    return out
 
 
 def reactive_yaw_rate(
