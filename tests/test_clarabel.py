@@ -68,6 +68,32 @@ def test_every_kind_reaches_the_closed_form_optimum():
     np.testing.assert_allclose(ours.get_x_val(), drake.get_x_val(), atol=1e-5)
 
 
+def test_cones_of_one_kind_keep_their_own_variables():
+    """Cones of one kind share one block of rows: interleaved, each keeps its own variables and optimum.
+
+    min trace X + trace Y + t1 + t2 with X 2x2, X_01 = 1 (trace 2); Y 3x3, Y_02 = 1 (trace 2);
+    t1 >= |(1, 2)| (sqrt 5) and t2 >= |(3, 4)| (5).
+    """
+    prog = MathematicalProgram()
+    x = prog.NewSymmetricContinuousVariables(2, "X")
+    (t1,) = prog.NewContinuousVariables(1, "t1")
+    prog.AddPositiveSemidefiniteConstraint(x)
+    prog.AddLorentzConeConstraint(np.array([t1, 1.0 + 0.0 * t1, 2.0 + 0.0 * t1]))
+    y = prog.NewSymmetricContinuousVariables(3, "Y")
+    (t2,) = prog.NewContinuousVariables(1, "t2")
+    prog.AddPositiveSemidefiniteConstraint(y)
+    prog.AddLorentzConeConstraint(np.array([t2, 3.0 + 0.0 * t2, 4.0 + 0.0 * t2]))
+    prog.AddLinearEqualityConstraint(x[0, 1] == 1.0)
+    prog.AddLinearEqualityConstraint(y[0, 2] == 1.0)
+    prog.AddLinearCost(x[0, 0] + x[1, 1] + y[0, 0] + y[1, 1] + y[2, 2] + t1 + t2)
+    ours = _clarabel.solve(prog)
+    assert ours.is_success(), ours.status
+    np.testing.assert_allclose(ours.GetSolution(x), [[1.0, 1.0], [1.0, 1.0]], atol=1e-6)
+    np.testing.assert_allclose(ours.GetSolution(y), [[1.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 1.0]], atol=1e-5)
+    assert ours.GetSolution(t1) == pytest.approx(math.sqrt(5.0), abs=1e-6)
+    assert ours.GetSolution(t2) == pytest.approx(5.0, abs=1e-6)
+
+
 def test_sos_polynomial_solution_matches_drakes():
     """min gamma such that x^4 - 3 x^2 + gamma is SOS: gamma = 9/4 (the minimum of x^4 - 3x^2 is -9/4)."""
     prog = MathematicalProgram()

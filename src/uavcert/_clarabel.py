@@ -20,6 +20,7 @@ trusted: every certificate is checked after the solve, whatever solved it.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -85,12 +86,24 @@ class _Rows:
 
     def add(self, a: Any, cols: NDArray[np.int64], b: FloatArray) -> None:
         """Append the rows ``a x[cols] + s = b`` (``a`` dense or sparse, ``len(b)`` rows)."""
-        coo = sp.coo_matrix(a)
-        self.rows.append(coo.row.astype(np.int64) + self.count)
-        self.cols.append(cols[coo.col])
-        self.vals.append(coo.data.astype(float))
+        if sp.issparse(a) and a.format == "csc":  # what Drake's get_sparse_A gives: read it as it is
+            row, col, data = a.indices, np.repeat(np.arange(a.shape[1]), np.diff(a.indptr)), a.data
+        else:
+            coo = sp.coo_matrix(a)
+            row, col, data = coo.row, coo.col, coo.data
+        self.rows.append(row.astype(np.int64) + self.count)
+        self.cols.append(cols[col])
+        self.vals.append(data.astype(float))
         self.rhs.append(np.asarray(b, dtype=float).reshape(-1))
-        self.count += coo.shape[0]
+        self.count += a.shape[0]
+
+    def add_coo(self, rows: NDArray[np.int64], cols: NDArray[np.int64], vals: FloatArray, b: FloatArray) -> None:
+        """Append ``len(b)`` rows given as COO triplets (row numbers within the new rows)."""
+        self.rows.append(rows + self.count)
+        self.cols.append(cols)
+        self.vals.append(vals)
+        self.rhs.append(b)
+        self.count += len(b)
 
     def matrix(self, n: int) -> tuple[sp.csc_matrix, FloatArray]:
         if not self.count:
@@ -101,6 +114,7 @@ class _Rows:
         return a.tocsc(), np.concatenate(self.rhs)
 
 
+@functools.lru_cache(maxsize=64)
 def _psd_rows(m: int) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
     """For an ``m x m`` matrix stored column-major: (row, flat index, weight) of Clarabel's svec.
 
@@ -130,8 +144,10 @@ def _conic_data(prog: MathematicalProgram) -> tuple[Any, ...]:
 
     n = prog.num_vars()
     zero, nonneg = _Rows(), _Rows()
-    socs: list[tuple[_Rows, int]] = []
-    psds: list[tuple[_Rows, int]] = []
+    # The cones of one kind share one block of rows, in the order they come (a matrix per
+    # cone took seconds for a chain's 1,400 Gram matrices).
+    soc_rows, socs = _Rows(), []
+    psd_rows, psds = _Rows(), []
     for binding in prog.GetAllConstraints():
         ev = binding.evaluator()
         cols = np.asarray(prog.FindDecisionVariableIndices(binding.variables()), dtype=np.int64)
@@ -152,10 +168,8 @@ def _conic_data(prog: MathematicalProgram) -> tuple[Any, ...]:
         elif isinstance(ev, PositiveSemidefiniteConstraint):
             m = ev.matrix_rows()
             r, flat, w = _psd_rows(m)
-            blk = _Rows()
-            blk.add(sp.coo_matrix((-w, (r, np.arange(len(r)))), shape=(m * (m + 1) // 2, len(r))), cols[flat],
-                    np.zeros(m * (m + 1) // 2))
-            psds.append((blk, m))
+            psd_rows.add_coo(r, cols[flat], -w, np.zeros(m * (m + 1) // 2))
+            psds.append(m)
         elif isinstance(ev, RotatedLorentzConeConstraint):
             # z = A x + b with z0 z1 >= |z[2:]|^2, z0, z1 >= 0  <=>  |(z0 - z1, 2 z[2:])| <= z0 + z1.
             a, b = sp.csr_matrix(ev.A()), np.asarray(ev.b(), float)
@@ -164,13 +178,11 @@ def _conic_data(prog: MathematicalProgram) -> tuple[Any, ...]:
             for k in range(2, a.shape[0]):
                 t[k, k] = 2.0
             t = sp.csr_matrix(t)
-            blk = _Rows()
-            blk.add(-(t @ a), cols, t @ b)
-            socs.append((blk, a.shape[0]))
+            soc_rows.add(-(t @ a), cols, t @ b)
+            socs.append(a.shape[0])
         elif isinstance(ev, LorentzConeConstraint):
-            blk = _Rows()
-            blk.add(-sp.csr_matrix(ev.A()), cols, np.asarray(ev.b(), float))
-            socs.append((blk, ev.A().shape[0]))
+            soc_rows.add(-sp.csr_matrix(ev.A()), cols, np.asarray(ev.b(), float))
+            socs.append(ev.A().shape[0])
         else:
             raise Unsupported(type(ev).__name__)
     p = sp.coo_matrix((n, n))
@@ -192,12 +204,12 @@ def _conic_data(prog: MathematicalProgram) -> tuple[Any, ...]:
         if rows.count:
             parts.append(rows.matrix(n))
             cones.append(cone(rows.count))
-    for blk, dim in socs:
-        parts.append(blk.matrix(n))
-        cones.append(clarabel.SecondOrderConeT(dim))
-    for blk, m in psds:
-        parts.append(blk.matrix(n))
-        cones.append(clarabel.PSDTriangleConeT(m))
+    if socs:
+        parts.append(soc_rows.matrix(n))
+        cones += [clarabel.SecondOrderConeT(dim) for dim in socs]
+    if psds:
+        parts.append(psd_rows.matrix(n))
+        cones += [clarabel.PSDTriangleConeT(m) for m in psds]
     a_mat = sp.vstack([a for a, _ in parts]).tocsc() if parts else sp.csc_matrix((0, n))
     b_vec = np.concatenate([b for _, b in parts]) if parts else np.zeros(0)
     return sp.triu(sp.csc_matrix(p)).tocsc(), q, a_mat, b_vec, cones
@@ -249,8 +261,10 @@ class ConicResult:
         raise TypeError(f"GetSolution of {type(item).__name__} is not supported here")
 
 
-def solve(prog: MathematicalProgram, *, threads: int = 1) -> ConicResult:
+def solve(prog: MathematicalProgram, *, threads: int = 1, refine: bool = True) -> ConicResult:
     """Solve ``prog`` with the ``clarabel`` package (faer factorisation, ``threads`` threads).
+
+    ``refine``: Clarabel's iterative refinement of each KKT solve (its default, on).
 
     Raises
     ------
@@ -266,6 +280,7 @@ def solve(prog: MathematicalProgram, *, threads: int = 1) -> ConicResult:
     settings.verbose = False
     settings.direct_solve_method = "faer"
     settings.max_threads = int(threads)
+    settings.iterative_refinement_enable = bool(refine)
     t0 = time.perf_counter()
     sol = clarabel.DefaultSolver(p, q, a, b, cones, settings).solve()
     seconds = time.perf_counter() - t0
