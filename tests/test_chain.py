@@ -569,9 +569,9 @@ def test_a_chain_stopped_by_a_numerical_error_is_solved_again_with_the_fallback(
     _, sets, probs = _rebuilt(sc, r.chains[0])
     real, called = sos.solve, []
 
-    def first_fails(prog, name, options=None):
+    def first_fails(prog, name, options=None, *, refine=True):
         called.append(name)
-        return (None, "numerical", 0.0) if len(called) == 1 else real(prog, name, options)
+        return (None, "numerical", 0.0) if len(called) == 1 else real(prog, name, options, refine=refine)
 
     monkeypatch.setattr(sos, "solve", first_fails)
     sol = solve_chain(probs, sets)
@@ -593,3 +593,34 @@ def test_growth_stops_at_the_domain_edge_without_solving_anything():
 
     assert grow_domain(sc, (), TOY.updated(domain_rounds=2), never, said.append) == ()
     assert said == ["growth round 1: the seeds reach past the domain's x range; the growth stops"]
+
+
+def test_chain_programs_go_to_the_solver_without_iterative_refinement(free, monkeypatch):
+    """solve_chain hands ITERATIVE_REFINEMENT (off) to the solver; the fast path passes it to Clarabel's settings."""
+    import clarabel
+
+    from uavcert import _sos, chain
+
+    sc, r = free
+    _, sets, probs = _rebuilt(sc, r.chains[0])
+    seen = []
+    real = clarabel.DefaultSolver
+
+    def recording(p, q, a, b, cones, settings):  # type: ignore[no-untyped-def]
+        seen.append(settings.iterative_refinement_enable)
+        return real(p, q, a, b, cones, settings)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", recording)
+    assert chain.ITERATIVE_REFINEMENT is False
+    sol = chain.solve_chain(probs, sets)
+    assert sol.found and seen == [False]
+    # Other programs keep Clarabel's default (on): the same chain's program through _sos.solve.
+    prog_seen = len(seen)
+    from pydrake.solvers import MathematicalProgram
+
+    prog = MathematicalProgram()
+    (y,) = prog.NewContinuousVariables(1, "y")
+    prog.AddLinearConstraint(y >= 1.0)
+    prog.AddLinearCost(y)
+    _, status, _ = _sos.solve(prog, "clarabel")
+    assert status == "solved" and seen[prog_seen:] == [True]

@@ -157,8 +157,13 @@ def solve(
     prog: MathematicalProgram,
     solver_name: str | None,
     options: SolverOptions | None = None,
+    *,
+    refine: bool = True,
 ) -> tuple[Result | None, str, float]:
     """Solve ``prog``; return ``(result, status, seconds)``.
+
+    ``refine``: the clarabel package's iterative refinement of each KKT solve (see
+    :func:`uavcert._clarabel.solve`; Drake's solvers ignore it).
 
     ``status`` is one of :data:`STATUSES`; ``result`` is ``None`` only when the solver
     raised (status ``"error"``). ``seconds`` is wall-clock time of the solve alone.
@@ -170,7 +175,8 @@ def solve(
     """
     solver = make_solver(solver_name)
     start = time.perf_counter()
-    direct = _direct(prog, options) if solver_name is None or str(solver_name).strip().lower() == "clarabel" else None
+    fast = solver_name is None or str(solver_name).strip().lower() == "clarabel"
+    direct = _direct(prog, options, refine) if fast else None
     if direct is not None:
         result: Result = direct
     else:
@@ -184,7 +190,8 @@ def solve(
     return result, _STATUS_OF_RESULT.get(result.get_solution_result(), "error"), seconds
 
 
-def _direct(prog: MathematicalProgram, options: SolverOptions | None) -> _clarabel.ConicResult | None:
+def _direct(prog: MathematicalProgram, options: SolverOptions | None,
+            refine: bool = True) -> _clarabel.ConicResult | None:
     """The ``clarabel`` package's answer, or None where Drake's Clarabel must answer instead.
 
     None when the package is missing, solver options were given (they are Drake's), the
@@ -194,7 +201,7 @@ def _direct(prog: MathematicalProgram, options: SolverOptions | None) -> _clarab
     if options is not None or not _clarabel.available():
         return None
     try:
-        return _clarabel.solve(prog)
+        return _clarabel.solve(prog, refine=refine)
     except _clarabel.Unsupported:
         return None
     except Exception as exc:  # noqa: BLE001 - any failure of the fast path falls back to Drake's solver
@@ -210,19 +217,21 @@ def solve_with_fallback(
     solver_name: str | None,
     fallback: str | None = "csdp",
     options: SolverOptions | None = None,
+    *,
+    refine: bool = True,
 ) -> tuple[Result | None, str, float, list[tuple[str, str, str, float]]]:
-    """:func:`solve`, retried once with ``fallback`` when the first try ends ``"numerical"``.
+    """:func:`solve` (``refine`` passed on), retried once with ``fallback`` when the first try ends ``"numerical"``.
 
     Returns ``(result, status, seconds, attempts)`` where ``result`` and ``status`` come
     from the last attempt, ``seconds`` is the total, and ``attempts`` lists
     ``(solver, status, solver_status_name, seconds)`` for every try.
     """
     first = "clarabel" if solver_name is None else str(solver_name).strip().lower()
-    result, status, seconds = solve(prog, first, options)
+    result, status, seconds = solve(prog, first, options, refine=refine)
     attempts = [(first, status, solver_status_name(result) if result else "exception", seconds)]
     if status == "numerical" and fallback is not None and fallback.strip().lower() != first:
         fb = fallback.strip().lower()
-        result, status, more = solve(prog, fb, options)
+        result, status, more = solve(prog, fb, options, refine=refine)
         attempts.append((fb, status, solver_status_name(result) if result else "exception", more))
         seconds += more
     return result, status, seconds, attempts

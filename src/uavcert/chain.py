@@ -88,6 +88,16 @@ Clarabel (QDLDL instead of faer): on a forest3 seed piece that faer stopped on a
 solved in 430-556 s, and the exact proof passed (docs/results.md, "Numerical errors of chain programs")."""
 
 
+ITERATIVE_REFINEMENT = False
+"""Whether the clarabel package refines each KKT solve of a chain program (Clarabel's default: on).
+Off, forest3's chain solves 1.3-1.7 times faster in the same 19 iterations, and its exact proof
+passes (docs/results.md, "Speed of the joint program"; ``benchmarks/bench_chain_speed.py
+--only refinement``). Nothing rests on the solver's accuracy: :func:`uavcert.chainproof.prove_chain`
+checks the answer exactly, and a numerical stop is retried with :data:`NUMERICAL_FALLBACK`. The
+global barrier programs keep the refinement: without it the corridor's alternation ends at a
+smaller certified set (0.485 of the domain against 0.501)."""
+
+
 def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | None = None) -> ChainSolution:
     """Build and solve the joint program of a chain; never claims anything (see :func:`uavcert.chainproof.prove_chain`).
 
@@ -113,7 +123,8 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
         all_conds.append(conds)
     build = time.perf_counter() - t0
     first = "clarabel" if solver is None else solver
-    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, NUMERICAL_FALLBACK)
+    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, NUMERICAL_FALLBACK,
+                                                                 refine=ITERATIVE_REFINEMENT)
     name = attempts[-1][2] if len(attempts) == 1 else "; then ".join(a[2] for a in attempts)
     if status != "solved" or result is None:
         return ChainSolution(status, solver=name, seconds=seconds, build_seconds=build)
