@@ -3,7 +3,9 @@
 For pieces whose joint chain program ended ``"numerical"`` (by default the two seeds of
 forest3's growth, paper preset, that did), the same program (``region.plan_piece``'s
 draws, ``uavcert.chain.solve_chain``) is solved with each solver named, one after the
-other in one process, without the fallback. Printed per piece and solver: the status,
+other in one process, without the fallback (and with Clarabel's iterative refinement, as
+when the table was measured, so that no retry runs, and an "almost solved" stop counts as
+numerical). Printed per piece and solver: the status,
 whether the solution is proved exactly (``chainproof.prove_chain``), the time and its
 ratio to the first solver's.
 
@@ -40,6 +42,7 @@ def main() -> None:
     args = ap.parse_args()
     sc, opts = load_scenario("forest3"), CellOptions.paper()
     chain.NUMERICAL_FALLBACK = None  # type: ignore[assignment]  # each solver on its own
+    chain.ITERATIVE_REFINEMENT = True  # as measured (2026-12-17): no retry with refinement either
     pieces = [(tuple(p[:3]), tuple(p[3:])) for p in args.piece] if args.piece else list(PIECES)
     print("| piece (x, psi) | solver | status | proved | time [s] | time / first |")
     print("|---|---|---|---|---|---|")
@@ -52,7 +55,7 @@ def main() -> None:
         first = float("nan")
         for name in args.solvers:
             t0 = time.perf_counter()
-            sol = chain.solve_chain(probs, sets, solver=name)
+            sol = chain.solve_chain(probs, sets, solver=name, near=False)
             ok = sol.found and prove_chain(probs, sets, sol.barriers, sol.certificates).ok
             sec = time.perf_counter() - t0
             first = sec if np.isnan(first) else first

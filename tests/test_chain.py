@@ -559,8 +559,9 @@ def test_growth_stops_after_a_round_that_adds_too_little(free):
     assert not any(m.startswith("growth round 2") for m in said)
 
 
-def test_a_chain_stopped_by_a_numerical_error_is_solved_again_with_the_fallback(free, monkeypatch):
-    """The first solve is made to end "numerical": the chain must be re-solved with Drake's Clarabel and proved."""
+@pytest.mark.parametrize("failures", [1, 2])
+def test_a_chain_stopped_by_a_numerical_error_is_solved_again(free, monkeypatch, failures):
+    """The first solves are made to end "numerical": with refinement next, then Drake's Clarabel; proved."""
     import uavcert._sos as sos
     from uavcert.chain import NUMERICAL_FALLBACK, solve_chain
     from uavcert.chainproof import prove_chain
@@ -569,14 +570,16 @@ def test_a_chain_stopped_by_a_numerical_error_is_solved_again_with_the_fallback(
     _, sets, probs = _rebuilt(sc, r.chains[0])
     real, called = sos.solve, []
 
-    def first_fails(prog, name, options=None, *, refine=True):
-        called.append(name)
-        return (None, "numerical", 0.0) if len(called) == 1 else real(prog, name, options, refine=refine)
+    def fails_first(prog, name, options=None, *, refine=True):
+        called.append((name, refine))
+        return (None, "numerical", 0.0) if len(called) <= failures else real(prog, name, options, refine=refine)
 
-    monkeypatch.setattr(sos, "solve", first_fails)
+    monkeypatch.setattr(sos, "solve", fails_first)
     sol = solve_chain(probs, sets)
-    assert called == ["clarabel", NUMERICAL_FALLBACK] == ["clarabel", "drake-clarabel"]
-    assert sol.found and "; then " in sol.solver
+    ladder = [("clarabel", False), ("clarabel", True), (NUMERICAL_FALLBACK, True)]
+    assert NUMERICAL_FALLBACK == "drake-clarabel"
+    assert called == ladder[:failures + 1]
+    assert sol.found and sol.solver.count("; then ") == failures
     assert prove_chain(probs, sets, sol.barriers, sol.certificates).ok
 
 
@@ -624,3 +627,43 @@ def test_chain_programs_go_to_the_solver_without_iterative_refinement(free, monk
     prog.AddLinearCost(y)
     _, status, _ = _sos.solve(prog, "clarabel")
     assert status == "solved" and seen[prog_seen:] == [True]
+
+
+def _almost(monkeypatch, keep_values: bool):
+    """Make the first solve stop "almost solved" (its values real, or all zero); record every call."""
+    import uavcert._sos as sos
+    from uavcert import _clarabel
+
+    real, called = sos.solve, []
+
+    def first_almost(prog, name, options=None, *, refine=True):
+        called.append((name, refine))
+        result, status, seconds = real(prog, name, options, refine=refine)
+        if len(called) == 1:
+            x = result.get_x_val() if keep_values else np.zeros(prog.num_vars())
+            return _clarabel.ConicResult(prog, x, "AlmostSolved", 30, seconds), "numerical", seconds
+        return result, status, seconds
+
+    monkeypatch.setattr(sos, "solve", first_almost)
+    return called
+
+
+def test_an_almost_solved_chain_is_proved_without_solving_again(free, monkeypatch):
+    from uavcert.region import certify_piece
+
+    sc, r = free
+    called = _almost(monkeypatch, keep_values=True)
+    ch = certify_piece((sc, r.chains[0].piece, TOY))
+    assert called == [("clarabel", False)]
+    assert ch.certified and "AlmostSolved" in ch.solver
+
+
+def test_an_almost_solved_chain_the_proof_refuses_is_solved_again(free, monkeypatch):
+    """All-zero values (B = 0 breaks the initial condition) are refused; the next rung (refinement on) solves it."""
+    from uavcert.region import certify_piece
+
+    sc, r = free
+    called = _almost(monkeypatch, keep_values=False)
+    ch = certify_piece((sc, r.chains[0].piece, TOY))
+    assert called == [("clarabel", False), ("clarabel", True)]
+    assert ch.certified and "refused by the exact proof; then " in ch.solver

@@ -45,6 +45,7 @@ __all__ = [
     "make_solver",
     "solve",
     "solve_with_fallback",
+    "almost_solved",
     "solver_status_name",
     "make_variables",
     "to_drake",
@@ -136,6 +137,15 @@ def make_solver(name: str | None) -> Any:
     return solver
 
 
+def almost_solved(result: Result | None) -> bool:
+    """Whether the clarabel package stopped "AlmostSolved" (reported ``"numerical"``).
+
+    Every variable then has a value, met at reduced tolerances; such values can still be
+    checked exactly.
+    """
+    return isinstance(result, _clarabel.ConicResult) and result.status == "AlmostSolved"
+
+
 def solver_status_name(result: Result) -> str:
     """The solver's own verdict, e.g. ``"kSolverSpecificError (Clarabel: InsufficientProgress)"``."""
     name = result.get_solution_result().name
@@ -217,21 +227,19 @@ def solve_with_fallback(
     solver_name: str | None,
     fallback: str | None = "csdp",
     options: SolverOptions | None = None,
-    *,
-    refine: bool = True,
 ) -> tuple[Result | None, str, float, list[tuple[str, str, str, float]]]:
-    """:func:`solve` (``refine`` passed on), retried once with ``fallback`` when the first try ends ``"numerical"``.
+    """:func:`solve`, retried once with ``fallback`` when the first try ends ``"numerical"``.
 
     Returns ``(result, status, seconds, attempts)`` where ``result`` and ``status`` come
     from the last attempt, ``seconds`` is the total, and ``attempts`` lists
     ``(solver, status, solver_status_name, seconds)`` for every try.
     """
     first = "clarabel" if solver_name is None else str(solver_name).strip().lower()
-    result, status, seconds = solve(prog, first, options, refine=refine)
+    result, status, seconds = solve(prog, first, options)
     attempts = [(first, status, solver_status_name(result) if result else "exception", seconds)]
     if status == "numerical" and fallback is not None and fallback.strip().lower() != first:
         fb = fallback.strip().lower()
-        result, status, more = solve(prog, fb, options, refine=refine)
+        result, status, more = solve(prog, fb, options)
         attempts.append((fb, status, solver_status_name(result) if result else "exception", more))
         seconds += more
     return result, status, seconds, attempts

@@ -39,7 +39,12 @@ class ChainSolution:
 
     ``certificates[k]``: slab k's identities (``condition`` ``"initial"`` (slab 0),
     ``"unsafe"`` (piece i), ``"derivative"``, ``"handover"``). ``status``: the solver's
-    status word (``"solved"``, ``"infeasible"``, ``"numerical"``, ...).
+    status word (``"solved"``, ``"infeasible"``, ``"numerical"``, ...). ``near``: the
+    values come from a solve that stopped "almost solved" (reduced tolerances; ``status``
+    is ``"solved"`` then, and :attr:`solver` names the stop): a candidate that only the exact
+    proof can accept (:func:`uavcert.region.certify_piece` solves again from the next
+    ``rung`` of the ladder if it does not). ``rung``: which attempt of :func:`_solve`'s
+    ladder gave the values (0: the first).
     """
 
     status: str
@@ -48,6 +53,8 @@ class ChainSolution:
     solver: str = ""
     seconds: float = 0.0
     build_seconds: float = 0.0
+    near: bool = False
+    rung: int = 0
 
     @property
     def found(self) -> bool:
@@ -93,15 +100,59 @@ ITERATIVE_REFINEMENT = False
 Off, forest3's chain solves 1.3-1.7 times faster in the same 19 iterations, and its exact proof
 passes (docs/results.md, "Speed of the joint program"; ``benchmarks/bench_chain_speed.py
 --only refinement``). Nothing rests on the solver's accuracy: :func:`uavcert.chainproof.prove_chain`
-checks the answer exactly, and a numerical stop is retried with :data:`NUMERICAL_FALLBACK`. The
-global barrier programs keep the refinement: without it the corridor's alternation ends at a
-smaller certified set (0.485 of the domain against 0.501)."""
+checks the answer exactly. A solve that stops "almost solved" hands its values to the exact
+proof first (random-k3-s2's chain did, and they passed); one that stops on another numerical
+error, or whose values the proof refuses, is solved again with refinement, then with
+:data:`NUMERICAL_FALLBACK` (:func:`_solve`). The global barrier programs keep the refinement: without it the
+corridor's alternation ends at a smaller certified set (0.485 of the domain against 0.501)."""
 
 
-def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | None = None) -> ChainSolution:
+def _solve(prog: MathematicalProgram, first: str, near: bool,
+           start: int = 0) -> tuple[_sos.Result | None, str, float, str, int]:
+    """Solve with ``first``, and again after a numerical stop (the ladder of :data:`ITERATIVE_REFINEMENT`).
+
+    ``first`` with refinement :data:`ITERATIVE_REFINEMENT`; on a numerical stop, the
+    clarabel package with refinement (if it was off), then :data:`NUMERICAL_FALLBACK`. With
+    ``near``, an attempt that stops "almost solved" (:func:`uavcert._sos.almost_solved`) ends
+    the ladder with status ``"near"``: its values go to the exact proof first. ``start``:
+    the first rung to try (past the end: nothing is solved, status ``"numerical"``).
+
+    Returns ``(result, status, seconds, solver, rung)``: the last attempt's result and
+    status, the seconds of all attempts, the solver status names joined by ``"; then "``,
+    and the last attempt's rung.
+    """
+    tries = [(first, ITERATIVE_REFINEMENT)]
+    if first == "clarabel" and not ITERATIVE_REFINEMENT:
+        tries.append(("clarabel", True))
+    if NUMERICAL_FALLBACK is not None and NUMERICAL_FALLBACK != first:
+        tries.append((NUMERICAL_FALLBACK, True))
+    names: list[str] = []
+    total = 0.0
+    result: _sos.Result | None = None
+    status, rung = "numerical", start
+    for i in range(start, len(tries)):
+        name, refine = tries[i]
+        rung = i
+        result, status, seconds = _sos.solve(prog, name, refine=refine)
+        total += seconds
+        names.append(_sos.solver_status_name(result) if result else "exception")
+        if status == "numerical" and near and _sos.almost_solved(result):
+            status = "near"
+        if status != "numerical":
+            break
+    return result, status, total, "; then ".join(names) or "no solver left to try", rung
+
+
+def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | None = None, *,
+                near: bool = True, start: int = 0) -> ChainSolution:
     """Build and solve the joint program of a chain; never claims anything (see :func:`uavcert.chainproof.prove_chain`).
 
-    A first solve that ends ``"numerical"`` is retried once with :data:`NUMERICAL_FALLBACK`.
+    ``near``: accept the values of an "almost solved" stop as a candidate
+    (:attr:`ChainSolution.near`) instead of solving again at once; on random-k3-s2 such values
+    passed the exact proof (docs/results.md). ``start``: the first rung of the ladder
+    (:func:`_solve`).
+
+    A solve that ends ``"numerical"`` is retried (:func:`_solve`).
 
     ``problems[k]``, ``sets[k]``: :func:`uavcert.tubes.slab_problem` and
     :func:`uavcert.tubes.slab_sets` of slab k.
@@ -122,10 +173,10 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
             _add_sos(prog, cond, bases, vars_, problem.gram_margin, None)
         all_conds.append(conds)
     build = time.perf_counter() - t0
-    first = "clarabel" if solver is None else solver
-    result, status, seconds, attempts = _sos.solve_with_fallback(prog, first, NUMERICAL_FALLBACK,
-                                                                 refine=ITERATIVE_REFINEMENT)
-    name = attempts[-1][2] if len(attempts) == 1 else "; then ".join(a[2] for a in attempts)
+    first = "clarabel" if solver is None else str(solver).strip().lower()
+    result, status, seconds, name, rung = _solve(prog, first, near, start)
+    is_near = status == "near"
+    status = "solved" if is_near else status
     if status != "solved" or result is None:
         return ChainSolution(status, solver=name, seconds=seconds, build_seconds=build)
     barriers = tuple(_sos.from_drake(result.GetSolution(b), x) for b in bars)
@@ -143,4 +194,4 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
     values = [b.coefficients for b in barriers] + [c.gram for cs in certs for c in cs]
     if not all(np.all(np.isfinite(v)) for v in values):
         return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build)
-    return ChainSolution("solved", barriers, tuple(certs), name, seconds, build)
+    return ChainSolution("solved", barriers, tuple(certs), name, seconds, build, near=is_near, rung=rung)

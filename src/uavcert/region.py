@@ -38,8 +38,8 @@ from uavcert.cells import (
     region_mask,
     region_status,
 )
-from uavcert.chain import solve_chain
-from uavcert.chainproof import prove_chain
+from uavcert.chain import ChainSolution, solve_chain
+from uavcert.chainproof import ChainProof, prove_chain
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
@@ -244,6 +244,24 @@ def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray],
     return frames, slabs
 
 
+def _solve_and_prove(problems: list, sets: list[dict]) -> tuple[ChainSolution, ChainProof | None, float]:
+    """:func:`solve_chain`, then :func:`prove_chain`; a refused "almost solved" candidate is solved again.
+
+    The new solve starts at the ladder's next rung. Returns the last solution, its proof
+    (None without a solution) and the seconds of all solves.
+    """
+    sol = solve_chain(problems, sets)
+    spent = sol.seconds
+    proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
+    while sol.near and proof is not None and not proof.ok:
+        refused = sol.solver
+        sol = solve_chain(problems, sets, start=sol.rung + 1)
+        sol = dataclasses.replace(sol, solver=f"{refused}, refused by the exact proof; then {sol.solver}")
+        spent += sol.seconds
+        proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
+    return sol, proof, spent
+
+
 def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
     """Tubes, local models, the joint program and its exact proof for one piece (a picklable job)."""
     scenario, piece, opts = job
@@ -261,13 +279,12 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
                     for k in range(len(frames))]
     except ValueError as exc:
         return ChainResult(piece, slabs, f"not posed: {exc}", seconds=time.perf_counter() - t0)
-    sol = solve_chain(problems, sets)
-    if not sol.found:
+    sol, proof, spent = _solve_and_prove(problems, sets)
+    if proof is None:
         return ChainResult(piece, slabs, sol.status, solver=sol.solver, seconds=time.perf_counter() - t0,
-                           solve_seconds=sol.seconds)
-    proof = prove_chain(problems, sets, sol.barriers, sol.certificates)
+                           solve_seconds=spent)
     return ChainResult(piece, slabs, sol.status, sol.barriers, sol.certificates, proof.ok, proof.reasons,
-                       proof.grams, sol.solver, time.perf_counter() - t0, sol.seconds, proof.seconds)
+                       proof.grams, sol.solver, time.perf_counter() - t0, spent, proof.seconds)
 
 
 SAMPLE_ROUNDS = 8
