@@ -629,8 +629,8 @@ def test_chain_programs_go_to_the_solver_without_iterative_refinement(free, monk
     assert status == "solved" and seen[prog_seen:] == [True]
 
 
-def _almost(monkeypatch, keep_values: bool):
-    """Make the first solve stop "almost solved" (its values real, or all zero); record every call."""
+def _almost(monkeypatch, values: str):
+    """Make the first solve stop "almost solved" (its values "real", all "zero" or all "nan"); record every call."""
     import uavcert._sos as sos
     from uavcert import _clarabel
 
@@ -640,7 +640,8 @@ def _almost(monkeypatch, keep_values: bool):
         called.append((name, refine))
         result, status, seconds = real(prog, name, options, refine=refine)
         if len(called) == 1:
-            x = result.get_x_val() if keep_values else np.zeros(prog.num_vars())
+            x = {"real": result.get_x_val(), "zero": np.zeros(prog.num_vars()),
+                 "nan": np.full(prog.num_vars(), np.nan)}[values]
             return _clarabel.ConicResult(prog, x, "AlmostSolved", 30, seconds), "numerical", seconds
         return result, status, seconds
 
@@ -652,18 +653,21 @@ def test_an_almost_solved_chain_is_proved_without_solving_again(free, monkeypatc
     from uavcert.region import certify_piece
 
     sc, r = free
-    called = _almost(monkeypatch, keep_values=True)
+    called = _almost(monkeypatch, "real")
     ch = certify_piece((sc, r.chains[0].piece, TOY))
     assert called == [("clarabel", False)]
     assert ch.certified and "AlmostSolved" in ch.solver
 
 
-def test_an_almost_solved_chain_the_proof_refuses_is_solved_again(free, monkeypatch):
-    """All-zero values (B = 0 breaks the initial condition) are refused; the next rung (refinement on) solves it."""
+@pytest.mark.parametrize("values", ["zero", "nan"])
+def test_an_almost_solved_chain_the_proof_refuses_is_solved_again(free, monkeypatch, values):
+    """All-zero values (B = 0 breaks the initial condition) are refused by the proof, NaN ones are not
+    candidates at all; either way the next rung (refinement on) solves it."""
     from uavcert.region import certify_piece
 
     sc, r = free
-    called = _almost(monkeypatch, keep_values=False)
+    called = _almost(monkeypatch, values)
     ch = certify_piece((sc, r.chains[0].piece, TOY))
     assert called == [("clarabel", False), ("clarabel", True)]
-    assert ch.certified and "refused by the exact proof; then " in ch.solver
+    refused = "refused by the exact proof; then " in ch.solver
+    assert ch.certified and "; then " in ch.solver and refused == (values == "zero")

@@ -138,12 +138,13 @@ def make_solver(name: str | None) -> Any:
 
 
 def almost_solved(result: Result | None) -> bool:
-    """Whether the clarabel package stopped "AlmostSolved" (reported ``"numerical"``).
+    """Whether the clarabel package stopped "AlmostSolved" (reported ``"numerical"``) with finite values.
 
-    Every variable then has a value, met at reduced tolerances; such values can still be
-    checked exactly.
+    The tolerances were then met at a reduced level; such values can still be checked
+    exactly.
     """
-    return isinstance(result, _clarabel.ConicResult) and result.status == "AlmostSolved"
+    return (isinstance(result, _clarabel.ConicResult) and result.status == "AlmostSolved"
+            and bool(np.all(np.isfinite(result.get_x_val()))))
 
 
 def solver_status_name(result: Result) -> str:

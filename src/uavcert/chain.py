@@ -43,7 +43,8 @@ class ChainSolution:
     values come from a solve that stopped "almost solved" (reduced tolerances; ``status``
     is ``"solved"`` then, and :attr:`solver` names the stop): a candidate that only the exact
     proof can accept (:func:`uavcert.region.certify_piece` solves again from the next
-    ``rung`` of the ladder if it does not). ``rung``: which attempt of :func:`_solve`'s
+    ``rung`` of the ladder if it does not, or if the values are not finite: then
+    ``status`` is ``"numerical"`` and ``near`` stays set). ``rung``: which attempt of :func:`_solve`'s
     ladder gave the values (0: the first).
     """
 
@@ -98,7 +99,7 @@ solved in 430-556 s, and the exact proof passed (docs/results.md, "Numerical err
 ITERATIVE_REFINEMENT = False
 """Whether the clarabel package refines each KKT solve of a chain program (Clarabel's default: on).
 Off, forest3's chain solves 1.3-1.7 times faster in the same 19 iterations, and its exact proof
-passes (docs/results.md, "Speed of the joint program"; ``benchmarks/bench_chain_speed.py
+passes (docs/results.md, "Faster chain solves"; ``benchmarks/bench_chain_speed.py
 --only refinement``). Nothing rests on the solver's accuracy: :func:`uavcert.chainproof.prove_chain`
 checks the answer exactly. A solve that stops "almost solved" hands its values to the exact
 proof first (random-k3-s2's chain did, and they passed); one that stops on another numerical
@@ -109,7 +110,7 @@ corridor's alternation ends at a smaller certified set (0.485 of the domain agai
 
 def _solve(prog: MathematicalProgram, first: str, near: bool,
            start: int = 0) -> tuple[_sos.Result | None, str, float, str, int]:
-    """Solve with ``first``, and again after a numerical stop (the ladder of :data:`ITERATIVE_REFINEMENT`).
+    """Solve with ``first``, and again after a numerical stop (the ladder that :data:`ITERATIVE_REFINEMENT` names).
 
     ``first`` with refinement :data:`ITERATIVE_REFINEMENT`; on a numerical stop, the
     clarabel package with refinement (if it was off), then :data:`NUMERICAL_FALLBACK`. With
@@ -193,5 +194,5 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
         certs.append(tuple(out))
     values = [b.coefficients for b in barriers] + [c.gram for cs in certs for c in cs]
     if not all(np.all(np.isfinite(v)) for v in values):
-        return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build)
+        return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build, near=is_near, rung=rung)
     return ChainSolution("solved", barriers, tuple(certs), name, seconds, build, near=is_near, rung=rung)

@@ -253,7 +253,7 @@ def _solve_and_prove(problems: list, sets: list[dict]) -> tuple[ChainSolution, C
     sol = solve_chain(problems, sets)
     spent = sol.seconds
     proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
-    while sol.near and proof is not None and not proof.ok:
+    while sol.near and (proof is None or not proof.ok):  # refused, or values that are not finite
         refused = sol.solver
         sol = solve_chain(problems, sets, start=sol.rung + 1)
         sol = dataclasses.replace(sol, solver=f"{refused}, refused by the exact proof; then {sol.solver}")
