@@ -8,7 +8,8 @@ without iterative refinement (the default for chains since, ``uavcert.chain.ITER
 degree 4 in every slab; degree 6 only in the slabs around a turn (a slab whose heading slope
 |s_psi| exceeds 0.05 rad per half slab, and its neighbours), 4 elsewhere. Printed: the
 status, whether a solution is proved exactly, the solve time (the program's build and its
-translation included) and its ratio to the baseline. ``--only refinement`` runs the first
+translation included), its ratio to the baseline, and the solver's verdict of every attempt
+(a retry after a numerical stop would show there, and its time is in the row). ``--only refinement`` runs the first
 variant and the one without refinement, twice each.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_speed.py [--margin 0.3 0.1]
@@ -58,8 +59,8 @@ def main() -> None:
     if args.only == "refinement":
         variants = [base_v, lean_v, base_v, lean_v]
     solve, lean = _clarabel.solve, chain.ITERATIVE_REFINEMENT
-    print("| variant | joint program | exact proof | solve [s] | x baseline |")
-    print("|---|---|---|---|---|")
+    print("| variant | joint program | exact proof | solve [s] | x baseline | solver (every attempt) |")
+    print("|---|---|---|---|---|---|")
     base = float("nan")
     try:
         for name, degrees, threads, refine in variants:
@@ -73,7 +74,7 @@ def main() -> None:
             base = seconds if name.endswith("1 thread") else base
             proved = prove_chain(probs, sets, sol.barriers, sol.certificates).ok if sol.found else None
             print(f"| {name} | {sol.status} | {'-' if proved is None else ('proved' if proved else 'failed')} | "
-                  f"{seconds:.0f} | {seconds / base:.2f} |", flush=True)
+                  f"{seconds:.0f} | {seconds / base:.2f} | {sol.solver} |", flush=True)
     finally:
         sos._clarabel.solve = solve  # type: ignore[assignment]
         chain.ITERATIVE_REFINEMENT = lean

@@ -49,14 +49,14 @@ def chain_program():  # type: ignore[no-untyped-def]
     def stop(prog, *args, **kwargs):  # type: ignore[no-untyped-def]
         raise _Built(prog)
 
-    real = sos.solve_with_fallback
-    sos.solve_with_fallback = stop  # type: ignore[assignment]
+    real = sos.solve
+    sos.solve = stop  # type: ignore[assignment]
     try:
         solve_chain(probs, sets)
     except _Built as built:
         return built.prog
     finally:
-        sos.solve_with_fallback = real  # type: ignore[assignment]
+        sos.solve = real  # type: ignore[assignment]
     raise RuntimeError("solve_chain did not reach the solver")
 
 

@@ -617,7 +617,7 @@ def test_chain_programs_go_to_the_solver_without_iterative_refinement(free, monk
     assert chain.ITERATIVE_REFINEMENT is False
     sol = chain.solve_chain(probs, sets)
     assert sol.found and seen == [False]
-    # Other programs keep Clarabel's default (on): the same chain's program through _sos.solve.
+    # Other programs keep Clarabel's default (on): a one-variable LP through _sos.solve.
     prog_seen = len(seen)
     from pydrake.solvers import MathematicalProgram
 
@@ -629,8 +629,8 @@ def test_chain_programs_go_to_the_solver_without_iterative_refinement(free, monk
     assert status == "solved" and seen[prog_seen:] == [True]
 
 
-def _almost(monkeypatch, values: str):
-    """Make the first solve stop "almost solved" (its values "real", all "zero" or all "nan"); record every call."""
+def _almost(monkeypatch, values: str, stop: str = "AlmostSolved"):
+    """Make the first solve stop ``stop`` (its values "real", all "zero" or all "nan"); record every call."""
     import uavcert._sos as sos
     from uavcert import _clarabel
 
@@ -642,7 +642,8 @@ def _almost(monkeypatch, values: str):
         if len(called) == 1:
             x = {"real": result.get_x_val(), "zero": np.zeros(prog.num_vars()),
                  "nan": np.full(prog.num_vars(), np.nan)}[values]
-            return _clarabel.ConicResult(prog, x, "AlmostSolved", 30, seconds), "numerical", seconds
+            said = "solved" if stop == "Solved" else "numerical"
+            return _clarabel.ConicResult(prog, x, stop, 30, seconds), said, seconds
         return result, status, seconds
 
     monkeypatch.setattr(sos, "solve", first_almost)
@@ -671,3 +672,14 @@ def test_an_almost_solved_chain_the_proof_refuses_is_solved_again(free, monkeypa
     assert called == [("clarabel", False), ("clarabel", True)]
     refused = "refused by the exact proof; then " in ch.solver
     assert ch.certified and "; then " in ch.solver and refused == (values == "zero")
+
+
+def test_a_solution_without_refinement_that_the_proof_refuses_is_solved_again(free, monkeypatch):
+    """A "Solved" answer of the first (unrefined) solve with all-zero values: refused, then solved with refinement."""
+    from uavcert.region import certify_piece
+
+    sc, r = free
+    called = _almost(monkeypatch, "zero", stop="Solved")
+    ch = certify_piece((sc, r.chains[0].piece, TOY))
+    assert called == [("clarabel", False), ("clarabel", True)]
+    assert ch.certified and "without refinement, refused by the exact proof; then " in ch.solver

@@ -42,6 +42,12 @@ def test_range_weight_values():
     np.testing.assert_allclose(range_weight(r, c3), [1.0, 2.0 / 9.0, 0.0, 1.0 / 9.0, 4.0 / 28.0, 0.0], rtol=1e-15)
     rr = np.linspace(0, 30, 61)
     np.testing.assert_allclose(range_weight(rr, 12.0), [g_hand(x, 12.0) for x in rr], rtol=1e-14)
+    # Bit for bit the dense formula it replaced, also for 0-d input, NaN and -inf (both read as misses).
+    odd = np.array([0.5, np.nan, -INF, INF, 7.25, 1e-300])
+    rho = np.where(np.isfinite(odd), odd, 0.0) / c3
+    dense = np.where(np.isfinite(odd), (1.0 - rho) ** 2 / (1.0 + rho**3), 0.0)
+    assert np.array_equal(range_weight(odd, c3), dense)
+    assert range_weight(np.float64(3.0), c3).shape == () and float(range_weight(np.float64(3.0), c3)) == 2.0 / 9.0
     # A batch of readings (states x rays) with misses among the hits keeps its shape.
     grid = np.array([[3.0, INF, 6.0], [INF, INF, 12.0]])
     np.testing.assert_allclose(range_weight(grid, c3), [[2.0 / 9.0, 0.0, 0.0], [0.0, 0.0, 1.0 / 9.0]], rtol=1e-15)

@@ -88,14 +88,15 @@ class _Rows:
         """Append the rows ``a x[cols] + s = b`` (``a`` dense or sparse, ``len(b)`` rows)."""
         if sp.issparse(a) and a.format == "csc":  # what Drake's get_sparse_A gives: read it as it is
             row, col, data = a.indices, np.repeat(np.arange(a.shape[1]), np.diff(a.indptr)), a.data
+            n_rows = a.shape[0]
         else:
             coo = sp.coo_matrix(a)
-            row, col, data = coo.row, coo.col, coo.data
+            row, col, data, n_rows = coo.row, coo.col, coo.data, coo.shape[0]
         self.rows.append(row.astype(np.int64) + self.count)
         self.cols.append(cols[col])
         self.vals.append(data.astype(float))
         self.rhs.append(np.asarray(b, dtype=float).reshape(-1))
-        self.count += a.shape[0]
+        self.count += n_rows
 
     def add_coo(self, rows: NDArray[np.int64], cols: NDArray[np.int64], vals: FloatArray, b: FloatArray) -> None:
         """Append ``len(b)`` rows given as COO triplets (row numbers within the new rows)."""
@@ -136,7 +137,10 @@ def _psd_rows(m: int) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]
                 flat += [j * m + i, i * m + j]
                 w += [math.sqrt(2.0) / 2.0] * 2
             r += 1
-    return np.array(rows), np.array(flat), np.array(w)
+    out = (np.array(rows), np.array(flat), np.array(w))
+    for arr in out:
+        arr.setflags(write=False)  # cached: shared by every call with this m
+    return out
 
 
 def _conic_data(prog: MathematicalProgram) -> tuple[Any, ...]:

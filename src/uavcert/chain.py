@@ -45,7 +45,8 @@ class ChainSolution:
     proof can accept (:func:`uavcert.region.certify_piece` solves again from the next
     ``rung`` of the ladder if it does not, or if the values are not finite: then
     ``status`` is ``"numerical"`` and ``near`` stays set). ``rung``: which attempt of :func:`_solve`'s
-    ladder gave the values (0: the first).
+    ladder gave the values (0: the first). ``refined``: that attempt used Clarabel's iterative
+    refinement (or a solver without the switch).
     """
 
     status: str
@@ -56,6 +57,7 @@ class ChainSolution:
     build_seconds: float = 0.0
     near: bool = False
     rung: int = 0
+    refined: bool = True
 
     @property
     def found(self) -> bool:
@@ -103,9 +105,12 @@ passes (docs/results.md, "Faster chain solves"; ``benchmarks/bench_chain_speed.p
 --only refinement``). Nothing rests on the solver's accuracy: :func:`uavcert.chainproof.prove_chain`
 checks the answer exactly. A solve that stops "almost solved" hands its values to the exact
 proof first (random-k3-s2's chain did, and they passed); one that stops on another numerical
-error, or whose values the proof refuses, is solved again with refinement, then with
-:data:`NUMERICAL_FALLBACK` (:func:`_solve`). The global barrier programs keep the refinement: without it the
-corridor's alternation ends at a smaller certified set (0.485 of the domain against 0.501)."""
+error, or whose values (almost solved, or solved without refinement) the proof refuses, is
+solved again with refinement, then with :data:`NUMERICAL_FALLBACK` (:func:`_solve`,
+:func:`uavcert.region.certify_piece`). An "infeasible" verdict without refinement is final:
+random-k5-s3's and random-k6-s8's chains are infeasible with it and without. The global
+barrier programs keep the refinement: without it the corridor's alternation ends at a
+smaller certified set (0.485 of the domain against 0.501)."""
 
 
 def _solve(prog: MathematicalProgram, first: str, near: bool,
@@ -136,7 +141,8 @@ def _solve(prog: MathematicalProgram, first: str, near: bool,
         rung = i
         result, status, seconds = _sos.solve(prog, name, refine=refine)
         total += seconds
-        names.append(_sos.solver_status_name(result) if result else "exception")
+        tag = " without refinement" if name == "clarabel" and not refine else ""
+        names.append((_sos.solver_status_name(result) if result else "exception") + tag)
         if status == "numerical" and near and _sos.almost_solved(result):
             status = "near"
         if status != "numerical":
@@ -179,7 +185,7 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
     is_near = status == "near"
     status = "solved" if is_near else status
     if status != "solved" or result is None:
-        return ChainSolution(status, solver=name, seconds=seconds, build_seconds=build)
+        return ChainSolution(status, solver=name, seconds=seconds, build_seconds=build, rung=rung)
     barriers = tuple(_sos.from_drake(result.GetSolution(b), x) for b in bars)
     certs = []
     for k, conds in enumerate(all_conds):
@@ -195,4 +201,6 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
     values = [b.coefficients for b in barriers] + [c.gram for cs in certs for c in cs]
     if not all(np.all(np.isfinite(v)) for v in values):
         return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build, near=is_near, rung=rung)
-    return ChainSolution("solved", barriers, tuple(certs), name, seconds, build, near=is_near, rung=rung)
+    refined = not (first == "clarabel" and rung == 0 and not ITERATIVE_REFINEMENT)
+    return ChainSolution("solved", barriers, tuple(certs), name, seconds, build, near=is_near, rung=rung,
+                         refined=refined)

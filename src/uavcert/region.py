@@ -245,21 +245,25 @@ def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray],
 
 
 def _solve_and_prove(problems: list, sets: list[dict]) -> tuple[ChainSolution, ChainProof | None, float]:
-    """:func:`solve_chain`, then :func:`prove_chain`; a refused "almost solved" candidate is solved again.
+    """:func:`solve_chain`, then :func:`prove_chain`; a refused weakened answer is solved again.
 
-    The new solve starts at the ladder's next rung. Returns the last solution, its proof
-    (None without a solution) and the seconds of all solves.
+    Weakened: "almost solved", or solved without iterative refinement. The new solve starts
+    at the ladder's next rung. Returns the last solution, its proof (None without a
+    solution) and the seconds of all solves.
     """
     sol = solve_chain(problems, sets)
     spent = sol.seconds
     proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
-    while sol.near and (proof is None or not proof.ok):  # refused, or values that are not finite
-        refused = sol.solver
+    while True:
+        refused = proof is not None and not proof.ok and (sol.near or not sol.refined)
+        if not (refused or (sol.near and not sol.found)):  # near values that are not finite
+            return sol, proof, spent
+        what = "refused by the exact proof" if refused else "values not finite"
+        before = sol.solver
         sol = solve_chain(problems, sets, start=sol.rung + 1)
-        sol = dataclasses.replace(sol, solver=f"{refused}, refused by the exact proof; then {sol.solver}")
+        sol = dataclasses.replace(sol, solver=f"{before}, {what}; then {sol.solver}")
         spent += sol.seconds
         proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
-    return sol, proof, spent
 
 
 def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
