@@ -23,3 +23,15 @@ def test_true_outcome_slice_marks_the_obstacle_and_the_states_dead_ahead_unsafe_
     assert not at(-11.0, -11.0)
     # Beyond the square (north of it, heading away): nothing ahead, safe.
     assert not at(0.0, 8.0)
+
+
+def test_true_outcome_slice_through_worker_processes_is_the_same():
+    """The runs split over 2 worker processes give the mask of one batch here (odd grid: unequal halves)."""
+    from uavcert.campaign import process_map
+
+    scene = make(obstacles=[SQUARE])
+    here = true_outcome_slice(scene, psi=0.2, grid=13, options=SimulateOptions(dt=0.02))
+    there = true_outcome_slice(scene, psi=0.2, grid=13, options=SimulateOptions(dt=0.02), mapper=process_map(2))
+    assert here[2].any() and not here[2].all()
+    for a, b in zip(here, there, strict=True):
+        assert np.array_equal(a, b)

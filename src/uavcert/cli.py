@@ -300,7 +300,7 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     if not args.no_figures:
         from uavcert.region_report import plot_region
 
-        print(f"  figure: {plot_region(r, out / 'region.png')}")
+        print(f"  figure: {plot_region(r, out / 'region.png', mapper=process_imap(args.workers))}")
     print(f"  certificate: {path}")
     for line in r.summary_lines():
         print(line if line.startswith(("status:", "region", "X0", "certified", "true loop")) else "  " + line)

@@ -10,6 +10,7 @@ the growth), the obstacles, X0 and true-loop runs from certified states.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,12 +22,16 @@ __all__ = ["plot_region"]
 
 
 def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = None, grid: int = 81,
-                runs: int = 40) -> Path:
-    """Write the region figure; ``psi`` [rad] defaults to the centre of X0's heading range."""
+                runs: int = 40, mapper: Any = None) -> Path:
+    """Write the region figure; ``psi`` [rad] defaults to the centre of X0's heading range.
+
+    ``mapper``: where the true-loop runs of the slice go (see :func:`uavcert.report.true_outcome_slice`).
+    """
     plt = _pyplot()
     sc = r.scenario
     heading = float(np.mean(sc.initial_set.psi)) if psi is None else float(psi)
-    gx, gy, unsafe = true_outcome_slice(sc, heading, grid, SimulateOptions(exit_through_heading=False))
+    gx, gy, unsafe = true_outcome_slice(sc, heading, grid, SimulateOptions(exit_through_heading=False),
+                                        mapper=mapper)
     states = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, heading)])
     cert = r.certified_mask(states).reshape(gx.shape)
     flat = np.zeros(gx.size, dtype=bool)

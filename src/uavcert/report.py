@@ -214,8 +214,15 @@ def _save(fig: Any, plt: Any, path: str | Path, dpi: int = 120) -> Path:
 LEVEL_COLOURS = ("tab:cyan", "tab:green", "tab:purple", "tab:orange", "tab:pink", "tab:olive", "tab:brown")
 
 
+def _outcomes(job: tuple[Scenario, FloatArray, SimulateOptions | None]) -> NDArray[np.int64]:
+    """The true-loop outcome of each state (a picklable job for a mapper)."""
+    scenario, states, options = job
+    return np.asarray(simulate(scenario, states, options).outcome)
+
+
 def true_outcome_slice(
-    scenario: Scenario, psi: float = 0.0, grid: int = 81, options: SimulateOptions | None = None
+    scenario: Scenario, psi: float = 0.0, grid: int = 81, options: SimulateOptions | None = None,
+    *, mapper: Any = None,
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """Which states of the slice at heading ``psi`` [rad] are truly unsafe: one true-loop run per grid point.
 
@@ -223,10 +230,16 @@ def true_outcome_slice(
     along y) and a mask of the states that start inside an obstacle or whose ray-casting
     trajectory collides or is still in the domain at the horizon (the complement of the
     empirical safe set of :func:`uavcert.simulate.estimate_safe_fraction`, on a grid).
+    ``mapper`` (``map``-like, results in order, e.g. :func:`uavcert.campaign.process_map`):
+    the runs go to it in two halves; the answer is the same (the runs are independent).
     """
     gx, gy, states = _slice_grid(scenario, grid, psi)
-    res = simulate(scenario, states, options)
-    unsafe = (res.outcome != Outcome.EXITED) | in_any_obstacle(scenario, states[:, :2])
+    if mapper is None:
+        outcome = _outcomes((scenario, states, options))
+    else:
+        halves = [h for h in np.array_split(states, 2) if len(h)]
+        outcome = np.concatenate(list(mapper(_outcomes, [(scenario, h, options) for h in halves])))
+    unsafe = (outcome != Outcome.EXITED) | in_any_obstacle(scenario, states[:, :2])
     return gx, gy, unsafe.reshape(gx.shape)
 
 
