@@ -9,8 +9,8 @@ degree 4 in every slab; degree 6 only in the slabs around a turn (a slab whose h
 |s_psi| exceeds 0.05 rad per half slab, and its neighbours), 4 elsewhere. Printed: the
 status, whether a solution is proved exactly, the solve time (the program's build and its
 translation included), its ratio to the baseline, and the solver's verdict of every attempt
-(a retry after a numerical stop would show there, and its time is in the row). ``--only refinement`` runs the first
-variant and the one without refinement, twice each.
+(a retry after a numerical stop would show there, and its time is in the row).
+``--only refinement`` runs the first variant and the one without refinement, twice each.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_speed.py [--margin 0.3 0.1]
         [--only refinement]

@@ -43,8 +43,7 @@ class ChainSolution:
     values come from a solve that stopped "almost solved" (reduced tolerances; ``status``
     is ``"solved"`` then, and :attr:`solver` names the stop): a candidate that only the exact
     proof can accept (:func:`uavcert.region.certify_piece` solves again from the next
-    ``rung`` of the ladder if it does not, or if the values are not finite: then
-    ``status`` is ``"numerical"`` and ``near`` stays set). ``rung``: which attempt of :func:`_solve`'s
+    ``rung`` of the ladder if it does not). ``rung``: which attempt of :func:`_solve`'s
     ladder gave the values (0: the first). ``refined``: that attempt used Clarabel's iterative
     refinement (or a solver without the switch).
     """
@@ -113,9 +112,19 @@ barrier programs keep the refinement: without it the corridor's alternation ends
 smaller certified set (0.485 of the domain against 0.501)."""
 
 
+def _ladder(first: str) -> list[tuple[str, bool]]:
+    """The attempts ``(solver, refinement)`` of a chain's solve, in order (see :func:`_solve`)."""
+    tries = [(first, ITERATIVE_REFINEMENT if first == "clarabel" else True)]  # the switch is clarabel's only
+    if first == "clarabel" and not ITERATIVE_REFINEMENT:
+        tries.append(("clarabel", True))
+    if NUMERICAL_FALLBACK is not None and NUMERICAL_FALLBACK != first:
+        tries.append((NUMERICAL_FALLBACK, True))
+    return tries
+
+
 def _solve(prog: MathematicalProgram, first: str, near: bool,
            start: int = 0) -> tuple[_sos.Result | None, str, float, str, int]:
-    """Solve with ``first``, and again after a numerical stop (the ladder that :data:`ITERATIVE_REFINEMENT` names).
+    """Solve with ``first``, and again after a numerical stop (the ladder of :func:`_ladder`).
 
     ``first`` with refinement :data:`ITERATIVE_REFINEMENT`; on a numerical stop, the
     clarabel package with refinement (if it was off), then :data:`NUMERICAL_FALLBACK`. With
@@ -127,11 +136,7 @@ def _solve(prog: MathematicalProgram, first: str, near: bool,
     status, the seconds of all attempts, the solver status names joined by ``"; then "``,
     and the last attempt's rung.
     """
-    tries = [(first, ITERATIVE_REFINEMENT)]
-    if first == "clarabel" and not ITERATIVE_REFINEMENT:
-        tries.append(("clarabel", True))
-    if NUMERICAL_FALLBACK is not None and NUMERICAL_FALLBACK != first:
-        tries.append((NUMERICAL_FALLBACK, True))
+    tries = _ladder(first)
     names: list[str] = []
     total = 0.0
     result: _sos.Result | None = None
@@ -200,7 +205,7 @@ def solve_chain(problems: list[BarrierProblem], sets: list[dict], solver: str | 
         certs.append(tuple(out))
     values = [b.coefficients for b in barriers] + [c.gram for cs in certs for c in cs]
     if not all(np.all(np.isfinite(v)) for v in values):
-        return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build, near=is_near, rung=rung)
-    refined = not (first == "clarabel" and rung == 0 and not ITERATIVE_REFINEMENT)
+        return ChainSolution("numerical", solver=name, seconds=seconds, build_seconds=build, rung=rung)
+    refined = _ladder(first)[rung][1]
     return ChainSolution("solved", barriers, tuple(certs), name, seconds, build, near=is_near, rung=rung,
                          refined=refined)

@@ -254,16 +254,13 @@ def _solve_and_prove(problems: list, sets: list[dict]) -> tuple[ChainSolution, C
     sol = solve_chain(problems, sets)
     spent = sol.seconds
     proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
-    while True:
-        refused = proof is not None and not proof.ok and (sol.near or not sol.refined)
-        if not (refused or (sol.near and not sol.found)):  # near values that are not finite
-            return sol, proof, spent
-        what = "refused by the exact proof" if refused else "values not finite"
+    while proof is not None and not proof.ok and (sol.near or not sol.refined):
         before = sol.solver
         sol = solve_chain(problems, sets, start=sol.rung + 1)
-        sol = dataclasses.replace(sol, solver=f"{before}, {what}; then {sol.solver}")
+        sol = dataclasses.replace(sol, solver=f"{before}, refused by the exact proof; then {sol.solver}")
         spent += sol.seconds
         proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
+    return sol, proof, spent
 
 
 def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
