@@ -10,8 +10,16 @@ its tube (r_x [m], r_psi [rad], heading range [rad]), the obstacles its unsafe s
 how far the model's own flow from the true runs' entry states reaches in that tube (the
 largest |u| and |v|, 1 being the tube's wall), and the solve times against the one-slab program in the same process.
 
+``--tubes`` reshapes the tubes before the models are fitted (a measurement of tube shapes
+that are not built into ``plan_piece``): ``fitted`` as ``plan_piece`` makes them (each
+slab's box fitted to its runs, plus the margins); ``nonshrinking``: r_x and r_psi never
+smaller than the slab below's; ``faces``: each tube's lower face holds the slab below's
+upper face, in x and in psi, so its widths also grow by the mismatch of the two centre
+lines there (``uavcert.tubes.hold_faces``, ``CellOptions(tubes="faces")``). Both only
+widen tubes.
+
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_prefix.py [--only 3:1 5:3 6:8]
-        [--method paper] [--margin 0.3 0.1]
+        [--method paper] [--margin 0.3 0.1] [--tubes fitted|nonshrinking|faces]
 """
 
 from __future__ import annotations
@@ -27,12 +35,17 @@ from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
-from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
+from uavcert.region import passing_pieces, split_unposed  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.tubes import (  # noqa: E402
+    Frame,
     _propagate,
+    chain_faults,
+    fit_slab,
     heading_range,
+    hold_faces,
     piece_corners,
+    plan_frames,
     slab_problem,
     slab_sets,
 )
@@ -51,6 +64,28 @@ def prefix_status(sc: Scenario, frames: tuple, slabs: list, box: tuple, opts: Ce
     t0 = time.perf_counter()
     sol = solve_chain(probs, sets)
     return sol.status, time.perf_counter() - t0
+
+
+def reshape(frames: tuple[Frame, ...], mode: str) -> tuple[Frame, ...]:
+    """The tubes of ``--tubes`` (see the module docstring)."""
+    if mode == "faces":
+        return hold_faces(frames)
+    out = list(frames[:1])
+    for f in frames[1:]:
+        a = [list(r) for r in f.A]
+        if mode == "nonshrinking":
+            a[0][0], a[2][2] = max(a[0][0], out[-1].A[0][0]), max(a[2][2], out[-1].A[2][2])
+        out.append(Frame(tuple(tuple(r) for r in a), f.c))
+    return tuple(out)
+
+
+def plan(sc: Scenario, box: tuple, opts: CellOptions, tubes: str) -> tuple[tuple[Frame, ...], list]:
+    """``region.plan_piece``'s tubes (its draws), reshaped by ``tubes``, and each slab's model fitted to them."""
+    rng = np.random.default_rng([opts.seed, 11])
+    frames = reshape(plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng), tubes)
+    slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
+             for f in frames]
+    return frames, slabs
 
 
 def model_flow_extent(sc: Scenario, frames: tuple, slabs: list, box: tuple, k: int,
@@ -78,23 +113,32 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["3:1", "5:3", "6:8"])
     ap.add_argument("--method", default="paper", choices=["paper", "trusted"])
+    ap.add_argument("--tubes", default="fitted", choices=["fitted", "nonshrinking", "faces"],
+                    help="tube shapes (module docstring)")
     add_margin(ap)
     args = ap.parse_args()
     opts = CellOptions.preset(args.method, **margin(args))
-    print("| forest | method | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
+    print("| forest | method | tubes | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
           "heading range [rad] | obstacles in its sets | band [rad/s] | model flow max abs u / v "
           "| solves (k: status, s) | one slab [s] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only:
         sc = scenario(name)
         pieces, _ = passing_pieces(sc, opts)
         pieces, _ = split_unposed(sc, pieces, opts)
         if not pieces:
-            print(f"| {sc.name} | {args.method} | no piece |" + " - |" * 10)
+            print(f"| {sc.name} | {args.method} | {args.tubes} | no piece |" + " - |" * 10)
             continue
         box = pieces[0].box
-        frames, slabs = plan_piece(sc, box, opts)
-        log = []
+        frames, slabs = plan(sc, box, opts, args.tubes)
+        total, log = len(frames), []
+        posed = [int(f.split()[1].rstrip(":")) for f in chain_faults(sc, frames, box) if f.startswith("slab ")]
+        if posed:  # the slabs below the first tube that cannot be posed are bisected
+            frames, slabs = frames[:min(posed)], slabs[:min(posed)]
+            log.append(f"slab {min(posed)} not posed")
+        if not frames:
+            print(f"| {sc.name} | {args.method} | {args.tubes} | {total} | 0 | 0 (not posed) |" + " - |" * 8)
+            continue
         lo, hi = 0, len(frames)  # prefix lo feasible (empty), prefix hi assumed infeasible (the whole chain)
         status, sec = prefix_status(sc, frames, slabs, box, opts, hi)
         log.append(f"{hi}: {status}, {sec:.0f}")
@@ -112,7 +156,8 @@ def main() -> None:
                 log.append(f"{mid}: {status}, {sec:.0f}")
                 lo, hi = (mid, hi) if status == "solved" else (lo, mid)
         if lo == len(frames):
-            row = (sc.name, args.method, str(len(frames)), str(lo), "-", "-", "-", "-", "-", "-", "-")
+            cut = "-" if lo == total else f"{lo} (not posed)"
+            row = (sc.name, args.method, args.tubes, str(total), str(lo), cut, "-", "-", "-", "-", "-", "-")
         else:
             f = frames[hi - 1]
             y0, y1 = f.center[1] - f.matrix[1, 1], f.center[1] + f.matrix[1, 1]
@@ -120,7 +165,7 @@ def main() -> None:
             labels = slab_sets(sc, frames, hi - 1, box, opts.collar)["labels"]
             obst = ",".join(lb.split()[1] for lb in labels if lb.startswith("obstacle")) or "none"  # type: ignore
             reach = model_flow_extent(sc, frames, slabs, box, hi - 1)
-            row = (sc.name, args.method, str(len(frames)), str(lo), str(hi - 1), f"{y0:.1f} to {y1:.1f}",
+            row = (sc.name, args.method, args.tubes, str(total), str(lo), str(hi - 1), f"{y0:.1f} to {y1:.1f}",
                    f"{f.matrix[0, 0]:.2f} / {f.matrix[2, 2]:.3f}", f"[{ph[0]:.2f}, {ph[1]:.2f}]", obst,
                    f"{slabs[hi - 1].band:.2f}", f"{reach[0]:.2f} / {reach[1]:.2f}")
         print("| " + " | ".join(row) + f" | {'; '.join(log)} | {one[1]:.1f} |", flush=True)

@@ -15,7 +15,7 @@ program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
         [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2] [--slab-length 2]
-        [--max-pieces 6]
+        [--max-pieces 6] [--tubes fitted faces]
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.obstruction import initial_samples, split_sides  # noqa: E402
 from uavcert.region import passing_pieces, verify_region  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
-from uavcert.tubes import fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
+from uavcert.tubes import TUBE_SHAPES, fit_slab, plan_frames, slab_problem, slab_sets  # noqa: E402
 
 RANDOM = [(3, 1), (3, 2), (4, 2), (4, 5), (4, 7), (5, 3), (5, 4), (6, 4), (6, 8), (6, 9)]
 QUICK = ["forest3", "3:2"]
@@ -47,7 +47,7 @@ def baseline_seconds(sc: Scenario, opts: CellOptions) -> float:
     if not pieces:
         return float("nan")
     rng = np.random.default_rng([opts.seed, 11])
-    frames = plan_frames(sc, pieces[0].box, opts.slab_length, opts.margin, opts.runs, rng)
+    frames = plan_frames(sc, pieces[0].box, opts.slab_length, opts.margin, opts.runs, rng, opts.tubes[0])
     slab = fit_slab(sc, frames[0], opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
     sets = slab_sets(sc, frames[:1], 0, pieces[0].box, opts.collar)
     t0 = time.perf_counter()
@@ -65,9 +65,12 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--slab-length", type=float, default=None, help="slab length along y [m] (default the preset's)")
     ap.add_argument("--max-pieces", type=int, default=None, help="pieces of X0 at most (default the preset's)")
+    ap.add_argument("--tubes", nargs="+", choices=TUBE_SHAPES, default=None,
+                    help="tube shapes, tried in this order per piece (default the preset's)")
     add_margin(ap)
     args = ap.parse_args()
-    extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces))
+    extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces),
+                                              ("tubes", args.tubes and tuple(args.tubes)))
                             if v is not None}
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",

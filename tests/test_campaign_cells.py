@@ -58,6 +58,8 @@ def test_cells_table_defaults_and_options(tmp_path):
     ({"margin": [0.3]}, {}, "cells.margin"),
     ({"method": "magic"}, {}, "cells.method"),
     ({"degree": "six"}, {}, "cells.degree"),
+    ({"tubes": "faces"}, {}, "cells.tubes"),
+    ({"tubes": ["faces", "round"]}, {}, "cells.tubes"),
     ({}, {"barrier_degree": 4}, "verify.barrier_degree"),
 ])
 def test_bad_cells_table_names_the_field(tmp_path, cells, verify, field):
@@ -106,6 +108,8 @@ def test_region_task_keys_follow_the_resolved_settings(monkeypatch):
     assert key({"psi_strips": 1}) != base
     assert key({"domain_rounds": 2}) != base
     assert key({"domain_stop": 0.5}) == base == key({"domain_rounds": 0})  # growth off: its settings play no part
+    assert key({"tubes": cells.CellOptions().tubes}) == base
+    assert key({"tubes": ["faces"]}) != key({"tubes": ["fitted"]}) != key({"tubes": ["fitted", "faces"]})
     monkeypatch.setattr(cells.CellOptions, "__init__", _with_default(cells.CellOptions.__init__, "psi_strips", 1))
     assert key({}) == key({"psi_strips": 1}) != base
 

@@ -99,6 +99,53 @@ def test_frame_refuses_bad_shapes():
         Frame(((0.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 0.2)), (0.0, 0.0, 0.0))
 
 
+def test_hold_faces_by_hand():
+    """Tube 1's lower face must hold tube 0's upper face: widths by hand, then exactly on a grid of the face."""
+    from fractions import Fraction
+
+    from uavcert.tubes import hold_faces
+
+    below = Frame(((1.0, 0.5, 0.0), (0.0, 2.0, 0.0), (0.0, -0.25, 0.25)), (0.0, -8.0, 0.0))
+    # upper face of `below` (t = 1, y = -6): x in 0.5 +- 1 = [-0.5, 1.5], psi in -0.25 +- 0.25 = [-0.5, 0]
+    above = Frame(((0.5, 0.25, 0.0), (0.0, 1.0, 0.0), (0.0, 0.125, 0.375)), (0.75, -5.0, -0.125))
+    # lower face of `above` (t = -1): x centre 0.5, psi centre -0.25; so r_x >= 1.0, r_psi stays 0.375 >= 0.25
+    out = hold_faces((below, above))
+    assert out[0] == below
+    assert out[1].A == ((1.0, 0.25, 0.0), (0.0, 1.0, 0.0), (0.0, 0.125, 0.375)) and out[1].c == above.c
+    # brute force: every point of the face below, in exact rationals, lies in the face above (|u|, |v| <= 1)
+    a, c = out[1].exact()
+    inv = out[1].exact_inverse()
+    for u in np.linspace(-1, 1, 9):
+        for v in np.linspace(-1, 1, 9):
+            s = below.to_s(np.array([[u, 1.0, v]]))[0]
+            w = [sum((to_rational(float(s[m])) - c[m]) * inv[j][m] for m in range(3)) for j in range(3)]
+            assert w[1] == Fraction(-1) and abs(w[0]) <= 1 and abs(w[2]) <= 1
+    # widths already large enough are kept; a tube that is shifted gets wider by the shift
+    assert hold_faces((below, Frame(((2.0, 0.25, 0.0), (0.0, 1.0, 0.0), (0.0, 0.125, 0.5)), above.c)))[1].A[0][0] == 2.0
+    shifted = Frame(above.A, (1.75, -5.0, -0.125))  # lower-face centre 1.5: reach down to -0.5 needs r_x 2
+    assert hold_faces((below, shifted))[1].A[0][0] == 2.0
+
+
+def test_faces_tubes_only_widen_the_fitted_ones():
+    from uavcert.tubes import plan_frames
+
+    sc = load_scenario("forest3")
+    piece = (sc.initial_set.lower, sc.initial_set.upper)
+    fitted = plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0))
+    faces = plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0), "faces")
+    assert len(faces) == len(fitted)
+    for f, g in zip(fitted, faces, strict=True):
+        assert g.c == f.c and g.A[1] == f.A[1] and g.A[0][1] == f.A[0][1] and g.A[2][1] == f.A[2][1]
+        assert g.A[0][0] >= f.A[0][0] and g.A[2][2] >= f.A[2][2]
+    assert any(g.A[0][0] > f.A[0][0] for f, g in zip(fitted, faces, strict=True))
+    with pytest.raises(ValueError, match="tube shape"):
+        plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0), "round")
+    for bad in ("faces", (), ("faces", "faces"), ("round",)):
+        with pytest.raises(ValueError, match="tubes must be a list of distinct shapes"):
+            CellOptions(tubes=bad)
+    assert CellOptions(tubes=("faces", "fitted")).tubes == ("faces", "fitted")
+
+
 def test_cell_options_check_their_values():
     with pytest.raises(ValueError, match="method"):
         CellOptions(method="magic")
@@ -217,6 +264,76 @@ def test_nudged_barrier_fails_with_the_stored_exact_grams(free):
     assert not prove_chain(probs, sets, tuple(bars), ch.certificates, exact_grams=ch.exact_grams).ok
 
 
+def test_the_proof_through_worker_processes_is_the_same_proof(free):
+    """The slabs' proofs through a 2-process mapper: the same exact Grams, and a nudge still fails on its slab."""
+    from uavcert.campaign import process_imap
+    from uavcert.chainproof import prove_chain
+
+    sc, r = free
+    ch = r.chains[0]
+    frames, sets, probs = _rebuilt(sc, ch)
+    here = prove_chain(probs, sets, ch.barriers, ch.certificates)
+    there = prove_chain(probs, sets, ch.barriers, ch.certificates, mapper=process_imap(2))
+    assert here.ok and there.ok and here.grams.keys() == there.grams.keys() == ch.exact_grams.keys()
+    assert all(here.grams[k] == there.grams[k] for k in here.grams)
+    last = len(ch.barriers) - 1  # its own identities and the hand-over below it hold B_last
+    b = ch.barriers[last]
+    bars = list(ch.barriers)
+    bars[last] = dataclasses.replace(b, coefficients=b.coefficients + np.eye(len(b.coefficients))[0] * 1e-9)
+    bad = prove_chain(probs, sets, tuple(bars), ch.certificates, exact_grams=ch.exact_grams, mapper=process_imap(2))
+    assert not bad.ok and bad.reasons
+    assert all(w.startswith((f"slab {last - 1}:", f"slab {last}:")) for w in bad.reasons)
+
+
+def test_a_piece_not_proved_with_one_tube_shape_is_chained_with_the_next(monkeypatch):
+    """tubes = (fitted, faces): the first chain fails (made infeasible here), so the piece gets a faces chain."""
+    import uavcert.region as region
+    from uavcert.tubes import hold_faces
+
+    sc = _toy([])
+    (piece,), _ = region.passing_pieces(sc, TOY)
+    real, calls = region.solve_chain, []
+
+    def first_fails(problems, sets, **kw):
+        calls.append(len(problems))
+        return region.ChainSolution(status="infeasible", solver="stub") if len(calls) == 1 else real(problems, sets,
+                                                                                                      **kw)
+
+    monkeypatch.setattr(region, "solve_chain", first_fails)
+    opts = dataclasses.replace(TOY, tubes=("fitted", "faces"))
+    ch = region.certify_piece((sc, piece, opts))
+    assert len(calls) == 2 and ch.certified and ch.tubes == "faces"
+    assert ch.earlier == ("fitted tubes: no solution of the joint program (infeasible; stub)",)
+    fitted, _ = region.plan_piece(sc, piece.box, opts, "fitted")
+    assert tuple(s.frame for s in ch.slabs) == hold_faces(fitted)  # the second chain is on the widened tubes
+    calls.clear()
+    alone = region.certify_piece((sc, piece, dataclasses.replace(TOY, tubes=("fitted",))))
+    assert len(calls) == 1 and not alone.certified and alone.earlier == () and alone.tubes == "fitted"
+
+
+def test_a_single_piece_sends_its_proof_through_the_mapper(monkeypatch):
+    """One piece: its chain is solved here and the mapper gets the slabs' proofs (one job per slab)."""
+    import uavcert.region as region
+
+    seen: list[tuple[str, int]] = []
+
+    def mapper(fn, jobs):
+        seen.append((fn.__name__, len(jobs)))
+        return [fn(j) for j in jobs]
+
+    sc = _toy([])
+    pieces, _ = region.passing_pieces(sc, TOY)
+    monkeypatch.setattr(region, "solve_chain", lambda problems, sets, **kw: region.ChainSolution(status="infeasible"))
+    (ch,) = region._solve_chains(sc, pieces[:1], TOY, mapper, lambda msg: None)
+    assert ch.status == "infeasible" and seen == []  # nothing to prove
+    monkeypatch.undo()
+    (ch,) = region._solve_chains(sc, pieces[:1], TOY, mapper, lambda msg: None)
+    assert ch.certified and seen == [("prove_slab", len(ch.slabs))]
+    seen.clear()
+    region._solve_chains(sc, pieces[:1] * 2, TOY, mapper, lambda msg: None)
+    assert seen == [("certify_piece", 2)]  # two pieces: the chains go to the mapper, each proved where it is solved
+
+
 @pytest.mark.slow
 def test_box_canyon_certifies_nothing():
     """Walls left, right and ahead of X0: every run collides, so no state of X0 may be certified."""
@@ -304,6 +421,12 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
         with pytest.raises(SystemExit) as exc:
             main(["verify", "forest3", "--cells", "--grow-domain", rounds])
         assert exc.value.code == 2
+    capsys.readouterr()
+    assert main(["verify", "forest3", "--tubes", "faces"]) == 2
+    assert capsys.readouterr().err.strip() == "uavcert verify: error: --tubes apply only with --cells"
+    with pytest.raises(SystemExit) as exc:
+        main(["verify", "forest3", "--cells", "--tubes", "round"])
+    assert exc.value.code == 2
 
 
 # ----------------------------------------------------------------------------- pieces whose tubes cannot be posed
@@ -481,12 +604,14 @@ def test_next_steps_follow_why_the_chains_failed(free):
     piece = r.chains[0].piece
     slabs = r.chains[0].slabs  # paper slabs: no band
 
-    def steps(status, method="paper", chains=None, **kw):
-        fail = replace(r, status="failed", options=r.options.updated(method=method), **kw,
+    def steps(status, method="paper", chains=None, tubes=("fitted", "faces"), **kw):
+        fail = replace(r, status="failed", options=r.options.updated(method=method, tubes=tubes), **kw,
                        chains=(ChainResult(piece, slabs, status),) if chains is None else chains)
         return " | ".join(fail.next_steps())
 
     assert "--slab-length 1" in steps("infeasible") and "trusted psi' bands" not in steps("infeasible")
+    fitted_only = steps("infeasible", tubes=("fitted",))
+    assert "--tubes fitted faces" in fitted_only and "--slab-length" not in fitted_only
     assert "trusted psi' bands (up to 0.00 rad/s here)" in steps("infeasible", "trusted")
     assert "--seed" in steps("numerical") and "--slab-length" not in steps("numerical")
     assert "guarded headings" in steps("not posed: slab 3: the tube's headings leave [-1.5, 1.5] rad")

@@ -232,7 +232,8 @@ def region_certificate_dict(r: RegionVerification) -> dict[str, Any]:
         "chains": [{"index": i, "piece": {"lower": list(ch.piece.lower), "upper": list(ch.piece.upper),
                                           "side": ch.piece.side},
                     "slabs": len(ch.slabs), "certified": ch.certified, "why": ch.why(), "seconds": ch.seconds,
-                    "solve_seconds": ch.solve_seconds, "proof_seconds": ch.proof_seconds}
+                    "solve_seconds": ch.solve_seconds, "proof_seconds": ch.proof_seconds, "tubes": ch.tubes,
+                    "earlier": list(ch.earlier)}
                    for i, ch in enumerate(r.chains)],
         "left_out": [list(d) for d in r.dropped],
         "reasons": list(r.reasons),
@@ -254,7 +255,7 @@ def region_certificate_dict(r: RegionVerification) -> dict[str, Any]:
         "proof": {
             "method": "chain",
             "options": {k: (list(getattr(o, k)) if isinstance(getattr(o, k), tuple) else getattr(o, k))
-                        for k in OPTION_KEYS},
+                        for k in OPTION_KEYS + ("tubes",)},
             "chains": chains,
             "rounding": "each cell's tube polynomials are the exact ones rounded to binary64 and shifted down, its "
                         "barrier shifted up, by a bound on the rounding error over the tube's z bounding box: the "

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from uavcert.polynomial import Polynomial
 from uavcert.problem import SosCertificate
 from uavcert.scenario import Scenario
-from uavcert.tubes import Slab
+from uavcert.tubes import TUBE_SHAPES, Slab
 
 __all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status"]
 
@@ -67,6 +67,12 @@ class CellOptions:
         tubes (0.3 m, 0.1 rad) broke chains where the runs draw together: the barriers'
         sublevel sets cannot shrink with the tube (docs/results.md, "Where infeasible
         chains break").
+    tubes
+        Tube shapes (:data:`uavcert.tubes.TUBE_SHAPES`), tried in this order: a piece whose
+        chain is not proved with one shape is chained again with the next. ``"fitted"``:
+        each slab's tube is the runs' sheared box in it plus ``margin``; ``"faces"``: those
+        tubes widened so that each one's lower face holds the upper face of the tube below
+        (:func:`uavcert.tubes.hold_faces`).
     runs
         True-loop runs per piece that shape the tubes (plus the piece's 8 corners).
     samples
@@ -85,10 +91,11 @@ class CellOptions:
     max_pieces
         At most this many pieces (the largest) get a chain; the rest are left out.
     split_depth
-        A piece whose tubes cannot be posed (their headings leave the guarded range, so
-        y stops being a clock) is halved in x, up to this many times (2: quarters), and
-        the halves that can be posed get chains; None (or 0): never split. Planning a piece's
-        tubes takes about a second, so this costs chains only where it gains pieces.
+        A piece whose tubes of no shape in ``tubes`` can be posed (their headings leave the
+        guarded range, so y stops being a clock) is halved in x, up to this many times (2:
+        quarters), and the halves that can be posed get chains; None (or 0): never split.
+        Planning a piece's tubes takes about a second, so this costs chains only where it
+        gains pieces.
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
@@ -120,6 +127,7 @@ class CellOptions:
     degree: int = 6
     model_degree: int = 3
     margin: tuple[float, float] = (0.6, 0.2)
+    tubes: tuple[str, ...] = ("faces", "fitted")
     runs: int = 300
     samples: int = 3000
     collar: float = 1.5
@@ -155,6 +163,9 @@ class CellOptions:
             lo, hi = LIMITS[name]
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi):
                 raise ValueError(f"{name} must be None or an integer in [{lo}, {hi}], got {v!r}")
+        if (isinstance(self.tubes, str) or not self.tubes or len(set(self.tubes)) != len(self.tubes)
+                or any(t not in TUBE_SHAPES for t in self.tubes)):
+            raise ValueError(f"tubes must be a list of distinct shapes of {TUBE_SHAPES}, got {self.tubes!r}")
         if len(self.margin) != 2 or not all(isinstance(m, (int, float)) and math.isfinite(m) and 0 < m <= 10
                                             for m in self.margin):
             raise ValueError(f"margin must be two numbers in (0, 10] (m, rad), got {self.margin!r}")
@@ -219,7 +230,9 @@ class ChainResult:
     """One piece's chain: the slabs, what the solver returned and the exact proof.
 
     ``certified``: the solver found every barrier and :func:`uavcert.chainproof.prove_chain`
-    proved every identity exactly (``proof_reasons`` empty).
+    proved every identity exactly (``proof_reasons`` empty). ``tubes``: the tube shape of
+    this chain; ``earlier``: why the chains of the shapes tried before it failed
+    (``CellOptions.tubes``); ``seconds`` counts them all.
     """
 
     piece: Piece
@@ -234,6 +247,8 @@ class ChainResult:
     seconds: float = 0.0
     solve_seconds: float = 0.0
     proof_seconds: float = 0.0
+    tubes: str = "fitted"
+    earlier: tuple[str, ...] = ()
 
     @property
     def certified(self) -> bool:
@@ -356,9 +371,11 @@ class RegionVerification:
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
             seed = " (seeded beside X0)" if seeded else ""
+            tubes = f" ({ch.tubes} tubes; before: {'; '.join(ch.earlier)})" if ch.earlier else (
+                f", {ch.tubes} tubes" if len(o.tubes) > 1 else "")
             lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "
-                         f"{len(ch.slabs)} slabs{band}: {ch.why()} ({ch.seconds:.0f} s)")
+                         f"{len(ch.slabs)} slabs{band}{tubes}: {ch.why()} ({ch.seconds:.0f} s)")
         if self.dropped:
             vol = sum(float(np.prod(np.subtract(hi, lo))) for lo, hi in self.dropped) / self.scenario.initial_set.volume
             lines.append(f"  {len(self.dropped)} boxes of X0 ({vol:.0%} of its volume) left out: their runs pass some "
@@ -392,6 +409,9 @@ class RegionVerification:
             out.append(f"the trusted psi' bands (up to {band:.2f} rad/s here) may be wider than the chain tolerates "
                        "(on forests about 0.15-0.2 rad/s, docs/results.md); --method paper certifies about the "
                        "local models, and its answer is checked against the true loop")
+        elif "infeasible" in status and "faces" not in o.tubes:
+            out.append("infeasible chains: tubes that hold the face below (--tubes fitted faces) may pass where "
+                       "the fitted tubes narrow (docs/results.md)")
         elif "infeasible" in status:
             out.append("infeasible chains: on the random forests measured, 1 m slabs (--slab-length 1) and wider "
                        "tubes did not help (docs/results.md); a smaller initial set narrows the tubes where its "

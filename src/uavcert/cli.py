@@ -42,6 +42,7 @@ from uavcert.simulate import (
     simulate,
 )
 from uavcert.solvers import SOLVERS
+from uavcert.tubes import TUBE_SHAPES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -141,6 +142,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "0 (paper) or 1.5 (trusted)")
     ver.add_argument("--slab-length", type=_slab_length, default=None,
                      help=f"with --cells: slab length along y [m] (default {CellOptions().slab_length:g})")
+    ver.add_argument("--tubes", nargs="+", choices=TUBE_SHAPES, default=None, metavar="SHAPE",
+                     help=f"with --cells: tube shapes ({', '.join(TUBE_SHAPES)}), tried in this order per piece "
+                          f"until its chain is proved; fitted: each slab's runs plus the margins, faces: those "
+                          f"widened so that each tube holds the face of the one below (default "
+                          f"{' '.join(CellOptions().tubes)})")
     ver.add_argument("--grow-domain", type=_count("grow_rounds"), default=None, metavar="ROUNDS",
                      help="with --cells: grow the certified set beyond X0, up to ROUNDS rounds of chains seeded "
                           "from boxes of X0's size beside it (each round 2 seeds, 1.5-6 min per chain); stops when "
@@ -272,13 +278,14 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
                                    ("--solver", args.solver), ("--safe-samples", args.safe_samples)) if v is not None]
     if unused or args.psi_slices != (0.0,):
         print(f"uavcert verify: error: {', '.join(unused or ['--psi-slices'])} does not apply with --cells "
-              "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --grow-domain, "
-              "--workers)",
+              "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --tubes, "
+              "--grow-domain, --workers)",
               file=sys.stderr)
         return EXIT_USAGE
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
                                  ("collar", args.collar), ("true_loop", args.true_loop),
-                                 ("domain_rounds", args.grow_domain)) if v is not None}
+                                 ("tubes", args.tubes and tuple(args.tubes)), ("domain_rounds", args.grow_domain))
+               if v is not None}
     try:
         opts = CellOptions.preset(args.method, **changes)
     except ValueError as exc:
@@ -313,8 +320,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.cells:
         return _cmd_verify_cells(args, scenario)
-    only_cells = [f for f, v in (("--slab-length", args.slab_length), ("--grow-domain", args.grow_domain))
-                  if v is not None]
+    only_cells = [f for f, v in (("--slab-length", args.slab_length), ("--tubes", args.tubes),
+                                 ("--grow-domain", args.grow_domain)) if v is not None]
     if only_cells:
         print(f"uavcert verify: error: {', '.join(only_cells)} apply only with --cells", file=sys.stderr)
         return EXIT_USAGE

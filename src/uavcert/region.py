@@ -7,10 +7,11 @@
    obstacle; neighbouring strips of one class form a piece, and a strip whose runs
    disagree is left out (the margin around a split line).
    :func:`split_unposed` halves a piece whose tubes would leave the guarded heading range.
-2. :func:`certify_piece` per piece (in parallel through ``mapper``): tubes from the
-   piece's true-loop runs, a psi' model (and band) per slab, the joint SOS program of all
-   slabs (:func:`uavcert.chain.solve_chain`) and its exact proof
-   (:func:`uavcert.chainproof.prove_chain`).
+2. :func:`certify_piece` per piece (in parallel through ``mapper``; a single piece's proof
+   goes through it slab by slab): tubes from the piece's true-loop runs, a psi' model (and
+   band) per slab, the joint SOS program of all slabs (:func:`uavcert.chain.solve_chain`)
+   and its exact proof (:func:`uavcert.chainproof.prove_chain`); a chain not proved is
+   tried again with the next tube shape of ``CellOptions.tubes``.
    With ``CellOptions.domain_rounds``, :func:`grow_domain` then seeds boxes of X0's size
    beside it, round after round, and chains them the same way (the certified set grows
    into the domain; the coverage of X0 counts X0 only).
@@ -187,10 +188,16 @@ def _halves(piece: Piece) -> tuple[Piece, Piece]:
 
 
 def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
-    """Whether the piece's tubes (the draws of :func:`certify_piece`) pass :func:`uavcert.tubes.chain_faults`."""
-    frames = plan_frames(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
-                         np.random.default_rng([opts.seed, 11]))
-    return bool(frames) and not chain_faults(scenario, frames, piece.box)
+    """Whether the piece's tubes of some shape of ``opts.tubes`` pass :func:`uavcert.tubes.chain_faults`.
+
+    The draws are those of :func:`certify_piece`.
+    """
+    for shape in opts.tubes:
+        frames = plan_frames(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
+                             np.random.default_rng([opts.seed, 11]), shape)
+        if frames and not chain_faults(scenario, frames, piece.box):
+            return True
+    return False
 
 
 def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
@@ -230,62 +237,91 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     return tuple(out[:opts.max_pieces]), tuple(dropped)
 
 
-def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray],
-               opts: CellOptions) -> tuple[tuple[Frame, ...], tuple[Slab, ...]]:
+def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: CellOptions,
+               shape: str | None = None) -> tuple[tuple[Frame, ...], tuple[Slab, ...]]:
     """The tubes of a piece ``box`` (of X0 or a seed) and each slab's psi' model (and band, for the trusted method).
 
-    The draws (seed ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that
-    calls this sees the chain that ``verify_region`` solves.
+    ``shape``: the tube shape (None: the first of ``opts.tubes``). The draws (seed
+    ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that calls this sees
+    the chain that ``verify_region`` solves.
     """
     rng = np.random.default_rng([opts.seed, 11])
-    frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng)
+    frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng, shape or opts.tubes[0])
     slabs = tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
                   for f in frames)
     return frames, slabs
 
 
-def _solve_and_prove(problems: list, sets: list[dict]) -> tuple[ChainSolution, ChainProof | None, float]:
+def _solve_and_prove(problems: list, sets: list[dict], mapper: Mapper | None = None) -> tuple[
+        ChainSolution, ChainProof | None, float]:
     """:func:`solve_chain`, then :func:`prove_chain`; a refused weakened answer is solved again.
 
-    Weakened: "almost solved", or solved without iterative refinement. The new solve starts
-    at the ladder's next rung. Returns the last solution, its proof (None without a
-    solution) and the seconds of all solves.
+    The proof's slabs go through ``mapper`` (None: here). Weakened: "almost solved", or
+    solved without iterative refinement. The new solve starts at the ladder's next rung.
+    Returns the last solution, its proof (None without a solution) and the seconds of all
+    solves.
     """
+    def prove(s: ChainSolution) -> ChainProof | None:
+        return prove_chain(problems, sets, s.barriers, s.certificates, mapper=mapper) if s.found else None
+
     sol = solve_chain(problems, sets)
     spent = sol.seconds
-    proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
+    proof = prove(sol)
     while proof is not None and not proof.ok and (sol.near or not sol.refined):
         before = sol.solver
         sol = solve_chain(problems, sets, start=sol.rung + 1)
         sol = dataclasses.replace(sol, solver=f"{before}, refused by the exact proof; then {sol.solver}")
         spent += sol.seconds
-        proof = prove_chain(problems, sets, sol.barriers, sol.certificates) if sol.found else None
+        proof = prove(sol)
     return sol, proof, spent
 
 
-def certify_piece(job: tuple[Scenario, Piece, CellOptions]) -> ChainResult:
-    """Tubes, local models, the joint program and its exact proof for one piece (a picklable job)."""
+def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | None = None) -> ChainResult:
+    """Tubes, local models, the joint program and its exact proof for one piece (a picklable job).
+
+    Each tube shape of ``opts.tubes`` in turn, until a chain is proved; the answer is the
+    last chain tried, with the seconds of all and why the earlier shapes failed.
+    ``mapper``: how the proof's slabs are run (:func:`uavcert.chainproof.prove_chain`); None: in this process.
+    """
     scenario, piece, opts = job
     t0 = time.perf_counter()
+    earlier: list[str] = []
+    solve = proof = 0.0
+    for shape in opts.tubes:
+        ch = _certify_with(scenario, piece, opts, shape, mapper)
+        solve, proof = solve + ch.solve_seconds, proof + ch.proof_seconds
+        if ch.certified or shape == opts.tubes[-1]:
+            break
+        earlier.append(f"{shape} tubes: {ch.why()}")
+    return dataclasses.replace(ch, seconds=time.perf_counter() - t0, solve_seconds=solve, proof_seconds=proof,
+                               earlier=tuple(earlier))
+
+
+def _certify_with(scenario: Scenario, piece: Piece, opts: CellOptions, shape: str,
+                  mapper: Mapper | None) -> ChainResult:
+    """:func:`certify_piece` with tubes of one shape."""
+    t0 = time.perf_counter()
     box = piece.box
-    frames, slabs = plan_piece(scenario, box, opts)
+    frames, slabs = plan_piece(scenario, box, opts, shape)
     if not frames:
-        return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0)
+        return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0,
+                           tubes=shape)
     faults = chain_faults(scenario, frames, box)
     if faults:
-        return ChainResult(piece, slabs, "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0)
+        return ChainResult(piece, slabs, "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
+                           tubes=shape)
     sets = [slab_sets(scenario, frames, k, box, opts.collar) for k in range(len(frames))]
     try:
         problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
                     for k in range(len(frames))]
     except ValueError as exc:
-        return ChainResult(piece, slabs, f"not posed: {exc}", seconds=time.perf_counter() - t0)
-    sol, proof, spent = _solve_and_prove(problems, sets)
+        return ChainResult(piece, slabs, f"not posed: {exc}", seconds=time.perf_counter() - t0, tubes=shape)
+    sol, proof, spent = _solve_and_prove(problems, sets, mapper)
     if proof is None:
         return ChainResult(piece, slabs, sol.status, solver=sol.solver, seconds=time.perf_counter() - t0,
-                           solve_seconds=spent)
+                           solve_seconds=spent, tubes=shape)
     return ChainResult(piece, slabs, sol.status, sol.barriers, sol.certificates, proof.ok, proof.reasons,
-                       proof.grams, sol.solver, time.perf_counter() - t0, spent, proof.seconds)
+                       proof.grams, sol.solver, time.perf_counter() - t0, spent, proof.seconds, tubes=shape)
 
 
 SAMPLE_ROUNDS = 8
@@ -333,10 +369,15 @@ independent, so the counts are those of one batch)."""
 
 def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions, run: Mapper,
                   say: Callable[[str], None]) -> tuple[ChainResult, ...]:
-    """:func:`certify_piece` for every piece through ``run``, saying each chain's answer as it comes."""
+    """:func:`certify_piece` for every piece through ``run``, saying each chain's answer as it comes.
+
+    A single piece is solved here, and its proof's slabs go through ``run``: the solver
+    uses one core, the proof can use them all.
+    """
     ini = scenario.initial_set
     chains: list[ChainResult] = []
-    for ch in run(certify_piece, [(scenario, p, opts) for p in pieces]):
+    jobs = [(scenario, p, opts) for p in pieces]
+    for ch in ([certify_piece(jobs[0], run)] if len(jobs) == 1 else run(certify_piece, jobs)):
         chains.append(ch)
         answer = "proved" if ch.certified else ch.why()
         p = ch.piece
@@ -435,7 +476,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     dropped += more
     say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class ({len(dropped)} "
         f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "
-        "each (1.5-6 min per chain on one core)")
+        "each (1-3 min per chain on one core)")
     chains = _solve_chains(scenario, pieces, opts, run, say)
     if opts.domain_rounds:
         chains += grow_domain(scenario, chains, opts, run, say)

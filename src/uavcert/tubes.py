@@ -37,7 +37,7 @@ here: the checker (:mod:`uavcert.cellcheck`) rebuilds every set from these funct
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -308,13 +308,46 @@ def slab_states(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length
         cur = cross
 
 
+TUBE_SHAPES = ("fitted", "faces")
+"""The tube shapes of :func:`plan_frames`."""
+
+
+def hold_faces(frames: Sequence[Frame]) -> tuple[Frame, ...]:
+    """Widen each tube (r_x, r_psi) until its lower face holds the upper face of the tube below.
+
+    On the face y_k between slabs k-1 and k, the tube below spans ``x_c(y_k) +- r_x`` and
+    ``psi_c(y_k) +- r_psi`` with its own centre lines, the tube above its own; each width of
+    tube k grows (in multiples of :data:`QUANTUM`, so exactly) to the larger distance from
+    its centre to the ends of tube k-1's interval. The hand-over then never asks a
+    certified set to leave part of the face below: a sublevel set cannot shrink along x,
+    where flight is neutral (docs/results.md, "Tubes that hold the face below").
+    """
+    out = list(frames[:1])
+    for f in frames[1:]:
+        below, a = out[-1].matrix, f.matrix
+        cb, c = out[-1].center, f.center
+        widths = []
+        for row in (0, 2):  # x, psi: centre and half-width on the shared face (t = +1 below, -1 above)
+            mid_below, mid = cb[row] + below[row, 1], c[row] - a[row, 1]
+            need = max(abs(mid_below - below[row, row] - mid), abs(mid_below + below[row, row] - mid))
+            widths.append(max(float(a[row, row]), float(np.ceil(need / QUANTUM - 1e-9) * QUANTUM)))
+        out.append(Frame(((widths[0], f.A[0][1], 0.0), f.A[1], (0.0, f.A[2][1], widths[1])), f.c))
+    return tuple(out)
+
+
 def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
-                margin: tuple[float, float], runs: int, rng: np.random.Generator) -> tuple[Frame, ...]:
+                margin: tuple[float, float], runs: int, rng: np.random.Generator,
+                shape: str = "fitted") -> tuple[Frame, ...]:
     """One frame per slab, fitted to true-loop runs from ``runs`` uniform starts of ``piece`` and its corners.
 
     The chain ends early where every run has left the domain's x range (:func:`slab_states`).
+    ``shape``: ``"fitted"``, each tube the runs' box in its slab plus ``margin``; ``"faces"``,
+    those tubes widened by :func:`hold_faces`.
     """
-    return tuple(_fit_frame(st, a, b, margin) for a, b, st in slab_states(scenario, piece, length, runs, rng))
+    if shape not in TUBE_SHAPES:
+        raise ValueError(f"tube shape must be one of {TUBE_SHAPES}, got {shape!r}")
+    frames = tuple(_fit_frame(st, a, b, margin) for a, b, st in slab_states(scenario, piece, length, runs, rng))
+    return hold_faces(frames) if shape == "faces" else frames
 
 
 def tube_samples(scenario: Scenario, frame: Frame, n: int, rng: np.random.Generator,

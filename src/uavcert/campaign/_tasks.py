@@ -75,6 +75,8 @@ def _task_key(payload: Mapping[str, Any]) -> str:
         if not cells["domain_rounds"]:  # growth off (None or 0): the keys of the files before growth stay
             cells.pop("domain_rounds")
             cells.pop("domain_stop")
+        if tuple(cells["tubes"]) == ("fitted",):  # the tubes of the files before tube shapes: their keys stay
+            cells.pop("tubes")
         ident["cells"] = cells
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
