@@ -9,6 +9,10 @@ from typing import Any
 from uavcert.forests import random_forest
 from uavcert.scenario import Scenario, load_scenario
 
+FITTED = ("fitted",)
+"""``CellOptions(tubes=FITTED)``: the tube shape of the chain benchmarks whose tables were measured before the
+faces tubes (docs/results.md, "Tubes that hold the face below"); they reproduce those tables."""
+
 
 def scenario(name: str) -> Scenario:
     """``"forest3"`` -> the built-in; ``"4:7"`` -> the random forest of 4 obstacles, seed 7."""

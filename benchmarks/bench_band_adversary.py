@@ -61,7 +61,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import add_margin, margin, scenario  # noqa: E402
+from _common import FITTED, add_margin, margin, scenario  # noqa: E402
 from scipy.optimize import linprog  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
@@ -279,7 +279,7 @@ def main() -> None:
     if args.envelope is not None and args.reach_tubes:
         ap.error("--envelope does not apply with --reach-tubes (constant or --pointwise bands only)")
     args.scales = sorted(args.scales)
-    opts = CellOptions.trusted(model_degree=args.model_degree, **margin(args))
+    opts = CellOptions.trusted(model_degree=args.model_degree, tubes=FITTED, **margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad; collar {opts.collar:g} m; "
           f"psi' models of degree {opts.model_degree}; "
           f"policies {', '.join(POLICIES)}")

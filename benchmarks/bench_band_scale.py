@@ -24,7 +24,7 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from _common import add_margin, margin, scenario  # noqa: E402
+from _common import FITTED, add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
@@ -39,7 +39,7 @@ def main() -> None:
     ap.add_argument("--scales", nargs="+", type=float, default=[0.0, 0.1, 0.25, 0.5])
     add_margin(ap)
     args = ap.parse_args()
-    opts = CellOptions.trusted(**margin(args))
+    opts = CellOptions.trusted(tubes=FITTED, **margin(args))
     print(f"tube margins {opts.margin[0]:g} m, {opts.margin[1]:g} rad")
     print("| forest | band scale | largest band [rad/s] | joint program | exact proof | solve [s] | solve / scale 0 |")
     print("|---|---|---|---|---|---|---|")

@@ -32,7 +32,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import scenario  # noqa: E402
+from _common import FITTED, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
@@ -92,7 +92,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["forest3", "3:2"])
     args = ap.parse_args()
-    opts = CellOptions.trusted()
+    opts = CellOptions.trusted(tubes=FITTED)
     posed = {}
     for name in args.only:
         sc = scenario(name)

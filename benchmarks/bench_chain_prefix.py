@@ -10,13 +10,13 @@ its tube (r_x [m], r_psi [rad], heading range [rad]), the obstacles its unsafe s
 how far the model's own flow from the true runs' entry states reaches in that tube (the
 largest |u| and |v|, 1 being the tube's wall), and the solve times against the one-slab program in the same process.
 
-``--tubes`` reshapes the tubes before the models are fitted (a measurement of tube shapes
-that are not built into ``plan_piece``): ``fitted`` as ``plan_piece`` makes them (each
-slab's box fitted to its runs, plus the margins); ``nonshrinking``: r_x and r_psi never
-smaller than the slab below's; ``faces``: each tube's lower face holds the slab below's
-upper face, in x and in psi, so its widths also grow by the mismatch of the two centre
-lines there (``uavcert.tubes.hold_faces``, ``CellOptions(tubes="faces")``). Both only
-widen tubes.
+``--tubes`` reshapes the fitted tubes (``plan_frames``' default: each slab's box fitted to
+its runs, plus the margins) before the models are fitted: ``fitted`` keeps them;
+``nonshrinking`` (measured, not built): r_x and r_psi never smaller than the slab below's;
+``faces``: each tube's lower face holds the slab below's upper face, in x and in psi, so
+its widths also grow by the mismatch of the two centre lines there
+(``uavcert.tubes.hold_faces``, the first shape of ``CellOptions().tubes``). Both only widen
+tubes. The pieces are those of fitted tubes.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_prefix.py [--only 3:1 5:3 6:8]
         [--method paper] [--margin 0.3 0.1] [--tubes fitted|nonshrinking|faces]
@@ -31,7 +31,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import add_margin, margin, scenario  # noqa: E402
+from _common import FITTED, add_margin, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
@@ -117,7 +117,7 @@ def main() -> None:
                     help="tube shapes (module docstring)")
     add_margin(ap)
     args = ap.parse_args()
-    opts = CellOptions.preset(args.method, **margin(args))
+    opts = CellOptions.preset(args.method, tubes=FITTED, **margin(args))
     print("| forest | method | tubes | slabs | feasible prefix | breaks at slab | its y [m] | r_x [m] / r_psi [rad] | "
           "heading range [rad] | obstacles in its sets | band [rad/s] | model flow max abs u / v "
           "| solves (k: status, s) | one slab [s] |")

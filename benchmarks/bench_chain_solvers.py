@@ -22,6 +22,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _common import FITTED  # noqa: E402
 
 import uavcert.chain as chain  # noqa: E402
 from uavcert.cells import CellOptions  # noqa: E402
@@ -40,7 +41,7 @@ def main() -> None:
     ap.add_argument("--piece", nargs=6, type=float, action="append", metavar="V",
                     help="a piece lower (x, y, psi) then upper; repeatable (default: forest3's two seeds)")
     args = ap.parse_args()
-    sc, opts = load_scenario("forest3"), CellOptions.paper()
+    sc, opts = load_scenario("forest3"), CellOptions.paper(tubes=FITTED)
     chain.NUMERICAL_FALLBACK = None  # type: ignore[assignment]  # each solver on its own
     chain.ITERATIVE_REFINEMENT = True  # as measured (2026-12-17): no retry with refinement either
     pieces = [(tuple(p[:3]), tuple(p[3:])) for p in args.piece] if args.piece else list(PIECES)

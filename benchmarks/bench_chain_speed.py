@@ -25,7 +25,7 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from _common import add_margin, margin  # noqa: E402
+from _common import FITTED, add_margin, margin  # noqa: E402
 
 import uavcert._sos as sos  # noqa: E402
 from uavcert import _clarabel, chain  # noqa: E402
@@ -43,7 +43,7 @@ def main() -> None:
     ap.add_argument("--only", choices=["refinement"], default=None, help="the refinement variants only, twice")
     args = ap.parse_args()
     sc = load_scenario("forest3")
-    opts = CellOptions.paper(**margin(args))
+    opts = CellOptions.paper(tubes=FITTED, **margin(args))
     pieces, _ = passing_pieces(sc, opts)
     box = pieces[0].box
     frames, slabs = plan_piece(sc, box, opts)

@@ -20,7 +20,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import scenario  # noqa: E402
+from _common import FITTED, scenario  # noqa: E402
 
 from uavcert.campaign import process_imap  # noqa: E402
 from uavcert.cells import CellOptions, Piece  # noqa: E402
@@ -40,7 +40,7 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", default=["6:8"], help="forests: built-in names or K:SEED")
     ap.add_argument("--cuts", nargs="+", type=int, default=[2, 1, 2, 2], help="pairs NX NPSI")
     args = ap.parse_args()
-    opts = CellOptions.paper()
+    opts = CellOptions.paper(tubes=FITTED)
     run = process_imap(2)
     print("| forest | cells (x x psi) | cell x [m] | cell psi [rad] | slabs | answer | time [s] |")
     print("|---|---|---|---|---|---|---|")

@@ -20,6 +20,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
+from _common import FITTED  # noqa: E402
 from pydrake.solvers import LinearEqualityConstraint, PositiveSemidefiniteConstraint  # noqa: E402
 
 import uavcert._sos as sos  # noqa: E402
@@ -39,7 +40,7 @@ class _Built(Exception):
 def chain_program():  # type: ignore[no-untyped-def]
     """forest3's chain program (paper preset), as solve_chain builds it, not solved."""
     sc = load_scenario("forest3")
-    opts = CellOptions.paper()
+    opts = CellOptions.paper(tubes=FITTED)
     box = passing_pieces(sc, opts)[0][0].box
     frames, slabs = plan_piece(sc, box, opts)
     sets = [slab_sets(sc, frames, k, box, opts.collar) for k in range(len(frames))]

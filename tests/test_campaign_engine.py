@@ -237,3 +237,21 @@ def test_in_process_the_first_ctrl_c_stops_between_tasks_and_the_second_in_the_t
     # Finishing the last task after a Ctrl-C leaves nothing out: no KeyboardInterrupt.
     assert [r for _, r, _ in execute(_interrupt_self, [0, 1], workers=1)] == [0, 1]
     assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
+
+
+def test_the_excepthook_drops_only_a_manager_threads_cancelled_future_error(monkeypatch):
+    """Python 3.11's pool manager calls set_exception on futures a first Ctrl-C cancelled: only that is quiet."""
+    import concurrent.futures
+    import concurrent.futures.process as cfp
+    import threading
+
+    from uavcert.campaign import _engine
+
+    seen: list = []
+    monkeypatch.setattr(_engine, "_EXCEPTHOOK", seen.append)
+    manager, other = object.__new__(cfp._ExecutorManagerThread), threading.Thread()
+    cancelled = concurrent.futures.InvalidStateError("CANCELLED: <Future at 0x0 state=cancelled>")
+    for exc, thread in ((cancelled, manager), (cancelled, other), (ValueError("x"), manager)):
+        _engine._quiet_cancelled(threading.ExceptHookArgs([type(exc), exc, None, thread]))
+    assert [(type(a.exc_value), a.thread) for a in seen] == [(concurrent.futures.InvalidStateError, other),
+                                                               (ValueError, manager)]

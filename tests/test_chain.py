@@ -138,6 +138,19 @@ def test_faces_tubes_only_widen_the_fitted_ones():
         assert g.c == f.c and g.A[1] == f.A[1] and g.A[0][1] == f.A[0][1] and g.A[2][1] == f.A[2][1]
         assert g.A[0][0] >= f.A[0][0] and g.A[2][2] >= f.A[2][2]
     assert any(g.A[0][0] > f.A[0][0] for f, g in zip(fitted, faces, strict=True))
+
+    def held(below, above):  # every corner of below's upper face inside above's lower face, in exact rationals
+        c, inv = above.exact()[1], above.exact_inverse()
+        for u in (-1.0, 1.0):
+            for v in (-1.0, 1.0):
+                s = below.to_s(np.array([[u, 1.0, v]]))[0]
+                w = [sum((to_rational(float(s[m])) - c[m]) * inv[j][m] for m in range(3)) for j in range(3)]
+                if w[1] != -1 or abs(w[0]) > 1 or abs(w[2]) > 1:
+                    return False
+        return True
+
+    assert all(held(a, b) for a, b in zip(faces[:-1], faces[1:], strict=True))
+    assert not all(held(a, b) for a, b in zip(fitted[:-1], fitted[1:], strict=True))  # what faces tubes fix
     with pytest.raises(ValueError, match="tube shape"):
         plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0), "round")
     for bad in ("faces", (), ("faces", "faces"), ("round",)):
@@ -427,6 +440,26 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["verify", "forest3", "--cells", "--tubes", "round"])
     assert exc.value.code == 2
+    capsys.readouterr()
+    assert main(["verify", "forest3", "--cells", "--tubes", "faces", "faces"]) == 2
+    assert "tubes must be a list of distinct shapes" in capsys.readouterr().err
+
+
+def test_cli_tubes_reach_the_region_options(monkeypatch, tmp_path):
+    import uavcert.region as region
+    from uavcert.cli import main
+
+    got = []
+
+    def stop(scenario, opts, **kw):
+        got.append(opts)
+        raise ValueError("stopped here")
+
+    monkeypatch.setattr(region, "verify_region", stop)
+    for flags, want in (([], ("faces", "fitted")), (["--tubes", "fitted"], ("fitted",)),
+                        (["--tubes", "fitted", "faces"], ("fitted", "faces"))):
+        assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
+        assert got[-1].tubes == want
 
 
 # ----------------------------------------------------------------------------- pieces whose tubes cannot be posed

@@ -166,6 +166,7 @@ class CellOptions:
         if (isinstance(self.tubes, str) or not self.tubes or len(set(self.tubes)) != len(self.tubes)
                 or any(t not in TUBE_SHAPES for t in self.tubes)):
             raise ValueError(f"tubes must be a list of distinct shapes of {TUBE_SHAPES}, got {self.tubes!r}")
+        object.__setattr__(self, "tubes", tuple(self.tubes))
         if len(self.margin) != 2 or not all(isinstance(m, (int, float)) and math.isfinite(m) and 0 < m <= 10
                                             for m in self.margin):
             raise ValueError(f"margin must be two numbers in (0, 10] (m, rad), got {self.margin!r}")
@@ -371,7 +372,8 @@ class RegionVerification:
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
             seed = " (seeded beside X0)" if seeded else ""
-            tubes = f" ({ch.tubes} tubes; before: {'; '.join(ch.earlier)})" if ch.earlier else (
+            before = " | ".join(e.split("; ")[0] for e in ch.earlier)  # each shape's first reason
+            tubes = f" ({ch.tubes} tubes; before: {before})" if ch.earlier else (
                 f", {ch.tubes} tubes" if len(o.tubes) > 1 else "")
             lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "

@@ -105,11 +105,13 @@ def prove_chain(problems: list[BarrierProblem], sets: list[dict],
     label)``, with ``label.multiplier[j]`` for multipliers): stored exact proofs, checked
     as they are; without them the float Gram matrices are rounded and projected.
     ``mapper(fn, jobs)``: how the slabs' proofs (:func:`prove_slab`, independent of one
-    another) are run, e.g. :func:`uavcert.campaign.process_imap`; None: one after the other.
+    another) are run; it must yield the results in the jobs' order, as
+    :func:`uavcert.campaign.process_imap` does; None: one after the other here.
     """
     t0 = time.perf_counter()
-    if len(barriers) != len(problems) or len(certificates) != len(problems):
-        why = f"{len(barriers)} barriers and {len(certificates)} proofs for {len(problems)} slabs"
+    if len(barriers) != len(problems) or len(certificates) != len(problems) or len(sets) != len(problems):
+        why = (f"{len(barriers)} barriers, {len(certificates)} proofs and {len(sets)} sets for {len(problems)} "
+               "slabs")
         return ChainProof(False, (why,))
     n = len(problems)
     jobs: list[SlabJob] = [

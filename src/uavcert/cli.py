@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
                           f"{' '.join(CellOptions().tubes)})")
     ver.add_argument("--grow-domain", type=_count("grow_rounds"), default=None, metavar="ROUNDS",
                      help="with --cells: grow the certified set beyond X0, up to ROUNDS rounds of chains seeded "
-                          "from boxes of X0's size beside it (each round 2 seeds, 1.5-6 min per chain); stops when "
+                          "from boxes of X0's size beside it (each round 2 seeds, 1-3 min per chain); stops when "
                           "a round adds less than 0.1 %% of the domain")
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")

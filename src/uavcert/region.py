@@ -49,6 +49,7 @@ from uavcert.tubes import (
     Slab,
     chain_faults,
     fit_slab,
+    hold_faces,
     piece_corners,
     plan_frames,
     slab_edges,
@@ -190,14 +191,12 @@ def _halves(piece: Piece) -> tuple[Piece, Piece]:
 def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
     """Whether the piece's tubes of some shape of ``opts.tubes`` pass :func:`uavcert.tubes.chain_faults`.
 
-    The draws are those of :func:`certify_piece`.
+    The draws are those of :func:`certify_piece` (the faces tubes are the fitted ones widened).
     """
-    for shape in opts.tubes:
-        frames = plan_frames(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
-                             np.random.default_rng([opts.seed, 11]), shape)
-        if frames and not chain_faults(scenario, frames, piece.box):
-            return True
-    return False
+    fitted = plan_frames(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
+                         np.random.default_rng([opts.seed, 11]))
+    return bool(fitted) and any(not chain_faults(scenario, hold_faces(fitted) if shape == "faces" else fitted,
+                                                 piece.box) for shape in opts.tubes)
 
 
 def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
@@ -243,7 +242,7 @@ def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: Cel
 
     ``shape``: the tube shape (None: the first of ``opts.tubes``). The draws (seed
     ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that calls this sees
-    the chain that ``verify_region`` solves.
+    the chain that ``verify_region`` solves first.
     """
     rng = np.random.default_rng([opts.seed, 11])
     frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng, shape or opts.tubes[0])
@@ -290,7 +289,7 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | Non
     for shape in opts.tubes:
         ch = _certify_with(scenario, piece, opts, shape, mapper)
         solve, proof = solve + ch.solve_seconds, proof + ch.proof_seconds
-        if ch.certified or shape == opts.tubes[-1]:
+        if ch.certified or shape == opts.tubes[-1] or not ch.slabs:  # no tube at all: no shape helps
             break
         earlier.append(f"{shape} tubes: {ch.why()}")
     return dataclasses.replace(ch, seconds=time.perf_counter() - t0, solve_seconds=solve, proof_seconds=proof,

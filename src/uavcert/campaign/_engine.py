@@ -99,8 +99,26 @@ def _new_pool(n_workers: int) -> concurrent.futures.ProcessPoolExecutor:
     )
 
 
+def _quiet_cancelled(args: Any) -> None:
+    """``threading.excepthook`` that drops one known error of a pool's manager thread, and passes the rest on.
+
+    After a first Ctrl-C has cancelled the tasks not yet started, killing the workers makes
+    the manager thread mark every pending task failed; on Python 3.11 it calls
+    ``set_exception`` on the cancelled futures too, which raises ``InvalidStateError`` and
+    printed a traceback after "interrupted". The pool is being torn down: nothing is lost.
+    """
+    manager = getattr(concurrent.futures.process, "_ExecutorManagerThread", ())
+    if isinstance(args.exc_value, concurrent.futures.InvalidStateError) and isinstance(args.thread, manager):
+        return
+    _EXCEPTHOOK(args)
+
+
+_EXCEPTHOOK = threading.excepthook
+
+
 def _kill_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Stop a pool at once: SIGKILL its workers (running tasks are lost), cancel the rest."""
+    threading.excepthook = _quiet_cancelled
     processes = list((getattr(pool, "_processes", None) or {}).values())
     for proc in processes:
         with contextlib.suppress(Exception):
