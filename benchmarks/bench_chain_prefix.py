@@ -68,13 +68,12 @@ def prefix_status(sc: Scenario, frames: tuple, slabs: list, box: tuple, opts: Ce
 
 def reshape(frames: tuple[Frame, ...], mode: str) -> tuple[Frame, ...]:
     """The tubes of ``--tubes`` (see the module docstring)."""
-    if mode == "faces":
-        return hold_faces(frames)
+    if mode != "nonshrinking":
+        return hold_faces(frames) if mode == "faces" else frames
     out = list(frames[:1])
     for f in frames[1:]:
         a = [list(r) for r in f.A]
-        if mode == "nonshrinking":
-            a[0][0], a[2][2] = max(a[0][0], out[-1].A[0][0]), max(a[2][2], out[-1].A[2][2])
+        a[0][0], a[2][2] = max(a[0][0], out[-1].A[0][0]), max(a[2][2], out[-1].A[2][2])
         out.append(Frame(tuple(tuple(r) for r in a), f.c))
     return tuple(out)
 

@@ -324,6 +324,23 @@ def test_a_piece_not_proved_with_one_tube_shape_is_chained_with_the_next(monkeyp
     assert len(calls) == 1 and not alone.certified and alone.earlier == () and alone.tubes == "fitted"
 
 
+def test_an_earlier_shape_that_cannot_be_posed_fits_no_models(monkeypatch):
+    """Faces tubes not posed (stubbed): no psi' model is fitted for them; the last shape's unposed chain keeps its."""
+    import uavcert.region as region
+
+    sc = _toy([])
+    (piece,), _ = region.passing_pieces(sc, TOY)
+    fits = []
+    real_fit = region.fit_slab
+    monkeypatch.setattr(region, "chain_faults", lambda *a: ["slab 1: stub"])
+    monkeypatch.setattr(region, "fit_slab", lambda *a: fits.append(a[1]) or real_fit(*a))
+    ch = region.certify_piece((sc, piece, dataclasses.replace(TOY, tubes=("faces", "fitted"))))
+    fitted, _ = region.plan_piece(sc, piece.box, TOY, "fitted")
+    assert ch.tubes == "fitted" and ch.earlier == ("faces tubes: not posed: slab 1: stub",)
+    assert fits[:len(fitted)] == list(fitted) and len(fits) == 2 * len(fitted)  # the chain's fits, then plan_piece's
+    assert tuple(s.frame for s in ch.slabs) == fitted and not ch.certified
+
+
 def test_a_single_piece_sends_its_proof_through_the_mapper(monkeypatch):
     """One piece: its chain is solved here and the mapper gets the slabs' proofs (one job per slab)."""
     import uavcert.region as region

@@ -244,11 +244,22 @@ def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: Cel
     ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that calls this sees
     the chain that ``verify_region`` solves first.
     """
+    frames, rng = _tubes(scenario, box, opts, shape or opts.tubes[0])
+    return frames, _models(scenario, frames, opts, rng)
+
+
+def _tubes(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: CellOptions,
+           shape: str) -> tuple[tuple[Frame, ...], np.random.Generator]:
+    """:func:`plan_piece`'s tubes, and its generator as the models' fits go on to draw from it."""
     rng = np.random.default_rng([opts.seed, 11])
-    frames = plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng, shape or opts.tubes[0])
-    slabs = tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
-                  for f in frames)
-    return frames, slabs
+    return plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng, shape), rng
+
+
+def _models(scenario: Scenario, frames: Sequence[Frame], opts: CellOptions, rng: np.random.Generator) -> tuple[
+        Slab, ...]:
+    """:func:`plan_piece`'s psi' model (and band) per tube, drawn from ``rng`` after the tubes."""
+    return tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
+                 for f in frames)
 
 
 def _solve_and_prove(problems: list, sets: list[dict], mapper: Mapper | None = None) -> tuple[
@@ -287,25 +298,37 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | Non
     earlier: list[str] = []
     solve = proof = 0.0
     for shape in opts.tubes:
-        ch = _certify_with(scenario, piece, opts, shape, mapper)
+        final = shape == opts.tubes[-1]
+        ch = _certify_with(scenario, piece, opts, shape, mapper, final)
         solve, proof = solve + ch.solve_seconds, proof + ch.proof_seconds
-        if ch.certified or shape == opts.tubes[-1] or not ch.slabs:  # no tube at all: no shape helps
+        if ch.certified or final or ch.status == NO_TUBE:  # no tube at all: no shape helps
             break
         earlier.append(f"{shape} tubes: {ch.why()}")
     return dataclasses.replace(ch, seconds=time.perf_counter() - t0, solve_seconds=solve, proof_seconds=proof,
                                earlier=tuple(earlier))
 
 
+NO_TUBE = "no tube: every run left the domain at once"
+"""The status of a piece whose runs all leave the domain's x range at once (every tube shape alike)."""
+
+
 def _certify_with(scenario: Scenario, piece: Piece, opts: CellOptions, shape: str,
-                  mapper: Mapper | None) -> ChainResult:
-    """:func:`certify_piece` with tubes of one shape."""
+                  mapper: Mapper | None, final: bool = True) -> ChainResult:
+    """:func:`certify_piece` with tubes of one shape.
+
+    Not ``final`` (a shape tried before another), tubes that cannot be posed end it before
+    the models are fitted: only its reason is kept.
+    """
     t0 = time.perf_counter()
     box = piece.box
-    frames, slabs = plan_piece(scenario, box, opts, shape)
+    frames, rng = _tubes(scenario, box, opts, shape)
     if not frames:
-        return ChainResult(piece, (), "no tube: every run left the domain at once", seconds=time.perf_counter() - t0,
-                           tubes=shape)
+        return ChainResult(piece, (), NO_TUBE, seconds=time.perf_counter() - t0, tubes=shape)
     faults = chain_faults(scenario, frames, box)
+    if faults and not final:
+        return ChainResult(piece, (), "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
+                           tubes=shape)
+    slabs = _models(scenario, frames, opts, rng)
     if faults:
         return ChainResult(piece, slabs, "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
                            tubes=shape)

@@ -114,11 +114,14 @@ def _quiet_cancelled(args: Any) -> None:
 
 
 _EXCEPTHOOK = threading.excepthook
+"""The hook :func:`_quiet_cancelled` passes the other errors on to (the one in place when it was installed)."""
 
 
 def _kill_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Stop a pool at once: SIGKILL its workers (running tasks are lost), cancel the rest."""
-    threading.excepthook = _quiet_cancelled
+    global _EXCEPTHOOK
+    if threading.excepthook is not _quiet_cancelled:  # once, in front of whatever hook is there now
+        _EXCEPTHOOK, threading.excepthook = threading.excepthook, _quiet_cancelled
     processes = list((getattr(pool, "_processes", None) or {}).values())
     for proc in processes:
         with contextlib.suppress(Exception):
