@@ -15,11 +15,12 @@ its runs, plus the margins) before the models are fitted: ``fitted`` keeps them;
 ``nonshrinking`` (measured, not built): r_x and r_psi never smaller than the slab below's;
 ``faces``: each tube's lower face holds the slab below's upper face, in x and in psi, so
 its widths also grow by the mismatch of the two centre lines there
-(``uavcert.tubes.hold_faces``, the first shape of ``CellOptions().tubes``). Both only widen
-tubes. The pieces are those of fitted tubes.
+(``uavcert.tubes.hold_faces``). Both only widen tubes. ``joined``: tubes whose centre lines
+are continuous across the faces (fitted to every slab's runs at once) and whose widths
+never shrink (``plan_frames(shape="joined")``). The pieces are those of fitted tubes.
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_chain_prefix.py [--only 3:1 5:3 6:8]
-        [--method paper] [--margin 0.3 0.1] [--tubes fitted|nonshrinking|faces]
+        [--method paper] [--margin 0.3 0.1] [--tubes fitted|nonshrinking|faces|joined]
 """
 
 from __future__ import annotations
@@ -43,9 +44,8 @@ from uavcert.tubes import (  # noqa: E402
     chain_faults,
     fit_slab,
     heading_range,
-    hold_faces,
     piece_corners,
-    plan_frames,
+    plan_tubes,
     slab_problem,
     slab_sets,
 )
@@ -66,10 +66,8 @@ def prefix_status(sc: Scenario, frames: tuple, slabs: list, box: tuple, opts: Ce
     return sol.status, time.perf_counter() - t0
 
 
-def reshape(frames: tuple[Frame, ...], mode: str) -> tuple[Frame, ...]:
-    """The tubes of ``--tubes`` (see the module docstring)."""
-    if mode != "nonshrinking":
-        return hold_faces(frames) if mode == "faces" else frames
+def nonshrinking(frames: tuple[Frame, ...]) -> tuple[Frame, ...]:
+    """The fitted tubes with r_x and r_psi never below the slab beneath's (``--tubes nonshrinking``)."""
     out = list(frames[:1])
     for f in frames[1:]:
         a = [list(r) for r in f.A]
@@ -81,7 +79,8 @@ def reshape(frames: tuple[Frame, ...], mode: str) -> tuple[Frame, ...]:
 def plan(sc: Scenario, box: tuple, opts: CellOptions, tubes: str) -> tuple[tuple[Frame, ...], list]:
     """``region.plan_piece``'s tubes (its draws), reshaped by ``tubes``, and each slab's model fitted to them."""
     rng = np.random.default_rng([opts.seed, 11])
-    frames = reshape(plan_frames(sc, box, opts.slab_length, opts.margin, opts.runs, rng), tubes)
+    shapes = plan_tubes(sc, box, opts.slab_length, opts.margin, opts.runs, rng)
+    frames = nonshrinking(shapes["fitted"]) if tubes == "nonshrinking" else shapes[tubes]
     slabs = [fit_slab(sc, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
              for f in frames]
     return frames, slabs
@@ -112,7 +111,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["3:1", "5:3", "6:8"])
     ap.add_argument("--method", default="paper", choices=["paper", "trusted"])
-    ap.add_argument("--tubes", default="fitted", choices=["fitted", "nonshrinking", "faces"],
+    ap.add_argument("--tubes", default="fitted", choices=["fitted", "nonshrinking", "faces", "joined"],
                     help="tube shapes (module docstring)")
     add_margin(ap)
     args = ap.parse_args()

@@ -126,6 +126,60 @@ def test_hold_faces_by_hand():
     assert hold_faces((below, shifted))[1].A[0][0] == 2.0
 
 
+def _held(below, above):
+    """Every corner of ``below``'s upper face lies in ``above``'s lower face, in exact rationals."""
+    c, inv = above.exact()[1], above.exact_inverse()
+    for u in (-1.0, 1.0):
+        for v in (-1.0, 1.0):
+            s = below.to_s(np.array([[u, 1.0, v]]))[0]
+            w = [sum((to_rational(float(s[m])) - c[m]) * inv[j][m] for m in range(3)) for j in range(3)]
+            if w[1] != -1 or abs(w[0]) > 1 or abs(w[2]) > 1:
+                return False
+    return True
+
+
+def test_joined_tubes_recover_a_known_centre_line():
+    """States on a known piecewise-linear centre line (knots on the 1/32 grid): the fit returns it exactly."""
+    from uavcert.tubes import _joined_frames
+
+    edges = [-10.0, -8.0, -6.0, -4.0]
+    knots_x, knots_psi = [0.0, 0.5, 1.25, 1.0], [0.0, 0.125, -0.0625, 0.0]
+    data = []
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        y = np.linspace(a, b, 50)
+        t = (y - a) / (b - a)
+        x = knots_x[k] + t * (knots_x[k + 1] - knots_x[k])
+        psi = knots_psi[k] + t * (knots_psi[k + 1] - knots_psi[k])
+        data.append((a, b, np.column_stack([x, y, psi])))
+    frames = _joined_frames(data, (0.3, 0.1))
+    for k, f in enumerate(frames):
+        assert f.c[0] - f.A[0][1] == knots_x[k] and f.c[0] + f.A[0][1] == knots_x[k + 1]
+        assert f.c[2] - f.A[2][1] == knots_psi[k] and f.c[2] + f.A[2][1] == knots_psi[k + 1]
+        assert f.A[0][0] == 20 / 64 and f.A[2][2] == 7 / 64  # the margins rounded up to 1/64: 0.3 -> 0.3125
+        assert f.c[1] == (edges[k] + edges[k + 1]) / 2 and f.A[1][1] == 1.0
+
+
+def test_joined_tubes_meet_at_every_face_hold_the_runs_and_never_narrow():
+    from uavcert.tubes import chain_faults, plan_frames, plan_tubes, slab_states
+
+    sc = load_scenario("forest3")
+    piece = (sc.initial_set.lower, sc.initial_set.upper)
+    joined = plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0), "joined")
+    states = [st for _, _, st in slab_states(sc, piece, 2.0, 40, np.random.default_rng(0))]
+    assert len(joined) == len(states) > 5
+    for f, st in zip(joined, states, strict=True):
+        assert np.all(np.abs(f.to_w(st)) <= 1 + 1e-12)  # every run's state of the slab is in its tube
+    for a, b in zip(joined[:-1], joined[1:], strict=True):
+        for row in (0, 2):  # centre lines continuous (exactly), widths never shrinking
+            assert a.c[row] + a.A[row][1] == b.c[row] - b.A[row][1]
+            assert b.A[row][row] >= a.A[row][row]
+        assert _held(a, b)
+    assert not chain_faults(sc, joined, piece)
+    tubes = plan_tubes(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0))
+    assert tuple(tubes) == ("fitted", "faces", "joined") and tubes["joined"] == joined  # one set of runs for all
+    assert tubes["fitted"] == plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0))
+
+
 def test_faces_tubes_only_widen_the_fitted_ones():
     from uavcert.tubes import plan_frames
 
@@ -139,18 +193,8 @@ def test_faces_tubes_only_widen_the_fitted_ones():
         assert g.A[0][0] >= f.A[0][0] and g.A[2][2] >= f.A[2][2]
     assert any(g.A[0][0] > f.A[0][0] for f, g in zip(fitted, faces, strict=True))
 
-    def held(below, above):  # every corner of below's upper face inside above's lower face, in exact rationals
-        c, inv = above.exact()[1], above.exact_inverse()
-        for u in (-1.0, 1.0):
-            for v in (-1.0, 1.0):
-                s = below.to_s(np.array([[u, 1.0, v]]))[0]
-                w = [sum((to_rational(float(s[m])) - c[m]) * inv[j][m] for m in range(3)) for j in range(3)]
-                if w[1] != -1 or abs(w[0]) > 1 or abs(w[2]) > 1:
-                    return False
-        return True
-
-    assert all(held(a, b) for a, b in zip(faces[:-1], faces[1:], strict=True))
-    assert not all(held(a, b) for a, b in zip(fitted[:-1], fitted[1:], strict=True))  # what faces tubes fix
+    assert all(_held(a, b) for a, b in zip(faces[:-1], faces[1:], strict=True))
+    assert not all(_held(a, b) for a, b in zip(fitted[:-1], fitted[1:], strict=True))  # what faces tubes fix
     with pytest.raises(ValueError, match="tube shape"):
         plan_frames(sc, piece, 2.0, (0.3, 0.1), 40, np.random.default_rng(0), "round")
     for bad in ("faces", (), ("faces", "faces"), ("round",)):
@@ -473,7 +517,7 @@ def test_cli_tubes_reach_the_region_options(monkeypatch, tmp_path):
         raise ValueError("stopped here")
 
     monkeypatch.setattr(region, "verify_region", stop)
-    for flags, want in (([], ("faces", "fitted")), (["--tubes", "fitted"], ("fitted",)),
+    for flags, want in (([], ("joined", "faces", "fitted")), (["--tubes", "fitted"], ("fitted",)),
                         (["--tubes", "fitted", "faces"], ("fitted", "faces"))):
         assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
         assert got[-1].tubes == want
@@ -654,14 +698,15 @@ def test_next_steps_follow_why_the_chains_failed(free):
     piece = r.chains[0].piece
     slabs = r.chains[0].slabs  # paper slabs: no band
 
-    def steps(status, method="paper", chains=None, tubes=("fitted", "faces"), **kw):
+    def steps(status, method="paper", chains=None, tubes=("joined", "faces", "fitted"), **kw):
         fail = replace(r, status="failed", options=r.options.updated(method=method, tubes=tubes), **kw,
                        chains=(ChainResult(piece, slabs, status),) if chains is None else chains)
         return " | ".join(fail.next_steps())
 
     assert "--slab-length 1" in steps("infeasible") and "trusted psi' bands" not in steps("infeasible")
     fitted_only = steps("infeasible", tubes=("fitted",))
-    assert "--tubes fitted faces" in fitted_only and "--slab-length" not in fitted_only
+    assert "--tubes joined faces fitted" in fitted_only and "--slab-length" not in fitted_only
+    assert "--tubes joined fitted faces" in steps("infeasible", tubes=("fitted", "faces"))
     assert "trusted psi' bands (up to 0.00 rad/s here)" in steps("infeasible", "trusted")
     assert "--seed" in steps("numerical") and "--slab-length" not in steps("numerical")
     assert "guarded headings" in steps("not posed: slab 3: the tube's headings leave [-1.5, 1.5] rad")

@@ -35,3 +35,26 @@ def test_true_outcome_slice_through_worker_processes_is_the_same():
     assert here[2].any() and not here[2].all()
     for a, b in zip(here, there, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_level_set_legend_names_grey_only_where_the_slice_has_unsafe_states():
+    """The legend says what each colour is; it never promises grey states a slice does not have."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uavcert.report import _level_legend
+
+    def labels(*args):
+        fig, ax = plt.subplots()
+        _level_legend(ax, *args)
+        legend = ax.get_legend()
+        out = [t.get_text() for t in legend.get_texts()] if legend else []
+        plt.close(fig)
+        return out
+
+    assert labels([0, 2], True, True) == ["B_0 = 0 (obstacle 0)", "B_2 = 0 (obstacle 2)", "max_i B_i = 0",
+                                          "certified (max_i B_i <= 0)", "true loop unsafe"]
+    assert labels([1], True, False)[-1] == "true loop unsafe: none in this slice"
+    assert labels([], False, None) == []  # nothing certified, the true loop not run: no entry at all

@@ -72,7 +72,9 @@ class CellOptions:
         chain is not proved with one shape is chained again with the next. ``"fitted"``:
         each slab's tube is the runs' sheared box in it plus ``margin``; ``"faces"``: those
         tubes widened so that each one's lower face holds the upper face of the tube below
-        (:func:`uavcert.tubes.hold_faces`).
+        (:func:`uavcert.tubes.hold_faces`); ``"joined"``: tubes whose centre lines are
+        continuous across the slab faces and whose widths never shrink, so that each lower
+        face holds the face below without growing for a mismatch of centres.
     runs
         True-loop runs per piece that shape the tubes (plus the piece's 8 corners).
     samples
@@ -127,7 +129,7 @@ class CellOptions:
     degree: int = 6
     model_degree: int = 3
     margin: tuple[float, float] = (0.6, 0.2)
-    tubes: tuple[str, ...] = ("faces", "fitted")
+    tubes: tuple[str, ...] = ("joined", "faces", "fitted")
     runs: int = 300
     samples: int = 3000
     collar: float = 1.5
@@ -411,9 +413,10 @@ class RegionVerification:
             out.append(f"the trusted psi' bands (up to {band:.2f} rad/s here) may be wider than the chain tolerates "
                        "(on forests about 0.15-0.2 rad/s, docs/results.md); --method paper certifies about the "
                        "local models, and its answer is checked against the true loop")
-        elif "infeasible" in status and "faces" not in o.tubes:
-            out.append("infeasible chains: tubes that hold the face below (--tubes fitted faces) may pass where "
-                       "the fitted tubes narrow (docs/results.md)")
+        elif "infeasible" in status and set(o.tubes) != set(TUBE_SHAPES):
+            others = [t for t in CellOptions().tubes if t not in o.tubes] + list(o.tubes)
+            out.append(f"infeasible chains: other tube shapes (--tubes {' '.join(others)}) may pass where these "
+                       "break; joined tubes hold the face below without widening (docs/results.md)")
         elif "infeasible" in status:
             out.append("infeasible chains: on the random forests measured, 1 m slabs (--slab-length 1) and wider "
                        "tubes did not help (docs/results.md); a smaller initial set narrows the tubes where its "

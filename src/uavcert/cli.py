@@ -145,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--tubes", nargs="+", choices=TUBE_SHAPES, default=None, metavar="SHAPE",
                      help=f"with --cells: tube shapes ({', '.join(TUBE_SHAPES)}), tried in this order per piece "
                           f"until its chain is proved; fitted: each slab's runs plus the margins, faces: those "
-                          f"widened so that each tube holds the face of the one below (default "
+                          f"widened so that each tube holds the face of the one below, joined: centre lines "
+                          f"continuous across the faces and widths that never shrink (default "
                           f"{' '.join(CellOptions().tubes)})")
     ver.add_argument("--grow-domain", type=_count("grow_rounds"), default=None, metavar="ROUNDS",
                      help="with --cells: grow the certified set beyond X0, up to ROUNDS rounds of chains seeded "

@@ -49,9 +49,9 @@ from uavcert.tubes import (
     Slab,
     chain_faults,
     fit_slab,
-    hold_faces,
     piece_corners,
     plan_frames,
+    plan_tubes,
     slab_edges,
     slab_problem,
     slab_sets,
@@ -191,12 +191,11 @@ def _halves(piece: Piece) -> tuple[Piece, Piece]:
 def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
     """Whether the piece's tubes of some shape of ``opts.tubes`` pass :func:`uavcert.tubes.chain_faults`.
 
-    The draws are those of :func:`certify_piece` (the faces tubes are the fitted ones widened).
+    The draws are those of :func:`certify_piece` (every shape is shaped by the same runs).
     """
-    fitted = plan_frames(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
-                         np.random.default_rng([opts.seed, 11]))
-    return bool(fitted) and any(not chain_faults(scenario, hold_faces(fitted) if shape == "faces" else fitted,
-                                                 piece.box) for shape in opts.tubes)
+    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
+                       np.random.default_rng([opts.seed, 11]), opts.tubes)
+    return any(bool(frames) and not chain_faults(scenario, frames, piece.box) for frames in tubes.values())
 
 
 def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],

@@ -179,7 +179,7 @@ def _forward_displacement(field: FloatArray, psi: FloatArray, speed: float, tau:
 
 
 def plot_field_comparison(v: Verification, path: str | Path, *, grid: int = 17, tau: float = 0.1) -> Path:
-    """Fig. 2: true (blue) and fitted (red) field on the psi = 0 slice.
+    """Fig. 2: true (wide grey, underneath) and fitted (thin red) field on the psi = 0 slice.
 
     At psi = 0 every arrow of ``(x', y')`` would point straight up, so (as in the paper)
     each arrow is the displacement after ``tau`` seconds with psi' held at its value at
@@ -193,10 +193,13 @@ def plot_field_comparison(v: Verification, path: str | Path, *, grid: int = 17, 
     model_d = _forward_displacement(v.model.field(states), states[:, 2], sc.aircraft.speed, tau)
     fig, ax = plt.subplots(figsize=(7, 9))
     draw_scene(ax, sc)
-    kw = {"angles": "xy", "scale_units": "xy", "scale": 1.0, "width": 0.0025}
-    ax.quiver(states[:, 0], states[:, 1], true_d[:, 0], true_d[:, 1], color="tab:blue", label="true", **kw)
-    ax.quiver(states[:, 0], states[:, 1], model_d[:, 0], model_d[:, 1], color="tab:red", label="fitted p/q", **kw)
-    ax.legend(loc="lower right")
+    kw = {"angles": "xy", "scale_units": "xy", "scale": 1.0}
+    # the true arrows wide and pale underneath, so that they show where the fitted ones cover them
+    ax.quiver(states[:, 0], states[:, 1], true_d[:, 0], true_d[:, 1], color="0.35", alpha=0.45, width=0.007,
+              label="true (wide, underneath)", zorder=3, **kw)
+    ax.quiver(states[:, 0], states[:, 1], model_d[:, 0], model_d[:, 1], color="tab:red", width=0.0022,
+              label="fitted p/q", zorder=4, **kw)
+    ax.legend(loc="lower right", framealpha=0.9)
     ax.set_title(f"{sc.name}: true vs fitted field at psi = 0 ({tau:g} s forward, psi' held)")
     return _save(fig, plt, path)
 
@@ -276,22 +279,46 @@ def plot_level_sets(
             if key not in truth:
                 truth[key] = true_outcome_slice(sc, psi, truth_grid, sim)
             tx, ty, unsafe = truth[key]
-            ax.contourf(tx, ty, unsafe.astype(float), levels=[0.5, 1.5], colors=["#b0b0b0"], alpha=0.8)
+            ax.contourf(tx, ty, unsafe.astype(float), levels=[0.5, 1.5], colors=[UNSAFE_GREY], alpha=0.8)
         draw_scene(ax, sc)
         found = [(o.id.index, o.solution.barrier) for o in ver.obstacles if o.solution.barrier is not None]
         for i, b in found:
             ax.contour(gx, gy, b.evaluate(z).reshape(gx.shape), levels=[0.0],
                        colors=[LEVEL_COLOURS[i % len(LEVEL_COLOURS)]], linewidths=1.2)
-        if ver.barriers and all(b is not None for b in ver.barriers):
+        certified = bool(ver.barriers) and all(b is not None for b in ver.barriers)
+        if certified:
             # max over every barrier that defines the certified set (heading guards included)
             bmax = certified_value(ver.barriers, ver.model.normalization, states).reshape(gx.shape)
-            ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=["#ffe08a"], alpha=0.5)
+            ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=[CERTIFIED_YELLOW], alpha=0.5)
             ax.contour(gx, gy, bmax, levels=[0.0], colors=["k"], linewidths=2.0)
-        grey = ", grey: true loop unsafe" if truth_grid else ""
+        _level_legend(ax, [i for i, _ in found], certified, bool(unsafe.any()) if truth_grid else None)
         ax.set_title(f"{sc.name}{f' ({label})' if label else ''}: {ver.status.name.lower()}, "
-                     f"certified {ver.certified_fraction:.1%} of domain"
-                     f"\nat psi = {psi:g}: black max_i B_i = 0, yellow certified{grey}")
+                     f"certified {ver.certified_fraction:.1%} of domain\nslice psi = {psi:g} rad")
     return _save(fig, plt, path)
+
+
+UNSAFE_GREY = "#b0b0b0"
+CERTIFIED_YELLOW = "#ffe08a"
+
+
+def _level_legend(ax: Any, obstacles: list[int], certified: bool, grey: bool | None) -> None:
+    """The legend of :func:`plot_level_sets`, below the axes: what each colour is, in this slice.
+
+    ``grey``: whether the slice has truly unsafe states (None: the true loop was not run).
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles: list[Any] = [Line2D([], [], color=LEVEL_COLOURS[i % len(LEVEL_COLOURS)], lw=1.2,
+                                 label=f"B_{i} = 0 (obstacle {i})") for i in obstacles]
+    if certified:
+        handles += [Line2D([], [], color="k", lw=2.0, label="max_i B_i = 0"),
+                    Patch(color=CERTIFIED_YELLOW, alpha=0.5, label="certified (max_i B_i <= 0)")]
+    if grey is not None:
+        handles.append(Patch(color=UNSAFE_GREY, alpha=0.8, label="true loop unsafe" if grey
+                             else "true loop unsafe: none in this slice"))
+    if handles:
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, fontsize=8, frameon=False)
 
 
 def plot_level_set_field(v: Verification, path: str | Path, *, y: float | None = None, grid: int = 201) -> Path:

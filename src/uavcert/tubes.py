@@ -53,8 +53,8 @@ from uavcert.scenario import Scenario
 from uavcert.sets import exact_obstacle_sets
 from uavcert.simulate import _rk4_step, closed_loop_field
 
-__all__ = ["Frame", "Slab", "slab_edges", "slab_states", "plan_frames", "fit_slab", "substitute", "frame_map",
-           "slab_problem", "slab_sets", "handover_target", "tube_samples", "piece_corners", "chain_faults",
+__all__ = ["Frame", "Slab", "slab_edges", "slab_states", "plan_frames", "plan_tubes", "fit_slab", "substitute",
+           "frame_map", "slab_problem", "slab_sets", "handover_target", "tube_samples", "piece_corners", "chain_faults",
            "heading_range", "QUANTUM"]
 
 FloatArray = NDArray[np.float64]
@@ -274,8 +274,7 @@ def _fit_frame(states: FloatArray, a: float, b: float, margin: tuple[float, floa
     cp = np.linalg.lstsq(design, states[:, 2], rcond=None)[0]
     rx = float(np.max(np.abs(states[:, 0] - design @ cx))) + margin[0]
     rp = float(np.max(np.abs(states[:, 2] - design @ cp))) + margin[1]
-    up = lambda v: max(float(np.ceil(v / QUANTUM) * QUANTUM), QUANTUM)  # noqa: E731
-    return Frame(((up(rx), _q(cx[1]), 0.0), (0.0, hy, 0.0), (0.0, _q(cp[1]), up(rp))), (_q(cx[0]), cy, _q(cp[0])))
+    return Frame(((_up(rx), _q(cx[1]), 0.0), (0.0, hy, 0.0), (0.0, _q(cp[1]), _up(rp))), (_q(cx[0]), cy, _q(cp[0])))
 
 
 def piece_corners(piece: tuple[FloatArray, FloatArray]) -> FloatArray:
@@ -308,7 +307,7 @@ def slab_states(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length
         cur = cross
 
 
-TUBE_SHAPES = ("fitted", "faces")
+TUBE_SHAPES = ("fitted", "faces", "joined")
 """The tube shapes of :func:`plan_frames`."""
 
 
@@ -335,6 +334,59 @@ def hold_faces(frames: Sequence[Frame]) -> tuple[Frame, ...]:
     return tuple(out)
 
 
+def _joined_frames(data: Sequence[tuple[float, float, FloatArray]], margin: tuple[float, float]) -> tuple[Frame, ...]:
+    """Tubes whose centre lines x_c(y), psi_c(y) are one continuous piecewise-linear function of y.
+
+    The centre line's values at the slab faces (multiples of 2 :data:`QUANTUM`, so every
+    slab's centre and slope are multiples of QUANTUM and consecutive slabs meet exactly)
+    are fitted by least squares to every slab's states at once, each slab weighted equally;
+    each width is the runs' largest distance from it plus ``margin``. Then
+    :func:`hold_faces` adds no mismatch of centres: it only keeps the widths from shrinking.
+    """
+    n = len(data)
+    rows, xs, psis = [], [], []
+    for k, (a, b, st) in enumerate(data):
+        t = (st[:, 1] - (a + b) / 2) / ((b - a) / 2)
+        hat = np.zeros((len(st), n + 1))
+        hat[:, k], hat[:, k + 1] = (1 - t) / 2, (1 + t) / 2
+        w = 1.0 / math.sqrt(len(st))
+        rows.append(w * hat)
+        xs.append(w * st[:, 0])
+        psis.append(w * st[:, 2])
+    design, step = np.concatenate(rows), 2 * QUANTUM
+    mx, mp = (np.round(np.linalg.lstsq(design, np.concatenate(v), rcond=None)[0] / step) * step for v in (xs, psis))
+    out = []
+    for k, (a, b, st) in enumerate(data):
+        cy, hy = (a + b) / 2, (b - a) / 2
+        t = (st[:, 1] - cy) / hy
+        cx, sx = (mx[k] + mx[k + 1]) / 2, (mx[k + 1] - mx[k]) / 2  # exact: binary fractions of 1/32
+        cp, sp = (mp[k] + mp[k + 1]) / 2, (mp[k + 1] - mp[k]) / 2
+        rx = float(np.max(np.abs(st[:, 0] - cx - sx * t))) + margin[0]
+        rp = float(np.max(np.abs(st[:, 2] - cp - sp * t))) + margin[1]
+        out.append(Frame(((_up(rx), float(sx), 0.0), (0.0, hy, 0.0), (0.0, float(sp), _up(rp))),
+                         (float(cx), cy, float(cp))))
+    return tuple(out)
+
+
+def _up(v: float) -> float:
+    """``v`` rounded up to a positive multiple of :data:`QUANTUM`."""
+    return max(float(np.ceil(v / QUANTUM) * QUANTUM), QUANTUM)
+
+
+def plan_tubes(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
+               margin: tuple[float, float], runs: int, rng: np.random.Generator,
+               shapes: Sequence[str] = TUBE_SHAPES) -> dict[str, tuple[Frame, ...]]:
+    """The tubes of each of ``shapes``, all shaped by the same true-loop runs (:func:`plan_frames`)."""
+    bad = [s for s in shapes if s not in TUBE_SHAPES]
+    if bad:
+        raise ValueError(f"tube shape must be one of {TUBE_SHAPES}, got {bad[0]!r}")
+    data = list(slab_states(scenario, piece, length, runs, rng))
+    fitted = tuple(_fit_frame(st, a, b, margin) for a, b, st in data)
+    out = {"fitted": fitted, "faces": hold_faces(fitted) if "faces" in shapes else fitted}
+    out["joined"] = hold_faces(_joined_frames(data, margin)) if data and "joined" in shapes else ()
+    return {s: out[s] for s in shapes}
+
+
 def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
                 margin: tuple[float, float], runs: int, rng: np.random.Generator,
                 shape: str = "fitted") -> tuple[Frame, ...]:
@@ -342,12 +394,11 @@ def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length
 
     The chain ends early where every run has left the domain's x range (:func:`slab_states`).
     ``shape``: ``"fitted"``, each tube the runs' box in its slab plus ``margin``; ``"faces"``,
-    those tubes widened by :func:`hold_faces`.
+    those tubes widened by :func:`hold_faces`; ``"joined"``, tubes whose centre lines are
+    continuous across the faces and whose widths never shrink (:func:`_joined_frames`), so
+    that each lower face holds the face below with nothing added for a mismatch of centres.
     """
-    if shape not in TUBE_SHAPES:
-        raise ValueError(f"tube shape must be one of {TUBE_SHAPES}, got {shape!r}")
-    frames = tuple(_fit_frame(st, a, b, margin) for a, b, st in slab_states(scenario, piece, length, runs, rng))
-    return hold_faces(frames) if shape == "faces" else frames
+    return plan_tubes(scenario, piece, length, margin, runs, rng, (shape,))[shape]
 
 
 def tube_samples(scenario: Scenario, frame: Frame, n: int, rng: np.random.Generator,
