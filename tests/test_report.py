@@ -56,5 +56,16 @@ def test_level_set_legend_names_grey_only_where_the_slice_has_unsafe_states():
 
     assert labels([0, 2], True, True) == ["B_0 = 0 (obstacle 0)", "B_2 = 0 (obstacle 2)", "max_i B_i = 0",
                                           "certified (max_i B_i <= 0)", "true loop unsafe"]
-    assert labels([1], True, False)[-1] == "true loop unsafe: none in this slice"
+    assert labels([1], True, False)[-1] == "true loop unsafe: none outside the obstacles here"
     assert labels([], False, None) == []  # nothing certified, the true loop not run: no entry at all
+
+
+def test_unsafe_states_inside_obstacles_alone_do_not_count_as_grey():
+    """Grey under an obstacle is hidden: only unsafe states in free space make the legend name grey."""
+    from uavcert.report import _unsafe_outside
+
+    scene = make([SQUARE])  # square x in [-1, 1], y in [4, 6]
+    tx, ty = np.meshgrid([-5.0, 0.0, 5.0], [0.0, 5.0])
+    inside = np.array([[False, False, False], [False, True, False]])  # (0, 5): in the square
+    assert not _unsafe_outside(scene, tx, ty, inside)
+    assert _unsafe_outside(scene, tx, ty, inside | np.array([[True, False, False], [False, False, False]]))

@@ -291,10 +291,16 @@ def plot_level_sets(
             bmax = certified_value(ver.barriers, ver.model.normalization, states).reshape(gx.shape)
             ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=[CERTIFIED_YELLOW], alpha=0.5)
             ax.contour(gx, gy, bmax, levels=[0.0], colors=["k"], linewidths=2.0)
-        _level_legend(ax, [i for i, _ in found], certified, bool(unsafe.any()) if truth_grid else None)
+        grey = _unsafe_outside(sc, tx, ty, unsafe) if truth_grid else None
+        _level_legend(ax, [i for i, _ in found], certified, grey)
         ax.set_title(f"{sc.name}{f' ({label})' if label else ''}: {ver.status.name.lower()}, "
                      f"certified {ver.certified_fraction:.1%} of domain\nslice psi = {psi:g} rad")
     return _save(fig, plt, path)
+
+
+def _unsafe_outside(sc: Scenario, tx: FloatArray, ty: FloatArray, unsafe: NDArray[np.bool_]) -> bool:
+    """Whether some truly unsafe state of the slice lies outside the obstacles (inside them grey is hidden)."""
+    return bool(np.any(unsafe.ravel() & ~in_any_obstacle(sc, np.stack([tx.ravel(), ty.ravel()], axis=1))))
 
 
 UNSAFE_GREY = "#b0b0b0"
@@ -316,7 +322,7 @@ def _level_legend(ax: Any, obstacles: list[int], certified: bool, grey: bool | N
                     Patch(color=CERTIFIED_YELLOW, alpha=0.5, label="certified (max_i B_i <= 0)")]
     if grey is not None:
         handles.append(Patch(color=UNSAFE_GREY, alpha=0.8, label="true loop unsafe" if grey
-                             else "true loop unsafe: none in this slice"))
+                             else "true loop unsafe: none outside the obstacles here"))
     if handles:
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, fontsize=8, frameon=False)
 
