@@ -140,6 +140,8 @@ def _held(below, above):
 
 def test_joined_tubes_recover_a_known_centre_line():
     """States on a known piecewise-linear centre line (knots on the 1/32 grid): the fit returns it exactly."""
+    from fractions import Fraction
+
     from uavcert.tubes import _joined_frames
 
     edges = [-10.0, -8.0, -6.0, -4.0]
@@ -157,6 +159,17 @@ def test_joined_tubes_recover_a_known_centre_line():
         assert f.c[2] - f.A[2][1] == knots_psi[k] and f.c[2] + f.A[2][1] == knots_psi[k + 1]
         assert f.A[0][0] == 20 / 64 and f.A[2][2] == 7 / 64  # the margins rounded up to 1/64: 0.3 -> 0.3125
         assert f.c[1] == (edges[k] + edges[k + 1]) / 2 and f.A[1][1] == 1.0
+    # knots off the grid: rounded to the nearest 1/32 (within 1/64), so centres, slopes and widths are
+    # multiples of 1/64 and the slabs still meet exactly; the widths grow by the rounding to hold the runs
+    off = [(a, b, st + np.array([0.3, 0.0, 0.011])) for a, b, st in data]
+    frames = _joined_frames(off, (0.3, 0.1))
+    for k, f in enumerate(frames):
+        for v in (f.c[0], f.c[2], f.A[0][1], f.A[2][1], f.A[0][0], f.A[2][2]):
+            assert Fraction(v * 64).denominator == 1
+        assert abs(f.c[0] - f.A[0][1] - (knots_x[k] + 0.3)) <= 1 / 64
+        assert abs(f.c[2] - f.A[2][1] - (knots_psi[k] + 0.011)) <= 1 / 64
+        assert np.all(np.abs(f.to_w(off[k][2])) <= 1)
+    assert all(a.c[0] + a.A[0][1] == b.c[0] - b.A[0][1] for a, b in zip(frames[:-1], frames[1:], strict=True))
 
 
 def test_joined_tubes_meet_at_every_face_hold_the_runs_and_never_narrow():
@@ -706,7 +719,8 @@ def test_next_steps_follow_why_the_chains_failed(free):
     assert "--slab-length 1" in steps("infeasible") and "trusted psi' bands" not in steps("infeasible")
     fitted_only = steps("infeasible", tubes=("fitted",))
     assert "--tubes joined faces fitted" in fitted_only and "--slab-length" not in fitted_only
-    assert "--tubes joined fitted faces" in steps("infeasible", tubes=("fitted", "faces"))
+    assert "--tubes joined faces fitted" in steps("infeasible", tubes=("fitted", "faces"))
+    assert "other tube shapes" not in steps("infeasible", tubes=("fitted", "joined", "faces"))  # all tried
     assert "trusted psi' bands (up to 0.00 rad/s here)" in steps("infeasible", "trusted")
     assert "--seed" in steps("numerical") and "--slab-length" not in steps("numerical")
     assert "guarded headings" in steps("not posed: slab 3: the tube's headings leave [-1.5, 1.5] rad")

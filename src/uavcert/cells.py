@@ -228,6 +228,16 @@ class Piece:
         return float(np.prod(np.clip(np.minimum(hi, upper) - np.maximum(lo, lower), 0.0, None)))
 
 
+def first_reason(why: str) -> str:
+    """The first of the ``"; "``-separated reasons in ``why``, its brackets closed (for one-line summaries).
+
+    >>> first_reason("joined tubes: no solution of the joint program (infeasible; kInfeasibleConstraints)")
+    'joined tubes: no solution of the joint program (infeasible)'
+    """
+    head = why.split("; ")[0]
+    return head + ")" * max(0, head.count("(") - head.count(")"))
+
+
 @dataclass(frozen=True)
 class ChainResult:
     """One piece's chain: the slabs, what the solver returned and the exact proof.
@@ -374,7 +384,7 @@ class RegionVerification:
             p = ch.piece
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
             seed = " (seeded beside X0)" if seeded else ""
-            before = " | ".join(e.split("; ")[0] for e in ch.earlier)  # each shape's first reason
+            before = " | ".join(first_reason(e) for e in ch.earlier)
             tubes = f" ({ch.tubes} tubes; before: {before})" if ch.earlier else (
                 f", {ch.tubes} tubes" if len(o.tubes) > 1 else "")
             lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
@@ -414,9 +424,9 @@ class RegionVerification:
                        "(on forests about 0.15-0.2 rad/s, docs/results.md); --method paper certifies about the "
                        "local models, and its answer is checked against the true loop")
         elif "infeasible" in status and set(o.tubes) != set(TUBE_SHAPES):
-            others = [t for t in CellOptions().tubes if t not in o.tubes] + list(o.tubes)
-            out.append(f"infeasible chains: other tube shapes (--tubes {' '.join(others)}) may pass where these "
-                       "break; joined tubes hold the face below without widening (docs/results.md)")
+            out.append(f"infeasible chains: other tube shapes (--tubes {' '.join(CellOptions().tubes)}) may pass "
+                       "where these break; joined tubes hold the face below without widening for a mismatch of "
+                       "centres (docs/results.md)")
         elif "infeasible" in status:
             out.append("infeasible chains: on the random forests measured, 1 m slabs (--slab-length 1) and wider "
                        "tubes did not help (docs/results.md); a smaller initial set narrows the tubes where its "

@@ -11,8 +11,10 @@ a sheared box given by an affine :class:`Frame` ``s = A w + c`` with w in ``[-1,
     psi = c_psi + r_psi v + s_psi t  (v: heading offset)
 
 so the tube follows the runs' centre lines ``x_c(y)``, ``psi_c(y)``. Every entry of ``A``
-and ``c`` is a multiple of 1/64 (exact in binary), and every set below is exact in
-rationals (:class:`~uavcert.rational.RationalPolynomial`, in w). The proof of a chain
+and ``c`` is a binary fraction (``c_y`` and ``h_y``, the half sum and half difference of
+slab edges on the 1/64 grid, multiples of 1/128; every other entry a multiple of 1/64), and
+every set below is exact in rationals (:class:`~uavcert.rational.RationalPolynomial`, in
+w). The proof of a chain
 (:mod:`uavcert.chain`) imposes on each slab's barrier B_k:
 
 * slab 0: ``B_0 <= 0`` on the piece (``"initial"``);
@@ -87,7 +89,7 @@ def _face(i: int, value: int) -> list[RP]:
 
 @dataclass(frozen=True)
 class Frame:
-    """The affine frame ``s = A w + c`` of one tube (``A``, ``c`` multiples of :data:`QUANTUM`).
+    """The affine frame ``s = A w + c`` of one tube (``A``, ``c`` binary fractions: module docstring).
 
     ``A = [[r_x, s_x, 0], [0, h_y, 0], [0, s_psi, r_psi]]`` in metres and radians per unit
     of w; ``c`` the tube's centre (m, m, rad).
@@ -337,6 +339,9 @@ def hold_faces(frames: Sequence[Frame]) -> tuple[Frame, ...]:
 def _joined_frames(data: Sequence[tuple[float, float, FloatArray]], margin: tuple[float, float]) -> tuple[Frame, ...]:
     """Tubes whose centre lines x_c(y), psi_c(y) are one continuous piecewise-linear function of y.
 
+    ``data``: per slab, its faces' y [m] and its runs' states ``(m, 3)`` [m, m, rad]
+    (:func:`slab_states`); ``margin``: added to the widths [m, rad].
+
     The centre line's values at the slab faces (multiples of 2 :data:`QUANTUM`, so every
     slab's centre and slope are multiples of QUANTUM and consecutive slabs meet exactly)
     are fitted by least squares to every slab's states at once, each slab weighted equally;
@@ -376,7 +381,12 @@ def _up(v: float) -> float:
 def plan_tubes(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
                margin: tuple[float, float], runs: int, rng: np.random.Generator,
                shapes: Sequence[str] = TUBE_SHAPES) -> dict[str, tuple[Frame, ...]]:
-    """The tubes of each of ``shapes``, all shaped by the same true-loop runs (:func:`plan_frames`)."""
+    """The tubes of each of ``shapes``, all shaped by the same true-loop runs (:func:`plan_frames`).
+
+    ``length``: slab length [m]; ``margin``: widths beyond the runs [m, rad]; ``runs``: uniform
+    starts of ``piece`` (plus its corners). The draws from ``rng`` are those of :func:`slab_states`
+    alone, whatever the shapes.
+    """
     bad = [s for s in shapes if s not in TUBE_SHAPES]
     if bad:
         raise ValueError(f"tube shape must be one of {TUBE_SHAPES}, got {bad[0]!r}")

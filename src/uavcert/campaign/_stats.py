@@ -224,7 +224,7 @@ def write_summary(
     config: CampaignConfig, out_dir: str | Path, rows: Sequence[Mapping[str, Any]], *, figures: bool = True
 ) -> dict[str, Path]:
     """Write ``summary.json``, the box/violin figure and ``summary.html`` for a campaign's rows."""
-    from uavcert.report import plot_campaign_distributions
+    from uavcert.campaign._figure import plot_campaign_distributions
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
