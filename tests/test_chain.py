@@ -398,6 +398,20 @@ def test_an_earlier_shape_that_cannot_be_posed_fits_no_models(monkeypatch):
     assert tuple(s.frame for s in ch.slabs) == fitted and not ch.certified
 
 
+def test_a_piece_is_posed_when_only_its_joined_tubes_can_be(monkeypatch):
+    """_posed asks every shape of opts.tubes: joined tubes alone (stubbed as the only posable ones) suffice."""
+    import uavcert.region as region
+    from uavcert.tubes import plan_tubes
+
+    sc = _toy([])
+    (piece,), _ = region.passing_pieces(sc, TOY)
+    joined = plan_tubes(sc, piece.box, TOY.slab_length, TOY.margin, TOY.runs,
+                        np.random.default_rng([TOY.seed, 11]))["joined"]
+    monkeypatch.setattr(region, "chain_faults", lambda sc_, frames, box: [] if frames == joined else ["slab 0: stub"])
+    assert region._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "joined")))
+    assert not region._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "faces")))
+
+
 def test_a_single_piece_sends_its_proof_through_the_mapper(monkeypatch):
     """One piece: its chain is solved here and the mapper gets the slabs' proofs (one job per slab)."""
     import uavcert.region as region
