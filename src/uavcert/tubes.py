@@ -14,8 +14,7 @@ so the tube follows the runs' centre lines ``x_c(y)``, ``psi_c(y)``. Every entry
 and ``c`` is a binary fraction (``c_y`` and ``h_y``, the half sum and half difference of
 slab edges on the 1/64 grid, multiples of 1/128; every other entry a multiple of 1/64), and
 every set below is exact in rationals (:class:`~uavcert.rational.RationalPolynomial`, in
-w). The proof of a chain
-(:mod:`uavcert.chain`) imposes on each slab's barrier B_k:
+w). The proof of a chain (:mod:`uavcert.chain`) imposes on each slab's barrier B_k:
 
 * slab 0: ``B_0 <= 0`` on the piece (``"initial"``);
 * ``B_k >= 1`` on each *unsafe piece*: the four sideways faces ``u = +-1``, ``v = +-1``
@@ -364,7 +363,7 @@ def _joined_frames(data: Sequence[tuple[float, float, FloatArray]], margin: tupl
     for k, (a, b, st) in enumerate(data):
         cy, hy = (a + b) / 2, (b - a) / 2
         t = (st[:, 1] - cy) / hy
-        cx, sx = (mx[k] + mx[k + 1]) / 2, (mx[k + 1] - mx[k]) / 2  # exact: binary fractions of 1/32
+        cx, sx = (mx[k] + mx[k + 1]) / 2, (mx[k + 1] - mx[k]) / 2  # exact: halves of multiples of 1/32
         cp, sp = (mp[k] + mp[k + 1]) / 2, (mp[k + 1] - mp[k]) / 2
         rx = float(np.max(np.abs(st[:, 0] - cx - sx * t))) + margin[0]
         rp = float(np.max(np.abs(st[:, 2] - cp - sp * t))) + margin[1]
