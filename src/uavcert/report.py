@@ -215,6 +215,8 @@ def _save(fig: Any, plt: Any, path: str | Path, dpi: int = 120) -> Path:
 
 
 LEVEL_COLOURS = ("tab:cyan", "tab:green", "tab:purple", "tab:orange", "tab:pink", "tab:olive", "tab:brown")
+UNSAFE_GREY = "#b0b0b0"
+CERTIFIED_YELLOW = "#ffe08a"
 
 
 def _outcomes(job: tuple[Scenario, FloatArray, SimulateOptions | None]) -> NDArray[np.int64]:
@@ -304,10 +306,6 @@ def _unsafe_outside(sc: Scenario, tx: FloatArray, ty: FloatArray, unsafe: NDArra
     Inside them the grey is hidden under the obstacles' fill.
     """
     return bool(np.any(unsafe.ravel() & ~in_any_obstacle(sc, np.stack([tx.ravel(), ty.ravel()], axis=1))))
-
-
-UNSAFE_GREY = "#b0b0b0"
-CERTIFIED_YELLOW = "#ffe08a"
 
 
 def _level_legend(ax: Any, obstacles: list[int], certified: bool, grey: bool | None) -> None:

@@ -391,9 +391,9 @@ def plan_tubes(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length:
         raise ValueError(f"tube shape must be one of {TUBE_SHAPES}, got {bad[0]!r}")
     data = list(slab_states(scenario, piece, length, runs, rng))
     fitted = tuple(_fit_frame(st, a, b, margin) for a, b, st in data)
-    out = {"fitted": fitted, "faces": hold_faces(fitted) if "faces" in shapes else fitted}
-    out["joined"] = hold_faces(_joined_frames(data, margin)) if data and "joined" in shapes else ()
-    return {s: out[s] for s in shapes}
+    build = {"fitted": lambda: fitted, "faces": lambda: hold_faces(fitted),
+             "joined": lambda: hold_faces(_joined_frames(data, margin)) if data else ()}
+    return {s: build[s]() for s in shapes}
 
 
 def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
