@@ -1,12 +1,14 @@
-"""What the chain benchmarks share: forest names (a built-in, or ``K:SEED`` for ``random_forest(K, seed=SEED)``)
-and the ``--margin`` option of the tubes."""
+"""What the chain benchmarks share: forest names (a built-in, or ``K:SEED`` for ``random_forest(K, seed=SEED)``),
+the ``--margin`` option of the tubes and the first piece of X0."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
+from uavcert.cells import CellOptions, Piece
 from uavcert.forests import random_forest
+from uavcert.region import passing_pieces, split_unposed
 from uavcert.scenario import Scenario, load_scenario
 
 FITTED = ("fitted",)
@@ -31,3 +33,9 @@ def add_margin(ap: argparse.ArgumentParser) -> None:
 def margin(args: argparse.Namespace) -> dict[str, Any]:
     """``{"margin": (m, rad)}`` for ``CellOptions`` when ``--margin`` was given, else ``{}``."""
     return {"margin": tuple(args.margin)} if args.margin else {}
+
+
+def first_piece(sc: Scenario, opts: CellOptions) -> Piece | None:
+    """The largest piece ``verify_region`` chains (``passing_pieces``, then ``split_unposed``); None: no piece."""
+    pieces, _ = split_unposed(sc, passing_pieces(sc, opts)[0], opts)
+    return pieces[0] if pieces else None

@@ -61,7 +61,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import FITTED, add_margin, margin, scenario  # noqa: E402
+from _common import FITTED, add_margin, first_piece, margin, scenario  # noqa: E402
 from scipy.optimize import linprog  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
@@ -71,7 +71,7 @@ from uavcert.polynomial import (  # noqa: E402
     monomial_exponents,
     vandermonde,
 )
-from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
+from uavcert.region import plan_piece  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.simulate import closed_loop_field  # noqa: E402
 from uavcert.tubes import (  # noqa: E402
@@ -297,12 +297,11 @@ def main() -> None:
         print("|---|---|---|" + "---|" * len(args.scales) + "---|---|---|")
     for name in args.only:
         sc = scenario(name)
-        pieces, _ = passing_pieces(sc, opts)
-        pieces, _ = split_unposed(sc, pieces, opts)
-        if not pieces:
+        piece = first_piece(sc, opts)
+        if piece is None:
             print(f"| {sc.name} | - | - |" + " - |" * len(args.scales) + " no piece | - |", flush=True)
             continue
-        box = pieces[0].box
+        box = piece.box
         _, slabs = plan_piece(sc, box, opts)
         lo, hi = (np.asarray(b, dtype=float) for b in box)
         draw = np.random.default_rng([opts.seed, 29])

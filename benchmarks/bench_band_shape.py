@@ -32,10 +32,10 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import FITTED, scenario  # noqa: E402
+from _common import FITTED, first_piece, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
-from uavcert.region import passing_pieces, plan_piece, split_unposed  # noqa: E402
+from uavcert.region import plan_piece  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.simulate import closed_loop_field  # noqa: E402
 from uavcert.tubes import Slab, fit_slab, plan_frames, tube_samples  # noqa: E402
@@ -96,8 +96,8 @@ def main() -> None:
     posed = {}
     for name in args.only:
         sc = scenario(name)
-        pieces, _ = split_unposed(sc, passing_pieces(sc, opts)[0], opts)
-        posed[name] = (sc, pieces[0].box) if pieces else None
+        piece = first_piece(sc, opts)
+        posed[name] = (sc, piece.box) if piece is not None else None
     print("| forest | slab | band [rad/s] | median error | 90 % | 99 % | largest | largest jump, 1 cm / 1e-4 rad "
           "[rad/s] | largest jump, 1 mm / 1e-5 rad | share with a jump > 0.05 |")
     print("|---|---|---|---|---|---|---|---|---|---|")

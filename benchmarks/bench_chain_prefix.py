@@ -32,11 +32,10 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import FITTED, add_margin, margin, scenario  # noqa: E402
+from _common import FITTED, add_margin, first_piece, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
 from uavcert.chain import solve_chain  # noqa: E402
-from uavcert.region import passing_pieces, split_unposed  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.tubes import (  # noqa: E402
     Frame,
@@ -122,12 +121,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only:
         sc = scenario(name)
-        pieces, _ = passing_pieces(sc, opts)
-        pieces, _ = split_unposed(sc, pieces, opts)
-        if not pieces:
+        piece = first_piece(sc, opts)
+        if piece is None:
             print(f"| {sc.name} | {args.method} | {args.tubes} | no piece |" + " - |" * 10)
             continue
-        box = pieces[0].box
+        box = piece.box
         frames, slabs = plan(sc, box, opts, args.tubes)
         total, log = len(frames), []
         posed = [int(f.split()[1].rstrip(":")) for f in chain_faults(sc, frames, box) if f.startswith("slab ")]

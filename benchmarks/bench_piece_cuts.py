@@ -7,7 +7,11 @@ would (``region.certify_piece``, 2 worker processes): its slabs, its answer and 
 then the time of all the cells against the uncut piece's chain solved first in the same
 run.
 
+``--tubes``: the tube shapes tried in turn (``CellOptions.tubes``; default ``fitted``, the shape of
+the first table in docs/results.md).
+
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_piece_cuts.py [--only 6:8] [--cuts 2 1 2 2]
+        [--tubes joined faces fitted]
 """
 
 from __future__ import annotations
@@ -20,11 +24,12 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import FITTED, scenario  # noqa: E402
+from _common import FITTED, first_piece, scenario  # noqa: E402
 
 from uavcert.campaign import process_imap  # noqa: E402
 from uavcert.cells import CellOptions, Piece  # noqa: E402
-from uavcert.region import certify_piece, passing_pieces, split_unposed  # noqa: E402
+from uavcert.region import certify_piece  # noqa: E402
+from uavcert.tubes import TUBE_SHAPES  # noqa: E402
 
 
 def cut(p: Piece, nx: int, npsi: int) -> list[Piece]:
@@ -39,14 +44,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["6:8"], help="forests: built-in names or K:SEED")
     ap.add_argument("--cuts", nargs="+", type=int, default=[2, 1, 2, 2], help="pairs NX NPSI")
+    ap.add_argument("--tubes", nargs="+", default=list(FITTED), choices=TUBE_SHAPES, help="tube shapes, in turn")
     args = ap.parse_args()
-    opts = CellOptions.paper(tubes=FITTED)
+    opts = CellOptions.paper(tubes=tuple(args.tubes))
     run = process_imap(2)
     print("| forest | cells (x x psi) | cell x [m] | cell psi [rad] | slabs | answer | time [s] |")
     print("|---|---|---|---|---|---|---|")
     for name in args.only:
         sc = scenario(name)
-        piece = split_unposed(sc, passing_pieces(sc, opts)[0], opts)[0][0]
+        piece = first_piece(sc, opts)
+        if piece is None:
+            print(f"| {sc.name} | - | - | - | - | no piece | - |", flush=True)
+            continue
         t0 = time.perf_counter()
         whole = certify_piece((sc, piece, opts))
         base = time.perf_counter() - t0

@@ -20,10 +20,9 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _common import FITTED, add_margin, margin, scenario  # noqa: E402
+from _common import FITTED, add_margin, first_piece, margin, scenario  # noqa: E402
 
 from uavcert.cells import CellOptions  # noqa: E402
-from uavcert.region import passing_pieces, split_unposed  # noqa: E402
 from uavcert.tubes import HEADING_LIMIT, TUBE_SHAPES, heading_range, plan_tubes  # noqa: E402
 
 
@@ -39,11 +38,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for name in args.only:
         sc = scenario(name)
-        pieces, _ = split_unposed(sc, passing_pieces(sc, opts)[0], opts)
-        if not pieces:
+        piece = first_piece(sc, opts)
+        if piece is None:
             print(f"| {sc.name} | no piece |" + " - |" * 6)
             continue
-        shapes = plan_tubes(sc, pieces[0].box, opts.slab_length, opts.margin, opts.runs,
+        shapes = plan_tubes(sc, piece.box, opts.slab_length, opts.margin, opts.runs,
                             np.random.default_rng([opts.seed, 11]), TUBE_SHAPES)
         for shape, frames in shapes.items():
             rx = [f.A[0][0] for f in frames]
