@@ -376,9 +376,26 @@ def test_a_piece_not_proved_with_one_tube_shape_is_chained_with_the_next(monkeyp
     assert ch.earlier == ("fitted tubes: no solution of the joint program (infeasible; stub)",)
     fitted, _ = region.plan_piece(sc, piece.box, opts, "fitted")
     assert tuple(s.frame for s in ch.slabs) == hold_faces(fitted)  # the second chain is on the widened tubes
+    _, faces_slabs = region.plan_piece(sc, piece.box, opts, "faces")
+    assert len(ch.slabs) == len(faces_slabs)
+    assert all(np.array_equal(a.model.coefficients, b.model.coefficients) for a, b in zip(ch.slabs, faces_slabs))
     calls.clear()
     alone = region.certify_piece((sc, piece, dataclasses.replace(TOY, tubes=("fitted",))))
     assert len(calls) == 1 and not alone.certified and alone.earlier == () and alone.tubes == "fitted"
+
+
+def test_a_piece_draws_its_runs_once_for_every_tube_shape(monkeypatch):
+    """certify_piece with three shapes, none proved (stubbed): the true-loop runs are drawn by one plan_tubes call."""
+    import uavcert.region as region
+
+    sc = _toy([])
+    (piece,), _ = region.passing_pieces(sc, TOY)
+    plans, real = [], region.plan_tubes
+    monkeypatch.setattr(region, "plan_tubes", lambda *a, **k: plans.append(a[-1]) or real(*a, **k))
+    monkeypatch.setattr(region, "solve_chain", lambda *a, **k: region.ChainSolution(status="infeasible", solver="s"))
+    opts = dataclasses.replace(TOY, tubes=("joined", "faces", "fitted"))
+    ch = region.certify_piece((sc, piece, opts))
+    assert plans == [("joined", "faces", "fitted")] and len(ch.earlier) == 2 and ch.tubes == "fitted"
 
 
 def test_an_earlier_shape_that_cannot_be_posed_fits_no_models(monkeypatch):

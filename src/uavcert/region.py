@@ -289,16 +289,24 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | Non
     """Tubes, local models, the joint program and its exact proof for one piece (a picklable job).
 
     Each tube shape of ``opts.tubes`` in turn, until a chain is proved; the answer is the
-    last chain tried, with the seconds of all and why the earlier shapes failed.
+    last chain tried, with the seconds of all and why the earlier shapes failed. Every
+    shape is shaped by the same true-loop runs, drawn once (:func:`uavcert.tubes.plan_tubes`),
+    and each shape's models draw from the generator as it was after the runs, so each
+    chain is the one :func:`plan_piece` plans for its shape.
     ``mapper``: how the proof's slabs are run (:func:`uavcert.chainproof.prove_chain`); None: in this process.
     """
     scenario, piece, opts = job
     t0 = time.perf_counter()
+    rng = np.random.default_rng([opts.seed, 11])
+    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs, rng, opts.tubes)
+    after_runs = rng.bit_generator.state
     earlier: list[str] = []
     solve = proof = 0.0
     for shape in opts.tubes:
         final = shape == opts.tubes[-1]
-        ch = _certify_with(scenario, piece, opts, shape, mapper, final)
+        models_rng = np.random.default_rng([opts.seed, 11])
+        models_rng.bit_generator.state = after_runs
+        ch = _certify_with(scenario, piece, opts, shape, (tubes[shape], models_rng), mapper, final)
         solve, proof = solve + ch.solve_seconds, proof + ch.proof_seconds
         if ch.certified or final or ch.status == NO_TUBE:  # no tube at all: no shape helps
             break
@@ -312,15 +320,16 @@ NO_TUBE = "no tube: every run left the domain at once"
 
 
 def _certify_with(scenario: Scenario, piece: Piece, opts: CellOptions, shape: str,
-                  mapper: Mapper | None, final: bool = True) -> ChainResult:
-    """:func:`certify_piece` with tubes of one shape.
+                  planned: tuple[tuple[Frame, ...], np.random.Generator], mapper: Mapper | None,
+                  final: bool = True) -> ChainResult:
+    """:func:`certify_piece` with the tubes of one shape (``planned``: them, and the generator for the models).
 
     Not ``final`` (a shape tried before another), tubes that cannot be posed end it before
     the models are fitted: only its reason is kept.
     """
     t0 = time.perf_counter()
     box = piece.box
-    frames, rng = _tubes(scenario, box, opts, shape)
+    frames, rng = planned
     if not frames:
         return ChainResult(piece, (), NO_TUBE, seconds=time.perf_counter() - t0, tubes=shape)
     faults = chain_faults(scenario, frames, box)
