@@ -7,15 +7,16 @@ models of degree 3; collar 0 m for paper, 1.5 m for trusted), runs :func:`uavcer
 prints: whether the true loop straddles X0 (``split_sides`` on 500 starts), the status,
 the X0 coverage with its 95 % interval, the truly safe fraction of X0 (true-loop Monte
 Carlo), the X0 tightness (coverage / safe fraction), the certified fraction of the
-domain, pieces certified / pieces, slabs, the largest psi' band of a slab (trusted),
-true-loop collisions (or collar breaks) in the runs from the certified set, the time,
-and why the first uncertified piece was not certified.
+domain, chains certified / chains (pieces, then the cells cut from pieces not proved),
+slabs, the largest psi' band of a slab (trusted), true-loop collisions (or collar
+breaks) in the runs from the certified set, the time, and why the first uncertified
+chain was not certified.
 The last column is the time over a baseline solved in the same process: slab 0's SOS
 program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first slab).
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
         [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2] [--slab-length 2]
-        [--max-pieces 6] [--tubes fitted faces]
+        [--max-pieces 6] [--tubes fitted faces] [--cut-depth 1]
 """
 
 from __future__ import annotations
@@ -67,14 +68,18 @@ def main() -> None:
     ap.add_argument("--max-pieces", type=int, default=None, help="pieces of X0 at most (default the preset's)")
     ap.add_argument("--tubes", nargs="+", choices=TUBE_SHAPES, default=None,
                     help="tube shapes, tried in this order per piece (default the preset's)")
+    ap.add_argument("--cut-depth", type=int, default=None,
+                    help="cut pieces not proved into 2 x 2 cells up to this many times, 0: never (default the "
+                         "preset's)")
     add_margin(ap)
     args = ap.parse_args()
     extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces),
-                                              ("tubes", args.tubes and tuple(args.tubes)))
+                                              ("tubes", args.tubes and tuple(args.tubes)),
+                                              ("cut_depth", args.cut_depth))
                             if v is not None}
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
-            "pieces", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")
+            "chains", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")
     if args.markdown:
         print("| " + " | ".join(head) + " |")
         print("|" + "---|" * len(head))

@@ -417,16 +417,16 @@ def test_an_earlier_shape_that_cannot_be_posed_fits_no_models(monkeypatch):
 
 def test_a_piece_is_posed_when_only_its_joined_tubes_can_be(monkeypatch):
     """_posed asks every shape of opts.tubes: joined tubes alone (stubbed as the only posable ones) suffice."""
-    import uavcert.region as region
+    import uavcert.pieces as pieces
     from uavcert.tubes import plan_tubes
 
     sc = _toy([])
-    (piece,), _ = region.passing_pieces(sc, TOY)
+    (piece,), _ = pieces.passing_pieces(sc, TOY)
     joined = plan_tubes(sc, piece.box, TOY.slab_length, TOY.margin, TOY.runs,
                         np.random.default_rng([TOY.seed, 11]))["joined"]
-    monkeypatch.setattr(region, "chain_faults", lambda sc_, frames, box: [] if frames == joined else ["slab 0: stub"])
-    assert region._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "joined")))
-    assert not region._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "faces")))
+    monkeypatch.setattr(pieces, "chain_faults", lambda sc_, frames, box: [] if frames == joined else ["slab 0: stub"])
+    assert pieces._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "joined")))
+    assert not pieces._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "faces")))
 
 
 def test_a_single_piece_sends_its_proof_through_the_mapper(monkeypatch):
@@ -542,6 +542,13 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
     capsys.readouterr()
     assert main(["verify", "forest3", "--tubes", "faces"]) == 2
     assert capsys.readouterr().err.strip() == "uavcert verify: error: --tubes apply only with --cells"
+    assert main(["verify", "forest3", "--cut-failed", "1"]) == 2
+    assert capsys.readouterr().err.strip() == "uavcert verify: error: --cut-failed apply only with --cells"
+    for depth in ("4", "-1", "one"):
+        with pytest.raises(SystemExit) as exc:
+            main(["verify", "forest3", "--cells", "--cut-failed", depth])
+        assert exc.value.code == 2
+    capsys.readouterr()
     with pytest.raises(SystemExit) as exc:
         main(["verify", "forest3", "--cells", "--tubes", "round"])
     assert exc.value.code == 2
@@ -550,7 +557,7 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
     assert "tubes must be a list of distinct shapes" in capsys.readouterr().err
 
 
-def test_cli_tubes_reach_the_region_options(monkeypatch, tmp_path):
+def test_cli_tubes_and_cuts_reach_the_region_options(monkeypatch, tmp_path):
     import uavcert.region as region
     from uavcert.cli import main
 
@@ -565,6 +572,9 @@ def test_cli_tubes_reach_the_region_options(monkeypatch, tmp_path):
                         (["--tubes", "fitted", "faces"], ("fitted", "faces"))):
         assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
         assert got[-1].tubes == want
+    for flags, depth in (([], 1), (["--cut-failed", "0"], 0), (["--cut-failed", "3"], 3)):
+        assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
+        assert got[-1].cut_depth == depth
 
 
 # ----------------------------------------------------------------------------- pieces whose tubes cannot be posed
@@ -576,20 +586,46 @@ def test_split_unposed_halves_until_posed_by_hand(monkeypatch):
     X0's piece x in [-1, 1]: halves [-1, 0] (no), [0, 1] (no: 1 m); quarters [-1, -0.5],
     [-0.5, 0] (no, at depth 2 they are left out), [0, 0.5], [0.5, 1] (yes).
     """
-    import uavcert.region as region
+    import uavcert.pieces as pieces
     from uavcert.cells import Piece
 
-    monkeypatch.setattr(region, "_posed", lambda sc, p, o: p.lower[0] >= 0 and p.upper[0] - p.lower[0] <= 0.5)
+    monkeypatch.setattr(pieces, "_posed", lambda sc, p, o: p.lower[0] >= 0 and p.upper[0] - p.lower[0] <= 0.5)
     piece = Piece((-1.0, -10.0, -0.1), (1.0, -8.0, 0.1), "L", 100)
-    kept, dropped = region.split_unposed(None, [piece], TOY.updated(split_depth=2))
+    kept, dropped = pieces.split_unposed(None, [piece], TOY.updated(split_depth=2, cut_depth=None))
     assert sorted((p.lower[0], p.upper[0]) for p in kept) == [(0.0, 0.5), (0.5, 1.0)]
     assert sorted((d[0][0], d[1][0]) for d in dropped) == [(-1.0, -0.5), (-0.5, 0.0)]
     assert all(p.side == "L" and p.lower[1:] == piece.lower[1:] and p.upper[1:] == piece.upper[1:] for p in kept)
     assert sum(p.runs for p in kept) == 50  # a quarter of the runs each
     # depth 1: no half can be posed, so the piece stays (its chain will say why)
-    kept1, dropped1 = region.split_unposed(None, [piece], TOY.updated(split_depth=1))
+    kept1, dropped1 = pieces.split_unposed(None, [piece], TOY.updated(split_depth=1))
     assert kept1 == (piece,) and dropped1 == ()
-    assert region.split_unposed(None, [piece], TOY.updated(split_depth=None)) == ((piece,), ())
+    assert pieces.split_unposed(None, [piece], TOY.updated(split_depth=None)) == ((piece,), ())
+
+
+def test_split_unposed_cuts_the_quarters_left_out_into_cells_by_hand(monkeypatch):
+    """Posed iff at most 0.5 m wide and either x >= 0 or psi >= 0 (a stand-in rule).
+
+    After two halvings, [-1, -0.5] and [-0.5, 0] cannot be posed; cut once (cut_depth = 1)
+    into 2 x 2 cells of 0.25 m by 0.1 rad, the four cells with psi in [0, 0.1] can be: 2 + 4
+    pieces, and the four cells with psi in [-0.1, 0] are left out.
+    """
+    import uavcert.pieces as pieces
+    from uavcert.cells import Piece
+
+    monkeypatch.setattr(pieces, "_posed", lambda sc, p, o: p.upper[0] - p.lower[0] <= 0.5 and (
+        p.lower[0] >= 0 or p.lower[2] >= 0))
+    piece = Piece((-1.0, -10.0, -0.1), (1.0, -8.0, 0.1), "L", 100)
+    kept, dropped = pieces.split_unposed(None, [piece], TOY.updated(split_depth=2, cut_depth=1, max_pieces=6))
+    assert sorted((p.lower[0], p.upper[0], p.lower[2], p.upper[2]) for p in kept) == [
+        (-1.0, -0.75, 0.0, 0.1), (-0.75, -0.5, 0.0, 0.1), (-0.5, -0.25, 0.0, 0.1), (-0.25, 0.0, 0.0, 0.1),
+        (0.0, 0.5, -0.1, 0.1), (0.5, 1.0, -0.1, 0.1)]
+    assert sorted((d[0][0], d[1][0], d[0][2], d[1][2]) for d in dropped) == [
+        (-1.0, -0.75, -0.1, 0.0), (-0.75, -0.5, -0.1, 0.0), (-0.5, -0.25, -0.1, 0.0), (-0.25, 0.0, -0.1, 0.0)]
+    vol = sum(p.volume for p in kept) + sum(float(np.prod(np.subtract(hi, lo))) for lo, hi in dropped)
+    assert vol == pytest.approx(piece.volume)
+    kept4, dropped4 = pieces.split_unposed(None, [piece], TOY.updated(split_depth=2, cut_depth=1, max_pieces=4))
+    assert len(kept4) == 4 and len(dropped4) == 6  # the two smallest cells join the left-out boxes
+    assert {(p.lower[0], p.upper[0]) for p in kept4} >= {(0.0, 0.5), (0.5, 1.0)}
 
 
 def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatch):
@@ -600,7 +636,7 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
     (0.4 < 0.9 * 0.64), and loses to 0.704 (>= 0.9 * 0.76); a grid of 0.42 loses to strips of
     0.4 (0.4 >= 0.9 * 0.42). The winner's pieces come with its own left-out boxes.
     """
-    import uavcert.region as region
+    import uavcert.pieces as pieces
     from uavcert.cells import Piece
 
     sc = load_scenario("forest3")
@@ -618,9 +654,9 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
 
     def answer(strip_keep, grid_keep, opts=TOY):
         calls.clear()
-        monkeypatch.setattr(region, "_grid_pieces", stand_in(strip_keep, grid_keep))
-        pieces, dropped = region.passing_pieces(sc, opts)
-        return round(pieces[0].volume, 9), dropped[0][0][0], list(calls)
+        monkeypatch.setattr(pieces, "_grid_pieces", stand_in(strip_keep, grid_keep))
+        got, dropped = pieces.passing_pieces(sc, opts)
+        return round(got[0].volume, 9), dropped[0][0][0], list(calls)
 
     assert answer(0.76, 0.8) == (0.76, 1.0, [1])
     assert answer(0.704, 0.76) == (0.704, 1.0, [1, 4])

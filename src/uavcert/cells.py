@@ -23,7 +23,7 @@ from uavcert.problem import SosCertificate
 from uavcert.scenario import Scenario
 from uavcert.tubes import TUBE_SHAPES, Slab
 
-__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status"]
+__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status", "MAX_CHAINS"]
 
 FloatArray = NDArray[np.float64]
 
@@ -33,16 +33,20 @@ LIMITS: dict[str, tuple[float, float]] = {
     "slab_length": (0.25, 100.0), "collar": (0.0, 100.0), "gram_margin": (0.0, 1.0),
     "degree": (2, 12), "model_degree": (0, 8), "runs": (1, 20_000), "samples": (10, 200_000),
     "strips": (1, 64), "psi_strips": (1, 64), "max_pieces": (1, 64), "min_runs": (1, 20_000), "split_depth": (0, 6),
-    "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000), "seed": (0, 2**32 - 1),
+    "cut_depth": (0, 3), "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000), "seed": (0, 2**32 - 1),
     "domain_rounds": (0, 32), "domain_stop": (0.0, 1.0),
 }
 """Ranges of the :class:`CellOptions` fields [inclusive]: outside them a program or a sample
 array would not fit in memory (or the slabs would be too short for y to act as a clock)."""
 
 GROWTH_MAX_SLABS = 380
-"""Growth beyond X0 (:attr:`CellOptions.domain_rounds`) seeds no chain that could take the proved
-slabs past this many: a proved slab of degree 6 takes about 0.55 MB of the region file
-(10.4 MB for forest3's 19 slabs), and ``uavcert check`` reads at most 256 MiB."""
+"""Growth beyond X0 (:attr:`CellOptions.domain_rounds`) and cuts (:attr:`CellOptions.cut_depth`) chain
+nothing that could take the proved slabs past this many: a proved slab of degree 6 takes about
+0.55 MB of the region file (10.4 MB for forest3's 19 slabs), and ``uavcert check`` reads at most
+256 MiB."""
+
+MAX_CHAINS = 200
+"""Nor past this many proved chains: ``uavcert check`` reads at most 200 (``cellcheck.MAX_SLABS``)."""
 
 
 @dataclass(frozen=True)
@@ -91,13 +95,24 @@ class CellOptions:
         pieces hold at least 90 % of what its pieces hold (it costs more pieces, one chain each);
         ``psi_strips=1``: strips only.
     max_pieces
-        At most this many pieces (the largest) get a chain; the rest are left out.
+        At most this many pieces (the largest) get a chain; the rest are left out. The cells
+        cut from chains not proved (``cut_depth``) come on top.
     split_depth
         A piece whose tubes of no shape in ``tubes`` can be posed (their headings leave the
         guarded range, so y stops being a clock) is halved in x, up to this many times (2:
         quarters), and the halves that can be posed get chains; None (or 0): never split.
         Planning a piece's tubes takes about a second, so this costs chains only where it
         gains pieces.
+    cut_depth
+        A piece of X0 whose chain is not proved with any shape (infeasible, not posed, a
+        numerical stop) is cut into 2 x 2 cells (halves in x and in psi), each chained like
+        a piece; cells not proved are cut again, up to this many times. The parts that the
+        ``split_depth`` halvings leave out (not posed) are cut the same way before any
+        chain, and their cells that can be posed become pieces (``max_pieces`` still
+        holds; such a cell's chain, if not proved, is cut again, so its cells can be up to
+        twice this many cuts deep). Smaller cells' runs stay closer together, so their
+        tubes are narrower. None (or 0): never cut. Each cut costs up to four chains (a
+        cell that cannot be posed costs about a second).
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
@@ -137,6 +152,7 @@ class CellOptions:
     psi_strips: int = 4
     max_pieces: int = 6
     split_depth: int | None = 2
+    cut_depth: int | None = 1
     min_runs: int = 10
     trig_degrees: tuple[int, int] = (3, 2)
     gram_margin: float = 1e-6
@@ -160,7 +176,7 @@ class CellOptions:
             lo, hi = LIMITS[name]
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
-        for name in ("split_depth", "domain_rounds"):
+        for name in ("split_depth", "cut_depth", "domain_rounds"):
             v = getattr(self, name)
             lo, hi = LIMITS[name]
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi):
@@ -221,6 +237,12 @@ class Piece:
         """Volume [m^2 rad]."""
         lo, hi = self.box
         return float(np.prod(hi - lo))
+
+    def within(self, other: Piece) -> bool:
+        """Whether this box lies inside ``other`` (and is not it): a cell cut from ``other``."""
+        inside = all(a <= b for a, b in zip(other.lower, self.lower, strict=True)) and all(
+            a <= b for a, b in zip(self.upper, other.upper, strict=True))
+        return inside and (self.lower, self.upper) != (other.lower, other.upper)
 
     def overlap(self, lower: FloatArray, upper: FloatArray) -> float:
         """Volume [m^2 rad] of the piece's intersection with the box [lower, upper] (0 for a seed beside X0)."""
@@ -380,14 +402,15 @@ class RegionVerification:
         o = self.options
         lines = [f"region certificate ({o.method} method, slabs of {o.slab_length:g} m, degree {o.degree}, "
                  f"collar {o.collar:g} m)"]
-        for ch, seeded in zip(self.chains, self.seeded, strict=True):
+        for i, (ch, seeded) in enumerate(zip(self.chains, self.seeded, strict=True)):
             p = ch.piece
+            what = "cell" if any(p.within(c.piece) for c in self.chains[:i]) else "piece"
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
             seed = " (seeded beside X0)" if seeded else ""
             before = " | ".join(first_reason(e) for e in ch.earlier)
             tubes = f" ({ch.tubes} tubes; before: {before})" if ch.earlier else (
                 f", {ch.tubes} tubes" if len(o.tubes) > 1 else "")
-            lines.append(f"  piece{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
+            lines.append(f"  {what}{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "
                          f"{len(ch.slabs)} slabs{band}{tubes}: {ch.why()} ({ch.seconds:.0f} s)")
         if self.dropped:
@@ -412,7 +435,8 @@ class RegionVerification:
             return []
         o = self.options
         x0 = [c for c, seeded in zip(self.chains, self.seeded, strict=True) if not seeded]
-        failed = [c for c in x0 if not c.certified]
+        # chains not proved whose piece was not cut into cells that were chained after them
+        failed = [c for c in x0 if not c.certified and not any(d.piece.within(c.piece) for d in x0)]
         status = {c.status for c in failed}
         out = []
         if not x0:
@@ -434,6 +458,13 @@ class RegionVerification:
         if any(c.status.startswith("not posed") for c in failed):
             out.append("some flight turns beyond the guarded headings or leaves its first tube: a smaller initial "
                        "set, or one whose headings point along the flight")
+        depth, cuttable = o.cut_depth or 0, [c for c in failed if not c.status.startswith("no tube")]
+        if cuttable and not depth:
+            out.append("pieces not proved: --cut-failed 1 chains their 2 x 2 cells in x and psi, whose runs stay "
+                       "closer together (narrower tubes)")
+        elif cuttable and depth < LIMITS["cut_depth"][1]:
+            out.append(f"cells not proved: --cut-failed {depth + 1} cuts them again (on random-k5-s3 depth 2 "
+                       "certified 0.53 of X0 against 0.46, in twice the time; docs/results.md)")
         if "numerical" in status:
             out.append("the solvers stopped on numerical errors (after the retry): --seed N draws other tubes")
         if self.dropped:

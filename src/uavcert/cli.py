@@ -153,6 +153,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "from boxes of X0's size beside it (each round 2 seeds, 1-3 min per chain); stops when "
                           "a round adds less than 0.1 %% of the domain")
 
+    ver.add_argument("--cut-failed", type=_count("cut_depth", lowest=0), default=None, metavar="DEPTH",
+                     help=f"with --cells: cut each piece of X0 whose chain is not proved into 2 x 2 cells in x and "
+                          f"psi and chain them, cutting cells not proved again, up to DEPTH times; 0: never "
+                          f"(default {CellOptions().cut_depth or 0}; up to 4 more chains per cut piece)")
+
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
     chk.add_argument("--seed", type=_nonneg_int, default=None,
@@ -280,13 +285,13 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     if unused or args.psi_slices != (0.0,):
         print(f"uavcert verify: error: {', '.join(unused or ['--psi-slices'])} does not apply with --cells "
               "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --tubes, "
-              "--grow-domain, --workers)",
+              "--cut-failed, --grow-domain, --workers)",
               file=sys.stderr)
         return EXIT_USAGE
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
                                  ("collar", args.collar), ("true_loop", args.true_loop),
-                                 ("tubes", args.tubes and tuple(args.tubes)), ("domain_rounds", args.grow_domain))
-               if v is not None}
+                                 ("tubes", args.tubes and tuple(args.tubes)), ("domain_rounds", args.grow_domain),
+                                 ("cut_depth", args.cut_failed)) if v is not None}
     try:
         opts = CellOptions.preset(args.method, **changes)
     except ValueError as exc:
@@ -322,7 +327,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if args.cells:
         return _cmd_verify_cells(args, scenario)
     only_cells = [f for f, v in (("--slab-length", args.slab_length), ("--tubes", args.tubes),
-                                 ("--grow-domain", args.grow_domain)) if v is not None]
+                                 ("--grow-domain", args.grow_domain), ("--cut-failed", args.cut_failed))
+                    if v is not None]
     if only_cells:
         print(f"uavcert verify: error: {', '.join(only_cells)} apply only with --cells", file=sys.stderr)
         return EXIT_USAGE

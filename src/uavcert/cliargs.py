@@ -27,6 +27,7 @@ COUNT_LIMITS = {
     "workers": 1024,  # --workers
     "psi_slices": 100,  # headings in --psi-slices
     "grow_rounds": 32,  # verify --cells --grow-domain
+    "cut_depth": int(CELL_LIMITS["cut_depth"][1]),  # verify --cells --cut-failed
 }
 """The largest value of each counted argument (docs/format-additions.md, "Limits")."""
 

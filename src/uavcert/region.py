@@ -2,16 +2,19 @@
 
 :func:`verify_region` is readable in one screen:
 
-1. :func:`passing_pieces`: X0 is cut into strips in x (and, where they keep too little, a
-   grid in x and psi); true-loop runs from each strip say on which side they pass every
-   obstacle; neighbouring strips of one class form a piece, and a strip whose runs
-   disagree is left out (the margin around a split line).
-   :func:`split_unposed` halves a piece whose tubes would leave the guarded heading range.
+1. :func:`~uavcert.pieces.passing_pieces` (module :mod:`uavcert.pieces`): X0 is cut into
+   strips in x (and, where they keep too little, a grid in x and psi); true-loop runs from
+   each strip say on which side they pass every obstacle; neighbouring strips of one class
+   form a piece, and a strip whose runs disagree is left out (the margin around a split
+   line). :func:`~uavcert.pieces.split_unposed` halves a piece whose tubes would leave the
+   guarded heading range, and cuts what is still not posed into cells.
 2. :func:`certify_piece` per piece (in parallel through ``mapper``; a single piece's proof
    goes through it slab by slab): tubes from the piece's true-loop runs, a psi' model (and
    band) per slab, the joint SOS program of all slabs (:func:`uavcert.chain.solve_chain`)
    and its exact proof (:func:`uavcert.chainproof.prove_chain`); a chain not proved is
    tried again with the next tube shape of ``CellOptions.tubes``.
+   With ``CellOptions.cut_depth``, :func:`cut_failed` cuts each piece not proved into 2 x 2
+   cells in x and psi and chains them the same way (smaller cells, narrower tubes).
    With ``CellOptions.domain_rounds``, :func:`grow_domain` then seeds boxes of X0's size
    beside it, round after round, and chains them the same way (the certified set grows
    into the domain; the coverage of X0 counts X0 only).
@@ -32,6 +35,7 @@ from numpy.typing import NDArray
 
 from uavcert.cells import (
     GROWTH_MAX_SLABS,
+    MAX_CHAINS,
     CellOptions,
     ChainResult,
     Piece,
@@ -41,7 +45,7 @@ from uavcert.cells import (
 )
 from uavcert.chain import ChainSolution, solve_chain
 from uavcert.chainproof import ChainProof, prove_chain
-from uavcert.obstruction import split_sides
+from uavcert.pieces import Box, passing_pieces, quarters, split_unposed
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
 from uavcert.tubes import (
@@ -49,7 +53,6 @@ from uavcert.tubes import (
     Slab,
     chain_faults,
     fit_slab,
-    piece_corners,
     plan_frames,
     plan_tubes,
     slab_edges,
@@ -57,8 +60,8 @@ from uavcert.tubes import (
     slab_sets,
 )
 
-__all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "seed_boxes", "grow_domain",
-           "verify_region", "sample_cells"]
+__all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "cut_failed", "seed_boxes",
+           "grow_domain", "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
@@ -66,173 +69,15 @@ Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
 reported as it is done)."""
 
 
-def _sides(side: NDArray[np.int8]) -> list[set[int]]:
-    """Per obstacle, the sides (-1 left, +1 right) on which some run passes it (misses ignored)."""
-    return [set(int(v) for v in side[:, k] if v) for k in range(side.shape[1])]
+def _room(scenario: Scenario, chains: Iterable[ChainResult], opts: CellOptions) -> int:
+    """How many more chains fit in the region file beside the proved ``chains``.
 
-
-def _key(sides: list[set[int]]) -> str:
-    return "".join("L" if s == {-1} else "R" if s == {1} else "-" if not s else "?" for s in sides)
-
-
-def _agree(a: list[set[int]], b: list[set[int]]) -> bool:
-    """Whether no obstacle is passed on both sides by the runs of ``a`` and ``b`` together."""
-    return all(len(x | y) <= 1 for x, y in zip(a, b, strict=True))
-
-
-Box = tuple[tuple[float, ...], tuple[float, ...]]
-
-STRIPS_ENOUGH = 0.9
-"""Strips in x whose pieces hold this fraction of X0 are the partition; below it the psi grid is tried
-too, and the strips still win when they hold this fraction of what the grid's pieces hold."""
-
-
-def _classify(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                                        list[list[list[set[int]] | None]], int]:
-    """The grid of ``box`` (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed)."""
-    blo, bhi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
-    rng = np.random.default_rng([opts.seed, 7])
-    xe = np.linspace(blo[0], bhi[0], opts.strips + 1)
-    pe = np.linspace(blo[2], bhi[2], opts.psi_strips + 1)
-    per = max(opts.runs // (opts.strips * opts.psi_strips), opts.min_runs)
-    grid: list[list[list[set[int]] | None]] = []
-    for j in range(opts.psi_strips):
-        row: list[list[set[int]] | None] = []
-        for i in range(opts.strips):
-            lo, hi = blo.copy(), bhi.copy()
-            lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
-            starts = np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])
-            res = split_sides(scenario, starts)
-            sides = _sides(res.side) if res.side is not None else []
-            ok = res.crash is None and all(len(x) <= 1 for x in sides)
-            row.append(sides if ok else None)
-        grid.append(row)
-    return xe, pe, grid, per
-
-
-def passing_pieces(scenario: Scenario, opts: CellOptions, box: Box | None = None) -> tuple[tuple[Piece, ...],
-                                                                                         tuple[Box, ...]]:
-    """X0's pieces by passing class, and the boxes of X0 left out (mixed cells).
-
-    ``box``: classify this box (lower, upper) instead of X0 (a seed of the domain).
-
-    Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
-    (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
-    strip), the grid of ``opts.psi_strips`` rows in psi is tried too, and the strips are
-    kept when their pieces hold at least that fraction of what the grid's pieces hold
-    (fewer chains to solve).
+    At most :data:`~uavcert.cells.GROWTH_MAX_SLABS` proved slabs and
+    :data:`~uavcert.cells.MAX_CHAINS` proved chains.
     """
-    ini = scenario.initial_set
-    whole: Box = box if box is not None else (tuple(ini.lower), tuple(ini.upper))
-    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1), whole)
-    held = sum(p.volume for p in strips[0])
-    if opts.psi_strips == 1 or held >= STRIPS_ENOUGH * float(np.prod(np.subtract(whole[1], whole[0]))):
-        return strips
-    grid = _grid_pieces(scenario, opts, whole)
-    return strips if held >= STRIPS_ENOUGH * sum(p.volume for p in grid[0]) else grid
-
-
-def _grid_pieces(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
-    """The pieces of one grid partition (see :func:`passing_pieces`).
-
-    The box (X0 or a seed) is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
-    with ``max(opts.runs // cells, opts.min_runs)`` uniform true-loop runs (seed
-    ``opts.seed``) and runs from its 8 corners (the tubes are fitted to runs from the
-    piece's corners too). A cell is kept when no run collides and no obstacle is passed on both
-    sides by its runs (a run that misses an obstacle, e.g. because it left the domain
-    first, agrees with either side). Kept cells join into boxes: first along x within a
-    psi row while they agree, then such runs of equal x extent across neighbouring rows.
-    At most ``opts.max_pieces`` pieces are kept, the largest first. A piece's ``side``
-    names, per obstacle, L, R or - (missed).
-    """
-    ylo, yhi = float(box[0][1]), float(box[1][1])
-    xe, pe, grid, per = _classify(scenario, opts, box)
-    runs_: list[tuple[int, int, int, list[set[int]]]] = []  # (row, i0, i1, sides)
-    dropped: list[Box] = []
-    for j, row in enumerate(grid):
-        i = 0
-        while i < len(row):
-            cur, k = row[i], i
-            while cur is not None and k + 1 < len(row):
-                nxt = row[k + 1]
-                if nxt is None or not _agree(cur, nxt):
-                    break
-                cur = [x | y for x, y in zip(cur, nxt, strict=True)]
-                k += 1
-            if cur is None:
-                dropped.append(((float(xe[i]), ylo, float(pe[j])), (float(xe[i + 1]), yhi, float(pe[j + 1]))))
-            else:
-                runs_.append((j, i, k + 1, cur))
-            i = k + 1
-    boxes: list[tuple[int, int, int, int, list[set[int]]]] = []  # (row0, row1, i0, i1, sides)
-    for j, i0, i1, sides in runs_:
-        for b, (r0, r1, a0, a1, bs) in enumerate(boxes):
-            if r1 == j and (a0, a1) == (i0, i1) and _agree(bs, sides):
-                boxes[b] = (r0, j + 1, a0, a1, [x | y for x, y in zip(bs, sides, strict=True)])
-                break
-        else:
-            boxes.append((j, j + 1, i0, i1, sides))
-    pieces = [Piece((float(xe[a0]), ylo, float(pe[r0])), (float(xe[a1]), yhi, float(pe[r1])),
-                    _key(sides), per * (a1 - a0) * (r1 - r0)) for r0, r1, a0, a1, sides in boxes]
-    pieces.sort(key=lambda p: -p.volume)
-    for p in pieces[opts.max_pieces:]:
-        dropped.append((p.lower, p.upper))
-    return tuple(pieces[:opts.max_pieces]), tuple(dropped)
-
-
-def _halves(piece: Piece) -> tuple[Piece, Piece]:
-    """The two halves of ``piece`` in x (the same class; each half's runs are a subset of the piece's)."""
-    mid = (piece.lower[0] + piece.upper[0]) / 2
-    left = Piece(piece.lower, (mid,) + piece.upper[1:], piece.side, piece.runs // 2)
-    right = Piece((mid,) + piece.lower[1:], piece.upper, piece.side, piece.runs - piece.runs // 2)
-    return left, right
-
-
-def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
-    """Whether the piece's tubes of some shape of ``opts.tubes`` pass :func:`uavcert.tubes.chain_faults`.
-
-    The draws are those of :func:`certify_piece` (every shape is shaped by the same runs).
-    """
-    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
-                       np.random.default_rng([opts.seed, 11]), opts.tubes)
-    return any(bool(frames) and not chain_faults(scenario, frames, piece.box) for frames in tubes.values())
-
-
-def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
-                                                                                        tuple[Box, ...]]:
-    """Halve in x every piece whose tubes cannot be posed, up to ``opts.split_depth`` times.
-
-    A flight that turns hard from one side of a piece makes the whole piece's tube leave
-    the guarded heading range, while the other side's runs may stay well inside it. The
-    halves that can be posed replace the piece and the others are left out (returned as
-    boxes); where no part can be posed the piece stays as it is (its chain then says
-    why). At most ``opts.max_pieces`` pieces are kept, the largest first.
-    """
-    memo: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = {}
-
-    def posed(p: Piece) -> bool:
-        if (p.lower, p.upper) not in memo:
-            memo[(p.lower, p.upper)] = _posed(scenario, p, opts)
-        return memo[(p.lower, p.upper)]
-
-    out: list[Piece] = []
-    dropped: list[Box] = []
-    for piece in pieces:
-        level, kept = [piece], []
-        for _ in range(opts.split_depth or 0):
-            kept += [p for p in level if posed(p)]
-            level = [h for p in level if not posed(p) for h in _halves(p)]
-            if not level:
-                break
-        kept += [p for p in level if opts.split_depth and posed(p)]
-        if not kept:
-            out.append(piece)
-            continue
-        out += kept
-        dropped += [(p.lower, p.upper) for p in level if p not in kept]
-    out.sort(key=lambda p: -p.volume)
-    dropped += [(p.lower, p.upper) for p in out[opts.max_pieces:]]
-    return tuple(out[:opts.max_pieces]), tuple(dropped)
+    proved = [c for c in chains if c.certified]
+    per_chain = max(len(slab_edges(scenario, opts.slab_length)) - 1, 1)
+    return max(min((GROWTH_MAX_SLABS - sum(len(c.slabs) for c in proved)) // per_chain, MAX_CHAINS - len(proved)), 0)
 
 
 def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: CellOptions,
@@ -419,6 +264,32 @@ def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     return tuple(chains)
 
 
+def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOptions, run: Mapper,
+               say: Callable[[str], None]) -> tuple[ChainResult, ...]:
+    """Chains of the 2 x 2 cells of every piece whose chain was not proved, cut again up to ``opts.cut_depth`` times.
+
+    Returns the cells' chains only. A piece with no tube at all (every run left the domain
+    at once) is not cut: its cells' runs leave too. A cut chains no more cells than fit in
+    the region file (:func:`_room`); the others are not chained.
+    """
+    failed = [c.piece for c in chains if not c.certified and c.status != NO_TUBE]
+    out: list[ChainResult] = []
+    for depth in range(1, (opts.cut_depth or 0) + 1):
+        cells = [q for p in failed for q in quarters(p)]
+        room = _room(scenario, [*chains, *out], opts)
+        if not cells:
+            break
+        full = f"; {len(cells) - room} more would outgrow the file" if len(cells) > room else ""
+        say(f"cut {depth}: {min(len(cells), room)} cells (2 x 2 in x and psi) of the {len(failed)} "
+            f"chain{'' if len(failed) == 1 else 's'} not proved{full}")
+        if not room:
+            break
+        new = _solve_chains(scenario, cells[:room], opts, run, say)
+        out += new
+        failed = [c.piece for c in new if not c.certified and c.status != NO_TUBE]
+    return tuple(out)
+
+
 GROWTH_PROBES = 50_000
 """Uniform samples of the domain on which each growth round's gain is measured."""
 
@@ -449,29 +320,27 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
     (:func:`passing_pieces`, :func:`split_unposed`) and chained. The growth stops after
     a round whose proved cells add less than ``opts.domain_stop`` to the certified fraction
     of the domain (:data:`GROWTH_PROBES` uniform samples), or that has no piece; a round
-    seeds no more chains than keep the proved slabs within
-    :data:`~uavcert.cells.GROWTH_MAX_SLABS` (the file's size).
+    seeds no more chains than fit in the region file (:func:`_room`).
     """
     probe = scenario.domain.sample(np.random.default_rng([opts.seed, 17]), GROWTH_PROBES)
     have = region_mask(scenario, tuple(chains), probe)
-    per_chain = len(slab_edges(scenario, opts.slab_length)) - 1
-    proved = sum(len(c.slabs) for c in chains if c.certified)
     out: list[ChainResult] = []
     for r in range(1, (opts.domain_rounds or 0) + 1):
         seeds = seed_boxes(scenario, r)
         pieces = [p for box in seeds for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts)[0]]
-        room = max(GROWTH_MAX_SLABS - proved, 0) // max(per_chain, 1)
+        room = _room(scenario, [*chains, *out], opts)
         if not pieces or not room:
+            proved = [c for c in (*chains, *out) if c.certified]
             why = ("the seeds reach past the domain's x range" if not seeds else
                    "no seed has a piece of one passing class" if not pieces else
-                   f"{proved} proved slabs: more would outgrow the file")
+                   f"{len(proved)} proved chains of {sum(len(c.slabs) for c in proved)} slabs: more would "
+                   "outgrow the file")
             say(f"growth round {r}: {why}; the growth stops")
             break
         pieces = pieces[:room]
         say(f"growth round {r}: {len(pieces)} seeded piece{'' if len(pieces) == 1 else 's'} beside X0")
         new = _solve_chains(scenario, pieces, opts, run, say)
         out += new
-        proved += sum(len(c.slabs) for c in new if c.certified)
         got = region_mask(scenario, new, probe)
         gain = float(np.mean(got & ~have))
         have |= got
@@ -480,6 +349,19 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
         if gain < opts.domain_stop:
             break
     return tuple(out)
+
+
+def _covered(chains: Sequence[ChainResult], lower: FloatArray, upper: FloatArray) -> float:
+    """Volume [m^2 rad] of the box [lower, upper] in proved pieces: the sum of their parts in it.
+
+    The pieces, halves and cells of one answer are disjoint boxes by construction; a sum over
+    overlapping ones would count a volume twice, so that is refused (a programming error).
+    """
+    proved = [c.piece for c in chains if c.certified]
+    for i, a in enumerate(proved):
+        if any(a.overlap(*b.box) > 0 for b in proved[i + 1:]):
+            raise RuntimeError(f"proved pieces overlap ({a.lower}, {a.upper}): their volume would count twice")
+    return float(sum(p.overlap(lower, upper) for p in proved))
 
 
 def verify_region(scenario: Scenario, options: CellOptions | None = None, *, mapper: Mapper | None = None,
@@ -508,6 +390,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
         f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "
         "each (1-3 min per chain on one core)")
     chains = _solve_chains(scenario, pieces, opts, run, say)
+    if opts.cut_depth:
+        chains += cut_failed(scenario, chains, opts, run, say)
     if opts.domain_rounds:
         chains += grow_domain(scenario, chains, opts, run, say)
     rng = np.random.default_rng([opts.seed, 13])
@@ -525,7 +409,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     parts = list(run(_true_loop, [(scenario, c, opts.collar) for c in chunks]))
     runs, bad = sum(p[0] for p in parts), sum(p[1] for p in parts)
     ini = scenario.initial_set
-    covered = sum(c.piece.overlap(ini.lower, ini.upper) for c in chains if c.certified) / ini.volume
+    covered = _covered(chains, ini.lower, ini.upper) / ini.volume
     reasons = []
     if bad and opts.method == "paper":
         reasons.append(f"{bad} true-loop runs from certified states collided or came closer than the collar: the "

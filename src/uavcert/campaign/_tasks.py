@@ -75,6 +75,8 @@ def _task_key(payload: Mapping[str, Any]) -> str:
         if not cells["domain_rounds"]:  # growth off (None or 0): the keys of the files before growth stay
             cells.pop("domain_rounds")
             cells.pop("domain_stop")
+        if not cells["cut_depth"]:  # no cuts (None or 0): the keys of the files before cuts stay
+            cells.pop("cut_depth")
         if tuple(cells["tubes"]) == ("fitted",):  # the tubes of the files before tube shapes: their keys stay
             cells.pop("tubes")
         ident["cells"] = cells

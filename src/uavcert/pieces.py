@@ -1,0 +1,215 @@
+"""The pieces of X0: passing classes, and the halves and cells of pieces whose tubes cannot be posed.
+
+The first stage of the region pipeline (:func:`uavcert.region.verify_region`):
+
+- :func:`passing_pieces`: X0 (or a seed box beside it) is cut into strips in x (and, where
+  they keep too little, a grid in x and psi); true-loop runs from each cell say on which
+  side they pass every obstacle; neighbouring cells of one class form a piece, and a cell
+  whose runs disagree is left out (the margin around a split line).
+- :func:`split_unposed`: a piece whose tubes would leave the guarded heading range is
+  halved in x; the parts still not posed are cut into 2 x 2 cells in x and psi
+  (:func:`quarters`, also used by :func:`uavcert.region.cut_failed`).
+
+Boxes are ``(lower, upper)`` in (x [m], y [m], psi [rad]).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcert.cells import CellOptions, Piece
+from uavcert.obstruction import split_sides
+from uavcert.scenario import Scenario
+from uavcert.tubes import chain_faults, piece_corners, plan_tubes
+
+__all__ = ["Box", "passing_pieces", "split_unposed", "quarters", "STRIPS_ENOUGH"]
+
+
+def _sides(side: NDArray[np.int8]) -> list[set[int]]:
+    """Per obstacle, the sides (-1 left, +1 right) on which some run passes it (misses ignored)."""
+    return [set(int(v) for v in side[:, k] if v) for k in range(side.shape[1])]
+
+
+def _key(sides: list[set[int]]) -> str:
+    return "".join("L" if s == {-1} else "R" if s == {1} else "-" if not s else "?" for s in sides)
+
+
+def _agree(a: list[set[int]], b: list[set[int]]) -> bool:
+    """Whether no obstacle is passed on both sides by the runs of ``a`` and ``b`` together."""
+    return all(len(x | y) <= 1 for x, y in zip(a, b, strict=True))
+
+
+Box = tuple[tuple[float, ...], tuple[float, ...]]
+
+STRIPS_ENOUGH = 0.9
+"""Strips in x whose pieces hold this fraction of X0 are the partition; below it the psi grid is tried
+too, and the strips still win when they hold this fraction of what the grid's pieces hold."""
+
+
+def _classify(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                                        list[list[list[set[int]] | None]], int]:
+    """The grid of ``box`` (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed)."""
+    blo, bhi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
+    rng = np.random.default_rng([opts.seed, 7])
+    xe = np.linspace(blo[0], bhi[0], opts.strips + 1)
+    pe = np.linspace(blo[2], bhi[2], opts.psi_strips + 1)
+    per = max(opts.runs // (opts.strips * opts.psi_strips), opts.min_runs)
+    grid: list[list[list[set[int]] | None]] = []
+    for j in range(opts.psi_strips):
+        row: list[list[set[int]] | None] = []
+        for i in range(opts.strips):
+            lo, hi = blo.copy(), bhi.copy()
+            lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
+            starts = np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])
+            res = split_sides(scenario, starts)
+            sides = _sides(res.side) if res.side is not None else []
+            ok = res.crash is None and all(len(x) <= 1 for x in sides)
+            row.append(sides if ok else None)
+        grid.append(row)
+    return xe, pe, grid, per
+
+
+def passing_pieces(scenario: Scenario, opts: CellOptions, box: Box | None = None) -> tuple[tuple[Piece, ...],
+                                                                                         tuple[Box, ...]]:
+    """X0's pieces by passing class, and the boxes of X0 left out (mixed cells).
+
+    ``box``: classify this box (lower, upper) instead of X0 (a seed of the domain).
+
+    Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
+    (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
+    strip), the grid of ``opts.psi_strips`` rows in psi is tried too, and the strips are
+    kept when their pieces hold at least that fraction of what the grid's pieces hold
+    (fewer chains to solve).
+    """
+    ini = scenario.initial_set
+    whole: Box = box if box is not None else (tuple(ini.lower), tuple(ini.upper))
+    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1), whole)
+    held = sum(p.volume for p in strips[0])
+    if opts.psi_strips == 1 or held >= STRIPS_ENOUGH * float(np.prod(np.subtract(whole[1], whole[0]))):
+        return strips
+    grid = _grid_pieces(scenario, opts, whole)
+    return strips if held >= STRIPS_ENOUGH * sum(p.volume for p in grid[0]) else grid
+
+
+def _grid_pieces(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+    """The pieces of one grid partition (see :func:`passing_pieces`).
+
+    The box (X0 or a seed) is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
+    with ``max(opts.runs // cells, opts.min_runs)`` uniform true-loop runs (seed
+    ``opts.seed``) and runs from its 8 corners (the tubes are fitted to runs from the
+    piece's corners too). A cell is kept when no run collides and no obstacle is passed on both
+    sides by its runs (a run that misses an obstacle, e.g. because it left the domain
+    first, agrees with either side). Kept cells join into boxes: first along x within a
+    psi row while they agree, then such runs of equal x extent across neighbouring rows.
+    At most ``opts.max_pieces`` pieces are kept, the largest first. A piece's ``side``
+    names, per obstacle, L, R or - (missed).
+    """
+    ylo, yhi = float(box[0][1]), float(box[1][1])
+    xe, pe, grid, per = _classify(scenario, opts, box)
+    runs_: list[tuple[int, int, int, list[set[int]]]] = []  # (row, i0, i1, sides)
+    dropped: list[Box] = []
+    for j, row in enumerate(grid):
+        i = 0
+        while i < len(row):
+            cur, k = row[i], i
+            while cur is not None and k + 1 < len(row):
+                nxt = row[k + 1]
+                if nxt is None or not _agree(cur, nxt):
+                    break
+                cur = [x | y for x, y in zip(cur, nxt, strict=True)]
+                k += 1
+            if cur is None:
+                dropped.append(((float(xe[i]), ylo, float(pe[j])), (float(xe[i + 1]), yhi, float(pe[j + 1]))))
+            else:
+                runs_.append((j, i, k + 1, cur))
+            i = k + 1
+    boxes: list[tuple[int, int, int, int, list[set[int]]]] = []  # (row0, row1, i0, i1, sides)
+    for j, i0, i1, sides in runs_:
+        for b, (r0, r1, a0, a1, bs) in enumerate(boxes):
+            if r1 == j and (a0, a1) == (i0, i1) and _agree(bs, sides):
+                boxes[b] = (r0, j + 1, a0, a1, [x | y for x, y in zip(bs, sides, strict=True)])
+                break
+        else:
+            boxes.append((j, j + 1, i0, i1, sides))
+    pieces = [Piece((float(xe[a0]), ylo, float(pe[r0])), (float(xe[a1]), yhi, float(pe[r1])),
+                    _key(sides), per * (a1 - a0) * (r1 - r0)) for r0, r1, a0, a1, sides in boxes]
+    pieces.sort(key=lambda p: -p.volume)
+    for p in pieces[opts.max_pieces:]:
+        dropped.append((p.lower, p.upper))
+    return tuple(pieces[:opts.max_pieces]), tuple(dropped)
+
+
+def _halves(piece: Piece) -> tuple[Piece, Piece]:
+    """The two halves of ``piece`` in x (the same class; each half's runs are a subset of the piece's)."""
+    mid = (piece.lower[0] + piece.upper[0]) / 2
+    left = Piece(piece.lower, (mid,) + piece.upper[1:], piece.side, piece.runs // 2)
+    right = Piece((mid,) + piece.lower[1:], piece.upper, piece.side, piece.runs - piece.runs // 2)
+    return left, right
+
+
+def quarters(piece: Piece) -> tuple[Piece, ...]:
+    """``piece`` cut into 2 x 2 cells (halves in x [m] and in psi [rad]), y kept; each of the piece's class."""
+    (x0, y0, p0), (x1, y1, p1) = piece.lower, piece.upper
+    xm, pm = (x0 + x1) / 2, (p0 + p1) / 2
+    runs = [piece.runs // 4 + (k < piece.runs % 4) for k in range(4)]
+    return tuple(Piece((a, y0, c), (b, y1, d), piece.side, runs[2 * i + j])
+                 for i, (a, b) in enumerate(((x0, xm), (xm, x1))) for j, (c, d) in enumerate(((p0, pm), (pm, p1))))
+
+
+def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
+    """Whether the piece's tubes of some shape of ``opts.tubes`` pass :func:`uavcert.tubes.chain_faults`.
+
+    The draws are those of :func:`certify_piece` (every shape is shaped by the same runs).
+    """
+    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
+                       np.random.default_rng([opts.seed, 11]), opts.tubes)
+    return any(bool(frames) and not chain_faults(scenario, frames, piece.box) for frames in tubes.values())
+
+
+def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
+                                                                                        tuple[Box, ...]]:
+    """Halve in x every piece whose tubes cannot be posed, up to ``opts.split_depth`` times; then cut what is left.
+
+    A flight that turns hard from one side of a piece makes the whole piece's tube leave
+    the guarded heading range, while the other side's runs may stay well inside it. The
+    halves that can be posed replace the piece. The parts still not posed are cut into
+    their 2 x 2 cells in x and psi (:func:`_quarters`), up to ``opts.cut_depth`` times, and
+    the cells that can be posed join them; the others are left out (returned as boxes).
+    Where no half can be posed the piece stays as it is (its chain then says why, and
+    :func:`cut_failed` cuts it). At most ``opts.max_pieces`` pieces are kept, the largest
+    first.
+    """
+    memo: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = {}
+
+    def posed(p: Piece) -> bool:
+        if (p.lower, p.upper) not in memo:
+            memo[(p.lower, p.upper)] = _posed(scenario, p, opts)
+        return memo[(p.lower, p.upper)]
+
+    out: list[Piece] = []
+    dropped: list[Box] = []
+    for piece in pieces:
+        level, kept = [piece], []
+        for _ in range(opts.split_depth or 0):
+            kept += [p for p in level if posed(p)]
+            level = [h for p in level if not posed(p) for h in _halves(p)]
+            if not level:
+                break
+        kept += [p for p in level if opts.split_depth and posed(p)]
+        if not kept:
+            out.append(piece)
+            continue
+        level = [p for p in level if p not in kept]
+        for _ in range(opts.cut_depth or 0):
+            cells = [q for p in level for q in quarters(p)]
+            kept += [q for q in cells if posed(q)]
+            level = [q for q in cells if not posed(q)]
+        out += kept
+        dropped += [(p.lower, p.upper) for p in level]
+    out.sort(key=lambda p: -p.volume)
+    dropped += [(p.lower, p.upper) for p in out[opts.max_pieces:]]
+    return tuple(out[:opts.max_pieces]), tuple(dropped)
