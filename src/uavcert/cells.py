@@ -463,8 +463,8 @@ class RegionVerification:
             out.append("pieces not proved: --cut-failed 1 chains their 2 x 2 cells in x and psi, whose runs stay "
                        "closer together (narrower tubes)")
         elif cuttable and depth < LIMITS["cut_depth"][1]:
-            out.append(f"cells not proved: --cut-failed {depth + 1} cuts them again (on random-k5-s3 depth 2 "
-                       "certified 0.53 of X0 against 0.46, in twice the time; docs/results.md)")
+            out.append(f"cells not proved: --cut-failed {depth + 1} cuts them again (up to four more chains "
+                       "each, 1-3 min per chain; docs/results.md)")
         if "numerical" in status:
             out.append("the solvers stopped on numerical errors (after the retry): --seed N draws other tubes")
         if self.dropped:
