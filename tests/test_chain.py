@@ -669,13 +669,15 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
 def test_split_unposed_drops_the_quarter_whose_flight_turns_sideways():
     """random-k4-s5: X0's piece cannot be posed (its tubes' headings leave [-1.5, 1.5] rad); two of its
     quarters can. Independent evidence: true-loop runs from the dropped quarter turn to about 1.4 rad,
-    those from the kept pieces stay below 1 rad."""
+    those from the kept pieces stay below 1 rad. With cuts, the cells of the dropped quarter that are kept
+    hold runs that stay inside the guard, and kept and dropped boxes together are the piece."""
     from uavcert.forests import random_forest
     from uavcert.region import passing_pieces, split_unposed
     from uavcert.tubes import _propagate
 
     sc = random_forest(4, seed=5)
-    opts = CellOptions.paper(psi_strips=1)  # x strips only: one piece (the default grid cuts it in psi first)
+    # x strips only: one piece (the default grid cuts it in psi first); halvings only, no cuts
+    opts = CellOptions.paper(psi_strips=1, cut_depth=None)
     pieces, _ = passing_pieces(sc, opts)
     kept, dropped = split_unposed(sc, pieces, opts)
     assert len(pieces) == 1 and kept and dropped and pieces[0] not in kept
@@ -690,6 +692,11 @@ def test_split_unposed_drops_the_quarter_whose_flight_turns_sideways():
 
     assert all(turn(p.lower, p.upper) < 1.0 for p in kept)
     assert max(turn(lo, hi) for lo, hi in dropped) > 1.3
+    cut, rest = split_unposed(sc, pieces, opts.updated(cut_depth=1))
+    assert set(kept) < set(cut)  # the halves as before, and cells of the dropped quarter
+    volume = sum(p.volume for p in cut) + sum(float(np.prod(np.subtract(hi, lo))) for lo, hi in rest)
+    assert volume == pytest.approx(pieces[0].volume)
+    assert all(turn(p.lower, p.upper) < 1.5 for p in cut)
 
 
 # ----------------------------------------------------------------------------- growth beyond X0
