@@ -25,6 +25,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -142,16 +143,13 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | Non
     """
     scenario, piece, opts = job
     t0 = time.perf_counter()
-    rng = np.random.default_rng([opts.seed, 11])
-    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs, rng, opts.tubes)
-    after_runs = rng.bit_generator.state
+    after_runs = np.random.default_rng([opts.seed, 11])
+    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs, after_runs, opts.tubes)
     earlier: list[str] = []
     solve = proof = 0.0
     for shape in opts.tubes:
         final = shape == opts.tubes[-1]
-        models_rng = np.random.default_rng([opts.seed, 11])
-        models_rng.bit_generator.state = after_runs
-        ch = _certify_with(scenario, piece, opts, shape, (tubes[shape], models_rng), mapper, final)
+        ch = _certify_with(scenario, piece, opts, shape, (tubes[shape], copy.deepcopy(after_runs)), mapper, final)
         solve, proof = solve + ch.solve_seconds, proof + ch.proof_seconds
         if ch.certified or final or ch.status == NO_TUBE:  # no tube at all: no shape helps
             break
@@ -276,9 +274,9 @@ def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpti
     out: list[ChainResult] = []
     for depth in range(1, (opts.cut_depth or 0) + 1):
         cells = [q for p in failed for q in quarters(p)]
-        room = _room(scenario, [*chains, *out], opts)
         if not cells:
             break
+        room = _room(scenario, [*chains, *out], opts)
         full = f"; {len(cells) - room} more would outgrow the file" if len(cells) > room else ""
         say(f"cut {depth}: {min(len(cells), room)} cells (2 x 2 in x and psi) of the {len(failed)} "
             f"chain{'' if len(failed) == 1 else 's'} not proved{full}")
