@@ -8,6 +8,7 @@ prints: whether the true loop straddles X0 (``split_sides`` on 500 starts), the 
 the X0 coverage with its 95 % interval, the truly safe fraction of X0 (true-loop Monte
 Carlo), the X0 tightness (coverage / safe fraction), the certified fraction of the
 domain, chains certified / chains (pieces, then the cells cut from pieces not proved),
+the passing classes of the proved chains (per obstacle L left, R right, - missed),
 slabs, the largest psi' band of a slab (trusted), true-loop collisions (or collar
 breaks) in the runs from the certified set, the time, and why the first uncertified
 chain was not certified.
@@ -16,7 +17,7 @@ program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
         [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2] [--slab-length 2]
-        [--max-pieces 6] [--tubes fitted faces] [--cut-depth 1]
+        [--max-pieces 6] [--tubes fitted faces] [--cut-depth 1] [--side-cells 2]
 """
 
 from __future__ import annotations
@@ -71,15 +72,18 @@ def main() -> None:
     ap.add_argument("--cut-depth", type=int, default=None,
                     help="cut pieces not proved into 2 x 2 cells up to this many times, 0: never (default the "
                          "preset's)")
+    ap.add_argument("--side-cells", type=int, default=None,
+                    help="cells chained per passing class no piece has, 0: never (default the preset's)")
     add_margin(ap)
     args = ap.parse_args()
     extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces),
                                               ("tubes", args.tubes and tuple(args.tubes)),
-                                              ("cut_depth", args.cut_depth))
+                                              ("cut_depth", args.cut_depth), ("side_cells", args.side_cells))
                             if v is not None}
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",
-            "chains", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline", "why not (first piece)")
+            "chains", "classes proved", "slabs", "band [rad/s]", "collisions", "time [s]", "time / baseline",
+            "why not (first piece)")
     if args.markdown:
         print("| " + " | ".join(head) + " |")
         print("|" + "---|" * len(head))
@@ -95,7 +99,8 @@ def main() -> None:
             band = max((c.max_band for c in r.chains), default=0.0)
             row = (sc.name, ",".join(map(str, st)) or "no", method, r.status, f"{r.coverage:.3f} [{lo:.3f}, {hi:.3f}]",
                    f"{r.safe_fraction:.3f}", f"{r.tightness:.2f}", f"{r.domain_fraction:.4f}",
-                   f"{cert}/{len(r.chains)}", "/".join(str(len(c.slabs)) for c in r.chains) or "-",
+                   f"{cert}/{len(r.chains)}", " ".join(sorted({c.piece.side for c in r.chains if c.certified})) or "-",
+                   "/".join(str(len(c.slabs)) for c in r.chains) or "-",
                    f"{band:.2f}" if method == "trusted" else "-", f"{r.true_loop_collisions}/{r.true_loop_runs}",
                    f"{r.seconds:.0f}", f"{r.seconds / base:.0f}",
                    next((c.why()[:90] for c in r.chains if not c.certified), "-" if r.chains else "no piece"))

@@ -549,6 +549,13 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
             main(["verify", "forest3", "--cells", "--cut-failed", depth])
         assert exc.value.code == 2
     capsys.readouterr()
+    assert main(["verify", "forest3", "--side-cells", "2"]) == 2
+    assert capsys.readouterr().err.strip() == "uavcert verify: error: --side-cells apply only with --cells"
+    for count in ("17", "-1", "two"):
+        with pytest.raises(SystemExit) as exc:
+            main(["verify", "forest3", "--cells", "--side-cells", count])
+        assert exc.value.code == 2
+    capsys.readouterr()
     with pytest.raises(SystemExit) as exc:
         main(["verify", "forest3", "--cells", "--tubes", "round"])
     assert exc.value.code == 2
@@ -575,6 +582,9 @@ def test_cli_tubes_and_cuts_reach_the_region_options(monkeypatch, tmp_path):
     for flags, depth in (([], 1), (["--cut-failed", "0"], 0), (["--cut-failed", "3"], 3)):
         assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
         assert got[-1].cut_depth == depth
+    for flags, count in (([], 2), (["--side-cells", "0"], 0), (["--side-cells", "16"], 16)):
+        assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
+        assert got[-1].side_cells == count
 
 
 # ----------------------------------------------------------------------------- pieces whose tubes cannot be posed

@@ -33,8 +33,8 @@ LIMITS: dict[str, tuple[float, float]] = {
     "slab_length": (0.25, 100.0), "collar": (0.0, 100.0), "gram_margin": (0.0, 1.0),
     "degree": (2, 12), "model_degree": (0, 8), "runs": (1, 20_000), "samples": (10, 200_000),
     "strips": (1, 64), "psi_strips": (1, 64), "max_pieces": (1, 64), "min_runs": (1, 20_000), "split_depth": (0, 6),
-    "cut_depth": (0, 3), "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000), "seed": (0, 2**32 - 1),
-    "domain_rounds": (0, 32), "domain_stop": (0.0, 1.0),
+    "cut_depth": (0, 3), "side_cells": (0, 16), "true_loop": (0, 1_000_000), "coverage_samples": (1, 10_000_000),
+    "seed": (0, 2**32 - 1), "domain_rounds": (0, 32), "domain_stop": (0.0, 1.0),
 }
 """Ranges of the :class:`CellOptions` fields [inclusive]: outside them a program or a sample
 array would not fit in memory (or the slabs would be too short for y to act as a clock)."""
@@ -113,6 +113,16 @@ class CellOptions:
         twice this many cuts deep). Smaller cells' runs stay closer together, so their
         tubes are narrower. None (or 0): never cut. Each cut costs up to four chains (a
         cell that cannot be posed costs about a second).
+    side_cells
+        Where the runs of the boxes left out pass some obstacle on a side that no piece
+        passes it on (a passing class no piece has: the other side of a straddled
+        obstacle), those boxes are cut into octants in x, y and psi, up to
+        :data:`uavcert.pieces.MIXED_CUTS` times, and up to this many pure octants of each
+        such class whose tubes can be posed become pieces (:func:`uavcert.pieces.side_pieces`;
+        one chain each, on top of ``max_pieces``). None (or 0): never. Forests whose boxes
+        left out hold no run of a new class pay one classification of their octants
+        (about 2 s per box on one core); where such runs are mixed in, the mixed octants
+        are classified again (random-k4-s5: 55 s for 3 boxes, no pure octant found).
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
@@ -153,6 +163,7 @@ class CellOptions:
     max_pieces: int = 6
     split_depth: int | None = 2
     cut_depth: int | None = 1
+    side_cells: int | None = 2
     min_runs: int = 10
     trig_degrees: tuple[int, int] = (3, 2)
     gram_margin: float = 1e-6
@@ -176,7 +187,7 @@ class CellOptions:
             lo, hi = LIMITS[name]
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
-        for name in ("split_depth", "cut_depth", "domain_rounds"):
+        for name in ("split_depth", "cut_depth", "side_cells", "domain_rounds"):
             v = getattr(self, name)
             lo, hi = LIMITS[name]
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi):
@@ -402,17 +413,23 @@ class RegionVerification:
         o = self.options
         lines = [f"region certificate ({o.method} method, slabs of {o.slab_length:g} m, degree {o.degree}, "
                  f"collar {o.collar:g} m)"]
+        ini = self.scenario.initial_set
         for i, (ch, seeded) in enumerate(zip(self.chains, self.seeded, strict=True)):
             p = ch.piece
+            ys = "" if (p.lower[1], p.upper[1]) == tuple(ini.y) else f", y [{p.lower[1]:.2f}, {p.upper[1]:.2f}] m"
             what = "cell" if any(p.within(c.piece) for c in self.chains[:i]) else "piece"
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
             seed = " (seeded beside X0)" if seeded else ""
             before = " | ".join(first_reason(e) for e in ch.earlier)
             tubes = f" ({ch.tubes} tubes; before: {before})" if ch.earlier else (
                 f", {ch.tubes} tubes" if len(o.tubes) > 1 else "")
-            lines.append(f"  {what}{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, psi [{p.lower[2]:.3f}, "
+            lines.append(f"  {what}{seed} x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m{ys}, psi [{p.lower[2]:.3f}, "
                          f"{p.upper[2]:.3f}] rad, class {p.side or 'none'}: "
                          f"{len(ch.slabs)} slabs{band}{tubes}: {ch.why()} ({ch.seconds:.0f} s)")
+        proved = sorted({c.piece.side for c in self.chains if c.certified})
+        if proved:
+            lines.append(f"  passing classes of the proved chains (per obstacle L left, R right, - missed): "
+                         f"{', '.join(proved)}")
         if self.dropped:
             vol = sum(float(np.prod(np.subtract(hi, lo))) for lo, hi in self.dropped) / self.scenario.initial_set.volume
             lines.append(f"  {len(self.dropped)} boxes of X0 ({vol:.0%} of its volume) left out: their runs pass some "
@@ -468,8 +485,10 @@ class RegionVerification:
         if "numerical" in status:
             out.append("the solvers stopped on numerical errors (after the retry): --seed N draws other tubes")
         if self.dropped:
+            side = "" if o.side_cells else ("; --side-cells 2 chains cells of them (cut in x, y and psi) for each "
+                                            "passing class that no piece has")
             out.append("boxes of X0 were left out: the pieces of X0 are limited to max_pieces "
-                       f"({o.max_pieces}; CellOptions in the Python API) and to boxes of one passing class")
+                       f"({o.max_pieces}; CellOptions in the Python API) and to boxes of one passing class{side}")
         if self.true_loop_collisions and o.method == "paper":
             out.append("true-loop runs from certified states collided: the local models miss the true loop there; "
                        "the trusted method bounds that miss")

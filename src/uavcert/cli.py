@@ -157,6 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"with --cells: cut each piece of X0 whose chain is not proved into 2 x 2 cells in x and "
                           f"psi and chain them, cutting cells not proved again, up to DEPTH times; 0: never "
                           f"(default {CellOptions().cut_depth or 0}; up to 4 more chains per cut piece)")
+    ver.add_argument("--side-cells", type=_count("side_cells", lowest=0), default=None, metavar="N",
+                     help=f"with --cells: for each passing class that no piece of X0 has (the other side of a "
+                          f"straddled obstacle), chain up to N cells of the boxes left out, cut in x, y and psi; "
+                          f"0: never (default {CellOptions().side_cells or 0})")
 
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
@@ -285,13 +289,14 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     if unused or args.psi_slices != (0.0,):
         print(f"uavcert verify: error: {', '.join(unused or ['--psi-slices'])} does not apply with --cells "
               "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --tubes, "
-              "--cut-failed, --grow-domain, --workers)",
+              "--cut-failed, --side-cells, --grow-domain, --workers)",
               file=sys.stderr)
         return EXIT_USAGE
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
                                  ("collar", args.collar), ("true_loop", args.true_loop),
                                  ("tubes", args.tubes and tuple(args.tubes)), ("domain_rounds", args.grow_domain),
-                                 ("cut_depth", args.cut_failed)) if v is not None}
+                                 ("cut_depth", args.cut_failed), ("side_cells", args.side_cells))
+               if v is not None}
     try:
         opts = CellOptions.preset(args.method, **changes)
     except ValueError as exc:
@@ -327,8 +332,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if args.cells:
         return _cmd_verify_cells(args, scenario)
     only_cells = [f for f, v in (("--slab-length", args.slab_length), ("--tubes", args.tubes),
-                                 ("--grow-domain", args.grow_domain), ("--cut-failed", args.cut_failed))
-                    if v is not None]
+                                 ("--grow-domain", args.grow_domain), ("--cut-failed", args.cut_failed),
+                                 ("--side-cells", args.side_cells)) if v is not None]
     if only_cells:
         print(f"uavcert verify: error: {', '.join(only_cells)} apply only with --cells", file=sys.stderr)
         return EXIT_USAGE

@@ -28,6 +28,7 @@ COUNT_LIMITS = {
     "psi_slices": 100,  # headings in --psi-slices
     "grow_rounds": 32,  # verify --cells --grow-domain
     "cut_depth": int(CELL_LIMITS["cut_depth"][1]),  # verify --cells --cut-failed
+    "side_cells": int(CELL_LIMITS["side_cells"][1]),  # verify --cells --side-cells
 }
 """The largest value of each counted argument (docs/format-additions.md, "Limits")."""
 

@@ -9,6 +9,9 @@ The first stage of the region pipeline (:func:`uavcert.region.verify_region`):
 - :func:`split_unposed`: a piece whose tubes would leave the guarded heading range is
   halved in x; the parts still not posed are cut into 2 x 2 cells in x and psi
   (:func:`quarters`, also used by :func:`uavcert.region.cut_failed`).
+- :func:`side_pieces`: the boxes left out are cut into octants (halves in x, y and psi)
+  in search of the passing classes no piece has (the other side of a straddled obstacle,
+  where that side is a thin wedge of X0); pure octants of such a class become pieces.
 
 Boxes are ``(lower, upper)`` in (x [m], y [m], psi [rad]).
 """
@@ -16,7 +19,8 @@ Boxes are ``(lower, upper)`` in (x [m], y [m], psi [rad]).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +30,8 @@ from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.tubes import chain_faults, piece_corners, plan_tubes
 
-__all__ = ["Box", "passing_pieces", "split_unposed", "quarters", "STRIPS_ENOUGH"]
+__all__ = ["Box", "passing_pieces", "split_unposed", "side_pieces", "quarters", "octants", "STRIPS_ENOUGH",
+           "MIXED_CUTS"]
 
 
 def _sides(side: NDArray[np.int8]) -> list[set[int]]:
@@ -165,9 +170,19 @@ def _posed(scenario: Scenario, piece: Piece, opts: CellOptions) -> bool:
 
     The draws are those of :func:`certify_piece` (every shape is shaped by the same runs).
     """
+    return _tube_width(scenario, piece, opts) is not None
+
+
+def _tube_width(scenario: Scenario, piece: Piece, opts: CellOptions) -> float | None:
+    """The narrowest, over the shapes whose tubes can be posed (:func:`_posed`), of their widest r_x [m]; None: none.
+
+    About half a second (the piece's true-loop runs, as :func:`certify_piece` draws them).
+    """
     tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
                        np.random.default_rng([opts.seed, 11]), opts.tubes)
-    return any(bool(frames) and not chain_faults(scenario, frames, piece.box) for frames in tubes.values())
+    widths = [max(float(f.A[0][0]) for f in frames) for frames in tubes.values()
+              if frames and not chain_faults(scenario, frames, piece.box)]
+    return min(widths) if widths else None
 
 
 def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
@@ -213,3 +228,117 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     out.sort(key=lambda p: -p.volume)
     dropped += [(p.lower, p.upper) for p in out[opts.max_pieces:]]
     return tuple(out[:opts.max_pieces]), tuple(dropped)
+
+
+MIXED_CUTS = 2
+"""How many times :func:`side_pieces` cuts a box left out into its octants, at most."""
+
+
+def octants(box: Box) -> tuple[Box, ...]:
+    """``box`` cut into its 8 octants (halves in x [m], y [m] and psi [rad])."""
+    lo, hi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
+    mid = (lo + hi) / 2
+    out = []
+    for bits in np.ndindex(2, 2, 2):
+        b = np.array(bits, dtype=bool)
+        out.append((tuple(float(v) for v in np.where(b, mid, lo)), tuple(float(v) for v in np.where(b, hi, mid))))
+    return tuple(out)
+
+
+def _unkey(key: str) -> list[set[int]]:
+    """The sides per obstacle of a class key (:func:`_key`): L {-1}, R {+1}, - (missed) {}."""
+    return [{-1} if c == "L" else {1} if c == "R" else set() for c in key]
+
+
+def _octant_keys(job: tuple[Scenario, Box, int, tuple[int, ...]]) -> list[tuple[str | None, list[str]]]:
+    """Per octant of the box (a picklable job): its class key (None: mixed or a run collides) and its runs' keys."""
+    scenario, box, runs, seed = job
+    rng = np.random.default_rng(list(seed))
+    out: list[tuple[str | None, list[str]]] = []
+    for lo, hi in octants(box):
+        starts = np.concatenate([rng.uniform(lo, hi, size=(runs, 3)), piece_corners((np.array(lo), np.array(hi)))])
+        res = split_sides(scenario, starts)
+        if res.side is None:
+            out.append((None, []))
+            continue
+        sides = _sides(res.side)
+        each = [_key(_sides(res.side[i:i + 1])) for i in range(len(starts))]
+        pure = res.crash is None and all(len(x) <= 1 for x in sides)
+        out.append((_key(sides) if pure else None, each))
+    return out
+
+
+@dataclasses.dataclass
+class _Node:
+    box: Box
+    key: str | None = None
+    children: list[_Node] = dataclasses.field(default_factory=list)
+    chosen: bool = False
+
+    def rest(self) -> list[Box]:
+        """The boxes of this node's box not chosen: itself when nothing below it is chosen."""
+        if self.chosen:
+            return []
+        if not self.any_chosen():
+            return [self.box]
+        return [b for c in self.children for b in c.rest()]
+
+    def any_chosen(self) -> bool:
+        return self.chosen or any(c.any_chosen() for c in self.children)
+
+
+def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Piece], opts: CellOptions,
+                run: Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]] | None = None,
+                ) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+    """Pieces of the passing classes that no piece has, cut from the boxes left out; and what stays left out.
+
+    On a straddled forest the other side of an obstacle can be a thin wedge of X0 whose
+    grid cells (cut in x and psi only) are all mixed: on ``forest3-straddled`` 3 % of X0
+    passes obstacle 0 on the right, and only cells that also cut y are pure. Each box left
+    out is cut into its octants (:func:`octants`), each with ``opts.min_runs`` uniform
+    true-loop runs and its 8 corners (seed ``opts.seed``). A class is *new* when it
+    disagrees with every piece's class on some obstacle (it passes that obstacle on a side
+    no piece does). A pure octant of a new class is a candidate; a mixed octant with a run
+    of a new class is cut again, up to :data:`MIXED_CUTS` times. Per new class, up to
+    ``opts.side_cells`` candidates whose tubes can be posed (the check of
+    :func:`split_unposed`) become pieces: the larger first (the first cut's), and among
+    equals those with the narrowest tubes (:func:`_tube_width`; on ``forest3-straddled``
+    the one of nine cells proved had the narrowest, docs/results.md). ``run``: how the
+    boxes' runs are mapped (None: here).
+
+    Returns the new pieces and the boxes still left out (a box with a piece cut from it is
+    replaced by its other octants, so pieces and boxes still partition what was left out).
+    """
+    if not opts.side_cells or not left_out:
+        return (), tuple(left_out)
+    have = [_unkey(p.side) for p in pieces]
+
+    def new(key: str) -> bool:
+        return all(not _agree(_unkey(key), h) for h in have)
+
+    mapper = run or (lambda fn, jobs: [fn(j) for j in jobs])
+    roots = [_Node(b) for b in left_out]
+    level, cands = roots, []
+    for depth in range(MIXED_CUTS):
+        jobs = [(scenario, n.box, opts.min_runs, (opts.seed, 19, depth, i)) for i, n in enumerate(level)]
+        nxt = []
+        for node, found in zip(level, mapper(_octant_keys, jobs), strict=True):
+            node.children = [_Node(b, key) for b, (key, _) in zip(octants(node.box), found, strict=True)]
+            for child, (key, each) in zip(node.children, found, strict=True):
+                if key is not None and new(key):
+                    cands.append(child)
+                elif key is None and any(new(k) for k in each):
+                    nxt.append(child)
+        level = nxt
+    out: list[Piece] = []
+    for key in sorted({str(c.key) for c in cands}):
+        ranked: list[tuple[float, float, int, _Node, Piece]] = []
+        for c in (c for c in cands if c.key == key):
+            piece = Piece(c.box[0], c.box[1], key, opts.min_runs)
+            width = _tube_width(scenario, piece, opts)
+            if width is not None:
+                ranked.append((-piece.volume, width, len(ranked), c, piece))
+        for *_, c, piece in sorted(ranked)[:opts.side_cells]:
+            c.chosen = True
+            out.append(piece)
+    return tuple(out), tuple(b for r in roots for b in r.rest())

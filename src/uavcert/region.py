@@ -8,6 +8,8 @@
    form a piece, and a strip whose runs disagree is left out (the margin around a split
    line). :func:`~uavcert.pieces.split_unposed` halves a piece whose tubes would leave the
    guarded heading range, and cuts what is still not posed into cells.
+   :func:`~uavcert.pieces.side_pieces` (``CellOptions.side_cells``) cuts the boxes left
+   out in x, y and psi and makes pieces of cells of the passing classes no piece has.
 2. :func:`certify_piece` per piece (in parallel through ``mapper``; a single piece's proof
    goes through it slab by slab): tubes from the piece's true-loop runs, a psi' model (and
    band) per slab, the joint SOS program of all slabs (:func:`uavcert.chain.solve_chain`)
@@ -46,7 +48,7 @@ from uavcert.cells import (
 )
 from uavcert.chain import ChainSolution, solve_chain
 from uavcert.chainproof import ChainProof, prove_chain
-from uavcert.pieces import Box, passing_pieces, quarters, split_unposed
+from uavcert.pieces import Box, passing_pieces, quarters, side_pieces, split_unposed
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
 from uavcert.tubes import (
@@ -61,7 +63,7 @@ from uavcert.tubes import (
     slab_sets,
 )
 
-__all__ = ["passing_pieces", "split_unposed", "plan_piece", "certify_piece", "cut_failed", "seed_boxes",
+__all__ = ["passing_pieces", "split_unposed", "side_pieces", "plan_piece", "certify_piece", "cut_failed", "seed_boxes",
            "grow_domain", "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
@@ -383,6 +385,14 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     t0 = time.perf_counter()
     pieces, dropped = passing_pieces(scenario, opts)
     pieces, more = split_unposed(scenario, pieces, opts)
+    if opts.side_cells and dropped:
+        say(f"looking for passing classes no piece has in the {len(dropped)} boxes left out (cut in x, y and psi)")
+        side, dropped = side_pieces(scenario, dropped, pieces, opts, run)
+        pieces += side
+        if side:
+            keys = sorted({p.side for p in side})
+            say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
+                f"{', '.join(keys)} that no piece has")
     dropped += more
     say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class ({len(dropped)} "
         f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "

@@ -77,6 +77,8 @@ def _task_key(payload: Mapping[str, Any]) -> str:
             cells.pop("domain_stop")
         if not cells["cut_depth"]:  # no cuts (None or 0): the keys of the files before cuts stay
             cells.pop("cut_depth")
+        if not cells["side_cells"]:  # no side pieces (None or 0): the keys of the files before them stay
+            cells.pop("side_cells")
         if tuple(cells["tubes"]) == ("fitted",):  # the tubes of the files before tube shapes: their keys stay
             cells.pop("tubes")
         ident["cells"] = cells
