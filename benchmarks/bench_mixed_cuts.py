@@ -40,7 +40,7 @@ from _common import scenario  # noqa: E402
 from uavcert.campaign import process_imap  # noqa: E402
 from uavcert.cells import CellOptions, Piece  # noqa: E402
 from uavcert.obstruction import split_sides  # noqa: E402
-from uavcert.pieces import _key, _posed, _sides, passing_pieces, split_unposed  # noqa: E402
+from uavcert.pieces import _agree, _key, _posed, _sides, _unkey, octants, passing_pieces, split_unposed  # noqa: E402
 from uavcert.region import certify_piece  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
 from uavcert.tubes import chain_faults, piece_corners, plan_tubes  # noqa: E402
@@ -48,16 +48,6 @@ from uavcert.tubes import chain_faults, piece_corners, plan_tubes  # noqa: E402
 FORESTS = ["forest3-straddled", "3:1", "3:2", "4:2", "4:5", "4:7", "5:3", "5:4", "6:4", "6:8", "6:9"]
 
 Box = tuple[np.ndarray, np.ndarray]
-
-
-def octants(lo: np.ndarray, hi: np.ndarray) -> list[Box]:
-    """The 8 halves-in-every-coordinate boxes of [lo, hi]."""
-    mid = (lo + hi) / 2
-    out = []
-    for bits in np.ndindex(2, 2, 2):
-        b = np.array(bits)
-        out.append((np.where(b, mid, lo), np.where(b, hi, mid)))
-    return out
 
 
 def classify(sc: Scenario, box: Box, runs: int, rng: np.random.Generator) -> str | None:
@@ -90,17 +80,17 @@ def row(name: str, opts: CellOptions, depth: int, chain: list[tuple[Scenario, Pi
     over = [(p.lower, p.upper) for p in every[opts.max_pieces:]]
     chained, more = split_unposed(sc, pieces, opts)
     share = lambda boxes: sum(float(np.prod(np.asarray(b) - np.asarray(a))) for a, b in boxes) / vol  # noqa: E731
-    have = {p.side for p in chained}
+    have = [_unkey(p.side) for p in chained]
     rng = np.random.default_rng([opts.seed, 17])
     t1 = time.perf_counter()
     level, cols = mixed, []
     for _ in range(depth):
-        cells = [o for b in level for o in octants(*b)]
+        cells = [(np.asarray(a, float), np.asarray(b, float)) for box in level for a, b in octants(box)]
         keys = [classify(sc, c, opts.min_runs, rng) for c in cells]
         pure = [(c, k) for c, k in zip(cells, keys, strict=True) if k is not None]
         posed = [(c, k) for c, k in pure if _posed(sc, Piece(tuple(c[0]), tuple(c[1]), k, opts.min_runs), opts)]
         classes = sorted({k for _, k in posed})
-        new = [k for k in classes if k not in have]
+        new = [k for k in classes if all(not _agree(_unkey(k), h) for h in have)]  # side_pieces' rule
         chain += [(sc, Piece(tuple(c[0]), tuple(c[1]), k, opts.min_runs)) for c, k in posed if k in new]
         cols.append(f"{share([c for c, _ in pure]):.3f} / {share([c for c, _ in posed]):.3f} "
                     f"({len(posed)} cells; {', '.join(classes) or '-'}; new: {', '.join(new) or '-'})")

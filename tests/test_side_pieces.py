@@ -86,10 +86,44 @@ def test_a_missed_obstacle_agrees_with_either_side(monkeypatch):
     assert pieces.side_pieces(None, [X0], [Piece(X0[0], X0[1], "-L", 40)], OPTS)[0] == ()
     # with a piece R-, the L runs are new: the octants of X0 away from the wedge are pure LL
     new, _ = pieces.side_pieces(None, [X0], [Piece(X0[0], X0[1], "R-", 40)], OPTS.updated(side_cells=16))
-    assert new and all(p.side == "LL" for p in new)
-    assert all(vol((p.lower, p.upper)) == pytest.approx(vol(X0) / 8) for p in new)  # the first cut's, larger
-    # the octants of cut 1 that are pure LL: those with x <= 0.5 or y >= -9 (6 of 8)
-    assert len(new) == 6
+    # the octants of cut 1 that are pure LL: those with x <= 0.5 or y >= -9 (6 of 8); none of cut 2 is
+    # (each touches the wedge's closed faces x = 0.75 or y = -9.5 with a corner)
+    assert len(new) == 6 and all(p.side == "LL" for p in new)
+    assert all(vol((p.lower, p.upper)) == pytest.approx(vol(X0) / 8) for p in new)
+
+
+def test_with_no_piece_every_class_is_new_and_most_caps_them_all(monkeypatch):
+    """No piece at all: LL (cut 1, 6 candidates) and RL (cut 2, 4) are both new, 2 cells each; ``most``
+    caps the total (the classes in sorted order: LL first)."""
+    wedge(monkeypatch)
+    new, rest = pieces.side_pieces(None, [X0], [], OPTS)
+    assert sorted(p.side for p in new) == ["LL", "LL", "RL", "RL"]
+    assert sum(vol(b) for b in rest) + sum(p.volume for p in new) == pytest.approx(vol(X0))
+    capped, _ = pieces.side_pieces(None, [X0], [], OPTS, most=3)
+    assert [p.side for p in capped] == ["LL", "LL", "RL"]
+    assert pieces.side_pieces(None, [X0], [], OPTS, most=0)[0] == ()
+
+
+def test_within_a_cut_the_narrowest_tubes_win_whatever_the_rounding_of_volumes(monkeypatch):
+    """A grid cell of forest3's X0 (x [0, 0.25] m, psi [-0.1, -0.05] rad, from linspace): its second cut's
+    octants have volumes that differ in the last bits. Wedge: R iff x >= 0.125 m and y <= -9.5 m, so the
+    candidates are the 8 octants x in [0.125, 0.25], y in [-10, -9.5] (halves in x, quarters in psi).
+    Stand-in width: the octant's volume, so the narrowest is the one of least rounded volume (a ranking by
+    volume would put it last)."""
+    box = ((0.0, -10.0, -0.1), (0.25, -8.0, -0.05))
+
+    def split_sides(scenario, starts):
+        right = (starts[:, 0] >= 0.125) & (starts[:, 1] <= -9.5)
+        side = np.column_stack([np.where(right, 1, -1), -np.ones(len(starts), dtype=int)]).astype(np.int8)
+        return types.SimpleNamespace(side=side, crash=None)
+
+    monkeypatch.setattr(pieces, "split_sides", split_sides)
+    monkeypatch.setattr(pieces, "_tube_width", lambda sc, p, o: p.volume)
+    cands = [c for o in pieces.octants(box) for c in pieces.octants(o) if c[0][0] >= 0.125 and c[1][1] <= -9.5]
+    assert len(cands) == 8 and len({vol(c) for c in cands}) > 1  # the rounding this test is about
+    want = min(cands, key=vol)
+    new, _ = pieces.side_pieces(None, [box], [Piece(box[0], box[1], "LL", 40)], OPTS.updated(side_cells=1))
+    assert [(p.lower, p.upper) for p in new] == [want]
 
 
 def test_unposable_candidates_are_skipped_and_the_narrowest_tubes_come_first(monkeypatch):

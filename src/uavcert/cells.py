@@ -122,7 +122,7 @@ class CellOptions:
         one chain each, on top of ``max_pieces``). None (or 0): never. Forests whose boxes
         left out hold no run of a new class pay one classification of their octants
         (about 2 s per box on one core); where such runs are mixed in, the mixed octants
-        are classified again (random-k4-s5: 55 s for 3 boxes, no pure octant found).
+        are classified again (random-k4-s5: 55 s for 3 boxes, no pure octant of a new class).
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees

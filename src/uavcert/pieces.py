@@ -251,7 +251,11 @@ def _unkey(key: str) -> list[set[int]]:
 
 
 def _octant_keys(job: tuple[Scenario, Box, int, tuple[int, ...]]) -> list[tuple[str | None, list[str]]]:
-    """Per octant of the box (a picklable job): its class key (None: mixed or a run collides) and its runs' keys."""
+    """Per octant of the box (a picklable job ``(scenario, box, runs, seed)``): its class key and its runs' keys.
+
+    The class key is None where the octant is mixed, a run collides, or no side was
+    recorded; the runs are ``runs`` uniform ones, then the 8 corners.
+    """
     scenario, box, runs, seed = job
     rng = np.random.default_rng(list(seed))
     out: list[tuple[str | None, list[str]]] = []
@@ -262,16 +266,23 @@ def _octant_keys(job: tuple[Scenario, Box, int, tuple[int, ...]]) -> list[tuple[
             out.append((None, []))
             continue
         sides = _sides(res.side)
-        each = [_key(_sides(res.side[i:i + 1])) for i in range(len(starts))]
+        run_keys = [_key(_sides(res.side[i:i + 1])) for i in range(len(starts))]
         pure = res.crash is None and all(len(x) <= 1 for x in sides)
-        out.append((_key(sides) if pure else None, each))
+        out.append((_key(sides) if pure else None, run_keys))
     return out
 
 
 @dataclasses.dataclass
 class _Node:
+    """A box of :func:`side_pieces`' search, with its class, the cut that made it and its octants.
+
+    ``key`` None: mixed, or a box left out; ``depth`` 0: a box left out; ``chosen``: it
+    became a piece.
+    """
+
     box: Box
     key: str | None = None
+    depth: int = 0
     children: list[_Node] = dataclasses.field(default_factory=list)
     chosen: bool = False
 
@@ -289,7 +300,7 @@ class _Node:
 
 def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Piece], opts: CellOptions,
                 run: Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]] | None = None,
-                ) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+                most: int | None = None) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """Pieces of the passing classes that no piece has, cut from the boxes left out; and what stays left out.
 
     On a straddled forest the other side of an obstacle can be a thin wedge of X0 whose
@@ -299,12 +310,13 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
     true-loop runs and its 8 corners (seed ``opts.seed``). A class is *new* when it
     disagrees with every piece's class on some obstacle (it passes that obstacle on a side
     no piece does). A pure octant of a new class is a candidate; a mixed octant with a run
-    of a new class is cut again, up to :data:`MIXED_CUTS` times. Per new class, up to
-    ``opts.side_cells`` candidates whose tubes can be posed (the check of
-    :func:`split_unposed`) become pieces: the larger first (the first cut's), and among
-    equals those with the narrowest tubes (:func:`_tube_width`; on ``forest3-straddled``
-    the one of nine cells proved had the narrowest, docs/results.md). ``run``: how the
-    boxes' runs are mapped (None: here).
+    of a new class is cut again, up to :data:`MIXED_CUTS` times. With no pieces at all,
+    every class is new. Per new class, up to ``opts.side_cells`` candidates whose tubes
+    can be posed (the check of :func:`split_unposed`) become pieces: the first cut's
+    before the second's, and within a cut those with the narrowest tubes
+    (:func:`_tube_width`, about half a second each, in this process); ``most``: at most
+    this many pieces in all (None: no limit). ``run``: how the octants' runs are mapped
+    (None: here).
 
     Returns the new pieces and the boxes still left out (a box with a piece cut from it is
     replaced by its other octants, so pieces and boxes still partition what was left out).
@@ -323,22 +335,23 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
         jobs = [(scenario, n.box, opts.min_runs, (opts.seed, 19, depth, i)) for i, n in enumerate(level)]
         nxt = []
         for node, found in zip(level, mapper(_octant_keys, jobs), strict=True):
-            node.children = [_Node(b, key) for b, (key, _) in zip(octants(node.box), found, strict=True)]
-            for child, (key, each) in zip(node.children, found, strict=True):
+            node.children = [_Node(b, key, depth + 1) for b, (key, _) in zip(octants(node.box), found, strict=True)]
+            for child, (key, run_keys) in zip(node.children, found, strict=True):
                 if key is not None and new(key):
                     cands.append(child)
-                elif key is None and any(new(k) for k in each):
+                elif key is None and any(new(k) for k in run_keys):
                     nxt.append(child)
         level = nxt
     out: list[Piece] = []
     for key in sorted({str(c.key) for c in cands}):
-        ranked: list[tuple[float, float, int, _Node, Piece]] = []
+        ranked: list[tuple[int, float, int, _Node, Piece]] = []
         for c in (c for c in cands if c.key == key):
             piece = Piece(c.box[0], c.box[1], key, opts.min_runs)
             width = _tube_width(scenario, piece, opts)
-            if width is not None:
-                ranked.append((-piece.volume, width, len(ranked), c, piece))
-        for *_, c, piece in sorted(ranked)[:opts.side_cells]:
+            if width is not None:  # by cut, not by volume: octants of one cut differ in volume by rounding
+                ranked.append((c.depth, width, len(ranked), c, piece))
+        room = opts.side_cells if most is None else min(opts.side_cells, most - len(out))
+        for *_, c, piece in sorted(ranked)[:max(room, 0)]:
             c.chosen = True
             out.append(piece)
     return tuple(out), tuple(b for r in roots for b in r.rest())

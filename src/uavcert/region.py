@@ -387,7 +387,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     pieces, more = split_unposed(scenario, pieces, opts)
     if opts.side_cells and dropped:
         say(f"looking for passing classes no piece has in the {len(dropped)} boxes left out (cut in x, y and psi)")
-        side, dropped = side_pieces(scenario, dropped, pieces, opts, run)
+        side, dropped = side_pieces(scenario, dropped, pieces, opts, run, most=_room(scenario, (), opts) - len(pieces))
         pieces += side
         if side:
             keys = sorted({p.side for p in side})
