@@ -257,7 +257,8 @@ def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
         answer = "proved" if ch.certified else ch.why()
         p = ch.piece
         in_x0 = p.overlap(ini.lower, ini.upper)
-        what, where = (("chain", f"{in_x0 / ini.volume:.1%} of X0") if in_x0 > 0 else
+        share = in_x0 / ini.volume
+        what, where = (("chain", f"{share:.1%} of X0" if share >= 1e-3 else f"{share:.3%} of X0") if in_x0 > 0 else
                        ("seeded chain", f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, "
                                         f"psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad"))
         say(f"{what} {len(chains)}/{len(pieces)} (class {p.side}, {where}): {answer} ({ch.seconds:.0f} s)")
