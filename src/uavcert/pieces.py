@@ -344,14 +344,16 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
         level = nxt
     out: list[Piece] = []
     for key in sorted({str(c.key) for c in cands}):
+        room = opts.side_cells if most is None else min(opts.side_cells, most - len(out))
+        if room <= 0:  # the file is full: no tube to plan
+            break
         ranked: list[tuple[int, float, int, _Node, Piece]] = []
         for c in (c for c in cands if c.key == key):
             piece = Piece(c.box[0], c.box[1], key, opts.min_runs)
             width = _tube_width(scenario, piece, opts)
             if width is not None:  # by cut, not by volume: octants of one cut differ in volume by rounding
                 ranked.append((c.depth, width, len(ranked), c, piece))
-        room = opts.side_cells if most is None else min(opts.side_cells, most - len(out))
-        for *_, c, piece in sorted(ranked)[:max(room, 0)]:
+        for *_, c, piece in sorted(ranked)[:room]:
             c.chosen = True
             out.append(piece)
     return tuple(out), tuple(b for r in roots for b in r.rest())
