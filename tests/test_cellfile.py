@@ -220,3 +220,51 @@ def test_trusted_file_retests_every_band(tmp_path):
     assert sum("fresh states beyond it" in line for line in res.derived) == sum(len(c.slabs) for c in r.chains)
     bad = _tampered(path, tmp_path, lambda d: d["proof"]["chains"][0]["slabs"][0].update(band=0.0))
     assert not check_region_certificate(bad, samples=3000, seed=4).ok
+
+
+def _two_chains(answers, tmp_path):
+    """A verified file of two chains: all of X0, and its right half again (a second piece, index 1)."""
+    r, part = answers[0], answers[2]
+    both = dataclasses.replace(r, chains=(r.chains[0], part.chains[0]))
+    return write_region_certificate(both, tmp_path / "two.json")
+
+
+def test_a_process_pool_re_proves_the_chains_with_the_same_answer(answers, tmp_path):
+    from uavcert.campaign import process_imap
+
+    path = _two_chains(answers, tmp_path)
+    calls, lines = [], []
+
+    def counting_map(fn, jobs):
+        calls.append(len(jobs))
+        return map(fn, jobs)
+
+    serial = check_region_certificate(path, samples=3000, seed=5, mapper=counting_map, progress=lines.append)
+    pooled = check_region_certificate(path, samples=3000, seed=5, mapper=process_imap(2))
+    assert calls == [2] and len(lines) == 2 and lines[1].startswith("chain 2/2:") and "proved" in lines[1]
+    assert serial.verified and pooled.verified, (serial.reasons, pooled.reasons)
+    assert (serial.chains, serial.slabs, serial.cells) == (pooled.chains, pooled.slabs, pooled.cells) == (
+        2, sum(len(ch.slabs) for ch in (answers[0].chains[0], answers[2].chains[0])), serial.cells)
+    assert serial.coverage == pooled.coverage and serial.derived == pooled.derived
+    # a nudged coefficient in the second chain fails in the pool as in this process, for the same reason
+    bad = _tampered(path, tmp_path, lambda d: _nudge(d, "proof", "chains", 1, "slabs", 0, "barrier",
+                                                      "coefficients", 3))
+    one = check_region_certificate(bad, samples=3000, seed=5)
+    two = check_region_certificate(bad, samples=3000, seed=5, mapper=process_imap(2))
+    assert not one.ok and one.reasons == two.reasons and any("chain 1" in r for r in two.reasons)
+
+
+def test_a_malformed_chain_raises_the_same_error_from_a_worker(answers, tmp_path):
+    from uavcert.campaign import process_imap
+
+    path = _two_chains(answers, tmp_path)
+    broken = _tampered(path, tmp_path, lambda d: d["proof"]["chains"][1]["slabs"][0].pop("frame"))
+    with pytest.raises(CertificateError, match=r"chains\[1\]\.slabs\[0\]\.frame"):
+        check_region_certificate(broken, mapper=process_imap(2))
+    assert main(["check", str(broken), "--workers", "2"]) == 2
+
+
+def test_check_workers_must_be_a_positive_count(answers, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["check", str(answers[1]), "--workers", "0"])
+    assert e.value.code == 2 and "--workers" in capsys.readouterr().err

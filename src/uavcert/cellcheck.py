@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -84,7 +85,8 @@ class RegionCheck:
 
     def summary_lines(self) -> list[str]:
         """What was re-proved and re-derived, one line each."""
-        return [f"{self.chains} chains, {self.slabs} slabs re-proved exactly ({self.exact_seconds:.2f} s); "
+        return [f"{self.chains} chains, {self.slabs} slabs re-proved exactly ({self.exact_seconds:.2f} s of exact "
+                f"proofs, summed over the chains); "
                 f"{self.cells} cells checked against them", *self.derived]
 
 
@@ -247,8 +249,18 @@ def _covers(boxes: list[tuple[np.ndarray, np.ndarray]], lo: np.ndarray, hi: np.n
     return True
 
 
-def check_region_certificate(path: str | Path, samples: int = 20000, seed: int = 0) -> RegionCheck:
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
+"""A ``map``-like function (``map`` itself, or :func:`uavcert.campaign.process_imap`)."""
+
+
+def check_region_certificate(path: str | Path, samples: int = 20000, seed: int = 0, mapper: Mapper | None = None,
+                             progress: Callable[[str], None] | None = None) -> RegionCheck:
     """Re-check a region file from the file alone; see the module docstring.
+
+    Each chain is re-proved by one call of ``mapper`` (default: the built-in ``map``, in this
+    process); a process pool re-proves chains side by side with the same answer, since each
+    chain's band re-test draws from its own seed (``[seed, 2, chain]``). ``progress`` gets a
+    line per re-proved chain, in the file's order.
 
     Raises
     ------
@@ -258,12 +270,28 @@ def check_region_certificate(path: str | Path, samples: int = 20000, seed: int =
     name = Path(path).name
     try:
         with np.errstate(all="ignore"):
-            return _check(path, name, samples, seed)
+            return _check(path, name, samples, seed, mapper or map, progress or (lambda msg: None))
     except CertificateError:
         raise
     except (ArithmeticError, ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError,
             MemoryError) as exc:
         raise CertificateError(name, "proof", f"cannot be checked ({type(exc).__name__}: {str(exc)[:200]})") from None
+
+
+def _chain_job(job: tuple) -> tuple[list[str], list[str], set[str], tuple | None, int, float]:
+    """:func:`_chain` of one ``(chain, index, scenario, normalization, options, cells, seed, name)``."""
+    ch, ci, scenario, nz, opts, cells, seed, name = job
+    with np.errstate(all="ignore"):
+        return _chain(ch, ci, scenario, nz, opts, cells, np.random.default_rng([seed, 2, ci]), name)
+
+
+def _chain_cells(ch: Any, cells: dict[str, Any]) -> dict[str, Any]:
+    """The cells whose ids name the chain's piece (all a chain can back; a worker gets only these)."""
+    index = ch.get("index") if isinstance(ch, dict) else None
+    if isinstance(index, bool) or not isinstance(index, int):
+        return {}
+    prefix = cell_id(index, 0).removesuffix("0")
+    return {cid: c for cid, c in cells.items() if cid.startswith(prefix)}
 
 
 def _chain(ch: Any, ci: int, scenario: Scenario, nz: Normalization, opts: dict[str, Any], cells: dict[str, Any],
@@ -364,7 +392,8 @@ def _coverage_and_status(data: dict[str, Any], scenario: Scenario, proved_boxes:
     return reasons, note, est
 
 
-def _check(path: str | Path, name: str, samples: int, seed: int) -> RegionCheck:
+def _check(path: str | Path, name: str, samples: int, seed: int, mapper: Mapper,
+           say: Callable[[str], None]) -> RegionCheck:
     t0 = time.perf_counter()
     data = read_region_certificate(path)
     reasons: list[str] = []
@@ -382,8 +411,10 @@ def _check(path: str | Path, name: str, samples: int, seed: int) -> RegionCheck:
     backed: set[str] = set()
     proved_boxes = []
     n_slabs, exact_s = 0, 0.0
-    for ci, ch in enumerate(chains):
-        why, notes, ids, box, n, sec = _chain(ch, ci, scenario, nz, opts, cells, rng, name)
+    jobs = [(ch, ci, scenario, nz, opts, _chain_cells(ch, cells), seed, name) for ci, ch in enumerate(chains)]
+    for ci, (why, notes, ids, box, n, sec) in enumerate(mapper(_chain_job, jobs)):
+        say(f"chain {ci + 1}/{len(chains)}: {n} slabs, {'proved' if box is not None else 'not proved'} "
+            f"({sec:.1f} s exact)")
         reasons += why
         derived += notes
         backed |= ids

@@ -166,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("certificate", type=Path, help="certificate.json")
     chk.add_argument("--seed", type=_nonneg_int, default=None,
                      help="seed of the statistical re-test of the psi' band (default: a fresh one, printed)")
+    chk.add_argument("--workers", type=_count("workers"), default=None,
+                     help="worker processes that re-prove a region file's chains side by side (default: all "
+                          "cores; the answer is the same with any number)")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
@@ -383,10 +386,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 def _cmd_check_region(args: argparse.Namespace) -> int:
     """``uavcert check`` of a ``uavcert.certificate/2`` region file: exit 0 only when verified and all passes."""
+    from uavcert.campaign import process_imap
     from uavcert.cellcheck import check_region_certificate
 
     seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**32)  # type: ignore[operator]
-    res = check_region_certificate(args.certificate, seed=seed)
+    res = check_region_certificate(args.certificate, seed=seed, mapper=process_imap(args.workers),
+                                   progress=lambda msg: print(f"  .. {msg}", file=sys.stderr, flush=True))
     print(f"{args.certificate}: region file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s "
           f"(seed {seed})")
     for line in res.summary_lines():

@@ -38,6 +38,10 @@ class ScenarioError(UavcertError, ValueError):
         self.reason = reason
         super().__init__(f"{path}: {field}: {reason}" if field else f"{path}: {reason}")
 
+    def __reduce__(self) -> tuple:
+        """Pickle by the three fields (an error raised in a worker process reaches the parent whole)."""
+        return (type(self), (self.path, self.field, self.reason))
+
 
 class SolverError(UavcertError, RuntimeError):
     """An optimisation back end is missing, unusable or failed unexpectedly."""
@@ -58,6 +62,10 @@ class CertificateError(UavcertError, ValueError):
         self.reason = reason
         super().__init__(f"{path}: {field}: {reason}" if field else f"{path}: {reason}")
 
+    def __reduce__(self) -> tuple:
+        """Pickle by the three fields (an error raised in a worker process reaches the parent whole)."""
+        return (type(self), (self.path, self.field, self.reason))
+
 
 class UsageError(UavcertError, ValueError):
     """A command-line argument that cannot work (an ``--out`` that is a file, a solver that is missing).
@@ -75,3 +83,7 @@ class UsageError(UavcertError, ValueError):
         self.value = value
         self.reason = reason
         super().__init__(f"{option} {value}: {reason}")
+
+    def __reduce__(self) -> tuple:
+        """Pickle by the three fields (as :class:`ScenarioError`)."""
+        return (type(self), (self.option, self.value, self.reason))
