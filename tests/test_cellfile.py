@@ -268,3 +268,19 @@ def test_check_workers_must_be_a_positive_count(answers, capsys):
     with pytest.raises(SystemExit) as e:
         main(["check", str(answers[1]), "--workers", "0"])
     assert e.value.code == 2 and "--workers" in capsys.readouterr().err
+
+
+def test_the_checker_is_picked_from_the_leading_format_or_the_whole_file(answers, tmp_path, capsys):
+    from uavcert.cellfile import leading_format
+
+    assert leading_format(answers[1]) == FORMAT
+    v1 = tmp_path / "v1.json"
+    v1.write_text('{\n "format": "uavcert.certificate/1",\n "status": "verified"}')
+    assert leading_format(v1) == "uavcert.certificate/1"
+    data = json.loads(answers[1].read_text())
+    late = tmp_path / "late.json"  # the format key last: found by reading the whole file
+    late.write_text(json.dumps({**{k: v for k, v in data.items() if k != "format"}, "format": data["format"]}))
+    assert leading_format(late) is None and leading_format(tmp_path / "missing.json") is None
+    assert main(["check", str(late), "--seed", "3", "--workers", "1"]) == 0
+    assert "region file says 'verified'" in capsys.readouterr().out
+    assert main(["check", str(tmp_path / "missing.json")]) == 2

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from uavcert.errors import CertificateError
@@ -279,3 +279,70 @@ def test_random_leaf_mutations_never_crash(paper_data, tmp_path, data):
         assert isinstance(res.ok, bool)
 
 
+
+
+def _reference_ok(v: Any, depth: int = 0) -> bool:
+    """The bounds of a certificate's JSON tree, written from their definition (recursive; small trees only)."""
+    from uavcert.certificate import MAX_DEPTH, MAX_MAGNITUDE, MAX_STRING, _Literal
+
+    if depth > MAX_DEPTH:
+        return False
+    if isinstance(v, dict):
+        return all(_reference_ok(x, depth + 1) for x in v.values())
+    if isinstance(v, list):
+        return all(_reference_ok(x, depth + 1) for x in v)
+    if v is None or isinstance(v, bool):
+        return True
+    if isinstance(v, _Literal):
+        return False
+    if isinstance(v, float):
+        return math.isfinite(v) and abs(v) <= MAX_MAGNITUDE
+    if isinstance(v, int):
+        return abs(v) <= MAX_MAGNITUDE
+    return isinstance(v, str) and len(v) <= MAX_STRING
+
+
+def _json_leaves():
+    from uavcert.certificate import MAX_STRING, _Literal
+
+    return st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e30, -1e30, 1.0000001e30]),
+                     st.integers(-10**31, 10**31), st.booleans(), st.none(), st.text(max_size=5),
+                     st.just("a" * (MAX_STRING + 1)), st.just(_Literal("NaN")), st.just(_Literal("9" * 400)))
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.recursive(_json_leaves(), lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=3), kids,
+                                                                                          max_size=4),
+                    max_leaves=30), st.integers(0, 34))
+@example([1.0, float("nan")], 0)
+@example({"a": [2.0, {"b": float("-inf")}]}, 1)
+@example([0.5, 10**31], 2)
+@example([True, None, "x" * 100_001], 0)
+def test_the_fast_tree_test_agrees_with_the_definition(tree, wrap):
+    """validate_tree's fast pass (and its naming pass) accept exactly the trees the definition accepts."""
+    from uavcert.certificate import _tree_ok, validate_tree
+
+    for _ in range(wrap):  # also trees that reach the depth limit
+        tree = [tree]
+    ok = _reference_ok(tree)
+    assert _tree_ok(tree) == ok
+    if ok:
+        validate_tree(tree, "t.json")
+    else:
+        with pytest.raises(CertificateError):
+            validate_tree(tree, "t.json")
+
+
+def test_the_depth_limit_is_exact():
+    from uavcert.certificate import MAX_DEPTH, validate_tree
+
+    for depth, ok in ((MAX_DEPTH, True), (MAX_DEPTH + 1, False)):  # a leaf at path length depth
+        tree: Any = 1.0
+        for _ in range(depth):
+            tree = {"k": tree}
+        assert _reference_ok(tree) == ok
+        if ok:
+            validate_tree(tree, "t.json")
+        else:
+            with pytest.raises(CertificateError, match="nested deeper than"):
+                validate_tree(tree, "t.json")

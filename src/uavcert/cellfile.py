@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,7 @@ from uavcert.rational import RationalPolynomial, gram_to_json, to_rational
 from uavcert.scenario import Scenario
 from uavcert.tubes import Frame, slab_field, substitute
 
-__all__ = ["FORMAT", "STATUSES", "OPTION_KEYS", "region_certificate_dict", "write_region_certificate",
+__all__ = ["FORMAT", "STATUSES", "OPTION_KEYS", "leading_format", "region_certificate_dict", "write_region_certificate",
            "read_region_certificate", "certified_states", "cell_id", "w_of_z", "z_bounds", "box_slack",
            "exact_tube_region", "exact_barrier_z", "stored_below", "stored_above", "sos_label"]
 
@@ -277,6 +278,24 @@ def write_region_certificate(r: RegionVerification, path: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------------- reading
+
+_LEADING_FORMAT = re.compile(rb'\A\s*\{\s*"format"\s*:\s*"([A-Za-z0-9._/-]{1,64})"')
+
+
+def leading_format(path: str | Path) -> str | None:
+    """The ``format`` of a JSON file whose first key it is (as uavcert writes them), from its first bytes; else None.
+
+    Lets ``uavcert check`` pick the checker without parsing a large file twice; None (also
+    for a file that cannot be opened) means: read the whole file to find out. The checker
+    then reads the file itself and refuses a format other than its own.
+    """
+    try:
+        with open(path, "rb") as f:
+            m = _LEADING_FORMAT.match(f.read(256))
+    except OSError:
+        return None
+    return m.group(1).decode() if m else None
+
 
 def read_region_certificate(path: str | Path) -> dict[str, Any]:
     """Read a ``uavcert.certificate/2`` file; one-line CertificateError (file, field) if it is not one."""

@@ -338,11 +338,40 @@ def _field(path: tuple[str | int, ...]) -> str:
     return "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in path).lstrip(".")
 
 
+def _tree_ok(data: Any) -> bool:
+    """Whether :func:`validate_tree` passes, without naming anything (a pass over the floats, several times faster)."""
+    stack: list[tuple[int, Any]] = [(0, data)]
+    while stack:
+        depth, v = stack.pop()
+        if type(v) is dict:
+            v = list(v.values())
+        if type(v) is list:
+            if v and depth >= MAX_DEPTH:  # its items lie deeper than MAX_DEPTH
+                return False
+            for x in v:
+                if type(x) is float:
+                    if not abs(x) <= MAX_MAGNITUDE:  # also NaN
+                        return False
+                elif type(x) is dict or type(x) is list:
+                    stack.append((depth + 1, x))
+                elif _bad_leaf(x) is not None:
+                    return False
+        elif _bad_leaf(v) is not None:
+            return False
+    return True
+
+
 def validate_tree(data: Any, name: str) -> None:
     """Every leaf a finite number of bounded size, a bounded string, a bool or null; nesting bounded.
 
     Raises CertificateError naming the first offending field (iterative: no recursion).
     """
+    if not _tree_ok(data):
+        _name_first_fault(data, name)
+
+
+def _name_first_fault(data: Any, name: str) -> None:
+    """Raise CertificateError at the first offending field of ``data`` (keeping every path: slow on large files)."""
     stack: list[tuple[tuple[str | int, ...], Any]] = [((), data)]
     while stack:
         path, v = stack.pop()

@@ -410,11 +410,12 @@ def _cmd_check_region(args: argparse.Namespace) -> int:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from uavcert.cellfile import FORMAT as REGION_FORMAT
-    from uavcert.cellfile import REGION_MAX_FILE_BYTES
+    from uavcert.cellfile import REGION_MAX_FILE_BYTES, leading_format
     from uavcert.certificate import read_json_bounded
     from uavcert.recheck import check_certificate
 
-    if read_json_bounded(args.certificate, REGION_MAX_FILE_BYTES).get("format") == REGION_FORMAT:
+    fmt = leading_format(args.certificate) or read_json_bounded(args.certificate, REGION_MAX_FILE_BYTES).get("format")
+    if fmt == REGION_FORMAT:
         return _cmd_check_region(args)
     res = check_certificate(args.certificate, band_seed=args.seed)
     print(f"{args.certificate}: file says {res.stated_status!r}; re-checked in {res.seconds:.2f} s")
