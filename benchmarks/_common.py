@@ -39,3 +39,11 @@ def first_piece(sc: Scenario, opts: CellOptions) -> Piece | None:
     """The largest piece ``verify_region`` chains (``passing_pieces``, then ``split_unposed``); None: no piece."""
     pieces, _ = split_unposed(sc, passing_pieces(sc, opts)[0], opts)
     return pieces[0] if pieces else None
+
+
+def print_ratios(what: str, best: dict[str, float]) -> None:
+    """A markdown table of best times [s], each as a ratio to the first (the baseline run in the same process)."""
+    base = next(iter(best.values()))
+    print(f"| {what} | time [s] | x baseline |\n|---|---|---|")
+    for name, t in best.items():
+        print(f"| {name} | {t:.2f} | {t / base:.2f} |")

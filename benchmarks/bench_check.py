@@ -18,6 +18,8 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from _common import print_ratios  # noqa: E402
+
 from uavcert.campaign import process_imap  # noqa: E402
 from uavcert.cellcheck import check_region_certificate  # noqa: E402
 
@@ -42,9 +44,7 @@ def main() -> None:
     assert all(a == base for a in answers.values()), "the answers differ"
     ok, _, slabs, coverage = base
     print(f"{args.file}: {'every check passed' if ok else 'a check failed'}; {slabs} slabs, coverage {coverage:.3f}")
-    print("| re-proved in | time [s] | x baseline |\n|---|---|---|")
-    for name, _ in runs:
-        print(f"| {name} | {best[name]:.1f} | {best[name] / best[runs[0][0]]:.2f} |")
+    print_ratios("re-proved in", best)
 
 
 if __name__ == "__main__":

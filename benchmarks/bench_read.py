@@ -16,6 +16,8 @@ import json
 import time
 from pathlib import Path
 
+from _common import print_ratios
+
 from uavcert.certificate import _Literal, _name_first_fault, _parse_int, validate_tree
 
 
@@ -36,9 +38,7 @@ def main() -> None:
             fn(data, Path(args.file).name)
             best[name] = min(best[name], time.perf_counter() - t0)
     print(f"{args.file}: {len(text) / 2**20:.0f} MiB, json.loads {parse:.1f} s")
-    print("| bounds test | time [s] | x baseline |\n|---|---|---|")
-    for name, _ in runs:
-        print(f"| {name} | {best[name]:.2f} | {best[name] / best[runs[0][0]]:.2f} |")
+    print_ratios("bounds test", best)
 
 
 if __name__ == "__main__":
