@@ -229,10 +229,25 @@ def _two_chains(answers, tmp_path):
     return write_region_certificate(both, tmp_path / "two.json")
 
 
-def test_a_process_pool_re_proves_the_chains_with_the_same_answer(answers, tmp_path):
+@pytest.fixture(scope="module")
+def trusted_two(tmp_path_factory):
+    """A trusted file of two chains (all of X0 and its right half): its band re-tests draw from the chains' seeds."""
+    from uavcert.region import certify_piece, verify_region
+
+    sc, opts = _scenario(), OPTS.updated(method="trusted")
+    r = verify_region(sc, opts)
+    lo = sc.initial_set.lower.copy()
+    lo[0] = 0.0
+    half = certify_piece((sc, Piece(tuple(lo), tuple(sc.initial_set.upper), "", 30), opts))
+    assert r.status == "verified" and half.certified
+    both = dataclasses.replace(r, chains=(r.chains[0], half))
+    return write_region_certificate(both, tmp_path_factory.mktemp("trusted2") / "two.json")
+
+
+def test_a_process_pool_re_proves_the_chains_with_the_same_answer(trusted_two, tmp_path):
     from uavcert.campaign import process_imap
 
-    path = _two_chains(answers, tmp_path)
+    path = trusted_two
     calls, lines = [], []
 
     def counting_map(fn, jobs):
@@ -243,9 +258,13 @@ def test_a_process_pool_re_proves_the_chains_with_the_same_answer(answers, tmp_p
     pooled = check_region_certificate(path, samples=3000, seed=5, mapper=process_imap(2))
     assert calls == [2] and len(lines) == 2 and lines[1].startswith("chain 2/2:") and "proved" in lines[1]
     assert serial.verified and pooled.verified, (serial.reasons, pooled.reasons)
-    assert (serial.chains, serial.slabs, serial.cells) == (pooled.chains, pooled.slabs, pooled.cells) == (
-        2, sum(len(ch.slabs) for ch in (answers[0].chains[0], answers[2].chains[0])), serial.cells)
+    n_slabs = sum(len(ch["slabs"]) for ch in read_region_certificate(path)["proof"]["chains"])
+    assert (serial.chains, serial.slabs) == (pooled.chains, pooled.slabs) == (2, n_slabs)
+    # the band re-tests' notes (their fresh samples' errors) are the same only if each chain draws from its own seed
+    assert sum("fresh states beyond it" in line for line in pooled.derived) == n_slabs
     assert serial.coverage == pooled.coverage and serial.derived == pooled.derived
+    other = check_region_certificate(path, samples=3000, seed=6, mapper=process_imap(2))
+    assert other.verified and other.derived != pooled.derived  # another seed: other fresh samples
     # a nudged coefficient in the second chain fails in the pool as in this process, for the same reason
     bad = _tampered(path, tmp_path, lambda d: _nudge(d, "proof", "chains", 1, "slabs", 0, "barrier",
                                                       "coefficients", 3))
@@ -262,6 +281,23 @@ def test_a_malformed_chain_raises_the_same_error_from_a_worker(answers, tmp_path
     with pytest.raises(CertificateError, match=r"chains\[1\]\.slabs\[0\]\.frame"):
         check_region_certificate(broken, mapper=process_imap(2))
     assert main(["check", str(broken), "--workers", "2"]) == 2
+
+
+def test_a_dead_worker_is_a_one_line_error(answers):
+    from concurrent.futures.process import BrokenProcessPool
+
+    def dying(fn, jobs):
+        raise BrokenProcessPool("a process in the process pool was terminated abruptly")
+
+    with pytest.raises(CertificateError, match="a worker process died"):
+        check_region_certificate(answers[1], mapper=dying)
+
+
+def test_options_beyond_the_verifiers_bounds_are_refused(answers, tmp_path):
+    for key, value in (("degree", 99), ("trig_degrees", [3, 40]), ("gram_margin", 5.0)):
+        bad = _tampered(answers[1], tmp_path, lambda d: d["proof"]["options"].update({key: value}))  # noqa: B023
+        with pytest.raises(CertificateError, match=rf"proof\.options: {key}"):
+            check_region_certificate(bad)
 
 
 def test_check_workers_must_be_a_positive_count(answers, capsys):

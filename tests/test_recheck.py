@@ -9,6 +9,7 @@ ones computed here independently.
 
 from __future__ import annotations
 
+import collections
 import copy
 import json
 import math
@@ -318,6 +319,7 @@ def _json_leaves():
 @example({"a": [2.0, {"b": float("-inf")}]}, 1)
 @example([0.5, 10**31], 2)
 @example([True, None, "x" * 100_001], 0)
+@example(collections.OrderedDict(a=float("nan")), 1)  # subclasses of dict and list are walked too
 def test_the_fast_tree_test_agrees_with_the_definition(tree, wrap):
     """validate_tree's fast pass (and its naming pass) accept exactly the trees the definition accepts."""
     from uavcert.certificate import _tree_ok, validate_tree

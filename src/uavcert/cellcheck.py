@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import BrokenExecutor
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -40,7 +41,7 @@ from uavcert.cellfile import (
     sos_label,
     z_bounds,
 )
-from uavcert.cells import METHODS
+from uavcert.cells import METHODS, CellOptions
 from uavcert.chainproof import prove_chain
 from uavcert.errors import CertificateError
 from uavcert.polynomial import Normalization, Polynomial
@@ -111,10 +112,15 @@ def _options(proof: dict[str, Any], name: str) -> dict[str, Any]:
     trig = po["trig_degrees"]
     if not (isinstance(trig, list) and len(trig) == 2):
         raise CertificateError(name, "proof.options.trig_degrees", "must be two integers")
-    return {"method": po["method"], "degree": _int(po["degree"], name, "proof.options.degree", 1),
+    opts = {"method": po["method"], "degree": _int(po["degree"], name, "proof.options.degree", 1),
             "collar": _num(po["collar"], name, "proof.options.collar", 0.0),
             "trig_degrees": tuple(_int(t, name, "proof.options.trig_degrees", 0) for t in trig),
             "gram_margin": _num(po["gram_margin"], name, "proof.options.gram_margin", 0.0)}
+    try:  # the bounds uavcert verify keeps to (a degree of 99 would build programs without end)
+        CellOptions(**opts)
+    except ValueError as exc:
+        raise CertificateError(name, "proof.options", str(exc)) from None
+    return opts
 
 
 def _exact_gram(rows: Any, name: str, where: str) -> list[list[Fraction]] | None:
@@ -276,6 +282,9 @@ def check_region_certificate(path: str | Path, samples: int = 20000, seed: int =
     except (ArithmeticError, ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError,
             MemoryError) as exc:
         raise CertificateError(name, "proof", f"cannot be checked ({type(exc).__name__}: {str(exc)[:200]})") from None
+    except BrokenExecutor:
+        raise CertificateError(name, "proof", "cannot be checked: a worker process died (out of memory?); try "
+                               "--workers 1") from None
 
 
 def _chain_job(job: tuple) -> tuple[list[str], list[str], set[str], tuple | None, int, float]:

@@ -287,7 +287,8 @@ def leading_format(path: str | Path) -> str | None:
 
     Lets ``uavcert check`` pick the checker without parsing a large file twice; None (also
     for a file that cannot be opened) means: read the whole file to find out. The checker
-    then reads the file itself and refuses a format other than its own.
+    then reads the file itself and refuses a format other than its own (so a file that
+    names two formats, the first key and a later duplicate, fails with a one-line error).
     """
     try:
         with open(path, "rb") as f:

@@ -343,16 +343,16 @@ def _tree_ok(data: Any) -> bool:
     stack: list[tuple[int, Any]] = [(0, data)]
     while stack:
         depth, v = stack.pop()
-        if type(v) is dict:
+        if isinstance(v, dict):
             v = list(v.values())
-        if type(v) is list:
+        if isinstance(v, list):
             if v and depth >= MAX_DEPTH:  # its items lie deeper than MAX_DEPTH
                 return False
             for x in v:
                 if type(x) is float:
                     if not abs(x) <= MAX_MAGNITUDE:  # also NaN
                         return False
-                elif type(x) is dict or type(x) is list:
+                elif isinstance(x, (dict, list)):
                     stack.append((depth + 1, x))
                 elif _bad_leaf(x) is not None:
                     return False
@@ -368,6 +368,7 @@ def validate_tree(data: Any, name: str) -> None:
     """
     if not _tree_ok(data):
         _name_first_fault(data, name)
+        raise CertificateError(name, "", "out of bounds")  # the two passes disagree: fail closed
 
 
 def _name_first_fault(data: Any, name: str) -> None:
