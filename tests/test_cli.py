@@ -24,8 +24,11 @@ def test_simulate_prints_counts_and_writes_the_figure(tmp_path, capsys):
 
 def test_scenarios_lists_builtins(capsys):
     assert main(["scenarios"]) == 0
-    out = capsys.readouterr().out
-    assert "forest3" in out and "corridor" in out
+    lines = capsys.readouterr().out.splitlines()
+    from uavcert.scenario import builtin_names
+
+    assert [x.split()[0] for x in lines] == list(builtin_names())
+    assert len({x.index(" obstacles") for x in lines}) == 1  # one column, however long the names
 
 
 def test_scenario_random_writes_a_loadable_reproducible_file(tmp_path, capsys):
@@ -89,6 +92,9 @@ def test_counts_and_numbers_are_bounded_at_argument_time(capsys):
         (["simulate", "corridor", "--dt", "nan"], "argument --dt: must be a positive number"),
         (["scenario", "random", "--obstacles", "1001", "--seed", "1"], "argument --obstacles: must be <= 1000"),
         (["verify", "corridor", "--degree", "22"], "argument --degree: must be <= 20"),
+        (["verify", "corridor", "--degree", "3"], "argument --degree: must be even, got 3"),
+        (["verify", "corridor", "--degree", "0"], "argument --degree: must be >= 2, got 0"),
+        (["check", "c.json", "--workers", "0"], "argument --workers: must be >= 1, got 0"),
         (["verify", "corridor", "--q-degree", "21"], "argument --q-degree: must be <= 20"),
         (["verify", "corridor", "--alternate", "101"], "argument --alternate: must be <= 100"),
         (["verify", "corridor", "--workers", "1025"], "argument --workers: must be <= 1024"),

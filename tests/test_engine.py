@@ -27,6 +27,17 @@ def test_find_barrier_prajna_example():
     x0 = np.column_stack([1.5 + 0.5 * r * np.cos(t), 0.5 * r * np.sin(t)])
     xu = np.column_stack([-1 + 0.4 * r * np.cos(t), -1 + 0.4 * r * np.sin(t)])
     assert np.all(res.evaluate(x0) <= 0) and np.all(res.evaluate(xu) > 0)
+    # it prints as its message and the barrier's formula, which reads back as B (to its 4 digits)
+    first, formula = str(res).splitlines()
+    assert first == res.message and formula.startswith("B(x1, x2) = ")
+    import re
+
+    from uavcert.parse import parse_polynomial
+
+    text = re.sub(r"(\d) (x)", r"\1*\2", formula.split(" = ", 1)[1]).replace("^", "**")
+    pts = np.vstack([x0, xu])
+    scale = np.abs(res.barrier.coefficients).sum()
+    assert np.max(np.abs(parse_polynomial(text, ("x1", "x2")).evaluate(pts) - res.evaluate(pts))) < 1e-3 * scale
 
 
 def test_find_barrier_reachable_unsafe_set_is_not_verified():

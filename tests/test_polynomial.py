@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 
 import numpy as np
 import pytest
@@ -215,3 +216,25 @@ def test_normalization_rejects_bad_widths():
         Normalization(center=np.zeros(3), half_width=np.array([1.0, 0.0, 1.0]))
     with pytest.raises(ValueError):
         Normalization(center=np.zeros(2), half_width=np.ones(3))
+
+
+def test_to_text_hand():
+    p = Polynomial.from_terms({(0, 0): -2.0, (1, 0): 1.0, (0, 2): -1.0, (1, 1): 3.25e-7})
+    assert p.to_text(["x", "y"]) == "3.25e-07 x*y - y^2 + x - 2"
+    assert p.to_text() == "3.25e-07 z0*z1 - z1^2 + z0 - 2"
+    assert Polynomial.from_terms({(3,): -1.0}).to_text(["t"]) == "-t^3"
+    assert Polynomial.zero(2).to_text() == "0" and Polynomial.from_terms({(1, 0): 1e-9}).to_text(digits=2) != "0"
+    with pytest.raises(ValueError, match="2 names expected"):
+        p.to_text(["x"])
+
+
+def test_to_text_reads_back_as_the_same_polynomial(rng):
+    """The text, parsed by the project's safe parser, evaluates as the polynomial (to the digits printed)."""
+    from uavcert.parse import parse_polynomial
+
+    mons = monomial_exponents(3, 4)
+    p = Polynomial(mons, rng.normal(size=len(mons)))
+    text = re.sub(r"(\d) ([a-c])", r"\1*\2", p.to_text(["a", "b", "c"], digits=17)).replace("^", "**")
+    back = parse_polynomial(text, ("a", "b", "c"))
+    pts = rng.uniform(-1, 1, size=(50, 3))
+    np.testing.assert_allclose(back.evaluate(pts), p.evaluate(pts), rtol=1e-12, atol=1e-12)

@@ -99,3 +99,34 @@ def test_the_straddle_is_a_note_and_the_collar_a_failure():
 def test_no_obstacles_is_a_failure():
     fails, _ = judge(VerifyOptions.paper(), _cert(), _loop(0), Obstructions(), 0)
     assert fails == ("the scenario has no obstacles: nothing to certify",)
+
+
+def test_clip_cuts_at_a_word_and_says_so():
+    from uavcert.results import clip
+
+    text = "obstacle 0: no candidate to check: not searched: no barrier exists, the fitted model's own trajectories"
+    assert clip(text, len(text)) == text
+    for most in (20, 37, 60, 99):
+        out = clip(text, most)
+        assert len(out) <= most and out.endswith(" ...")
+        assert text.startswith(out[:-4])
+        assert text[len(out) - 4] in " ,;"  # the cut falls between words (after the punctuation it drops)
+
+
+def test_a_failed_global_certificate_points_to_region_certificates(corridor_paper):
+    import dataclasses
+
+    from uavcert.results import VerifyStatus
+
+    v, _ = corridor_paper
+    assert v.verified and v.next_steps() == [] and not any(x.startswith("next:") for x in v.outcome_lines())
+    failed = dataclasses.replace(v, status=VerifyStatus.FAILED)
+    steps = failed.next_steps()
+    assert len(steps) == 1 and "--cells" in steps[0]  # the corridor's fit is good: no word about the model
+    signal = float(v.fit_report.signal_rms[2])
+    poor = dataclasses.replace(failed, fit_report=dataclasses.replace(
+        v.fit_report, rms=np.array([0.0, 0.0, 0.85 * signal])))
+    assert len(poor.next_steps()) == 2 and f"{0.85 * signal:.2f} of a {signal:.2f}" in poor.next_steps()[0]
+    lines = poor.outcome_lines()
+    assert lines[-1].startswith("status: failed") and [x[6:] for x in lines if x.startswith("next: ")] == \
+        poor.next_steps()

@@ -24,6 +24,7 @@ from uavcert.cliargs import (
     _collar,
     _count,
     _dt,
+    _even_degree,
     _headings,
     _nonneg_int,
     _positive_int,
@@ -33,6 +34,7 @@ from uavcert.cliargs import (
 from uavcert.errors import CertificateError, ScenarioError, UavcertError, UsageError
 from uavcert.forests import random_forest
 from uavcert.options import PRESETS, VerifyOptions
+from uavcert.results import clip
 from uavcert.scenario import Scenario, builtin_names, load_scenario, output_folder_name, write_scenario
 from uavcert.simulate import (
     Outcome,
@@ -192,7 +194,7 @@ def _add_verify_settings(ver: argparse.ArgumentParser) -> None:
     """``uavcert verify``'s settings; the defaults shown come from the presets (:mod:`uavcert.options`)."""
     trusted, paper = VerifyOptions.trusted(), VerifyOptions.paper()
     sparse = trusted.sparse or paper.sparse
-    ver.add_argument("--degree", type=_count("degree"), default=None,
+    ver.add_argument("--degree", type=_even_degree, default=None,
                      help=f"barrier degree (even; default {_both('barrier_degree')})")
     ver.add_argument("--p-degree", type=_count("degree", 0), default=None,
                      help=f"numerator degree of the fit (default {trusted.fit.p_degree})")
@@ -404,17 +406,24 @@ def _cmd_check_region(args: argparse.Namespace) -> int:
         print(f"status: {res.stated_status} (every check passed; the certified part of X0 is "
               f"about {res.coverage:.3f})")
         return EXIT_FAILED
-    print(f"status: failed ({'; '.join(res.reasons)[:500]})")
+    print(f"status: failed ({clip('; '.join(res.reasons), 500)})")
     return EXIT_FAILED
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from uavcert.cellfile import FORMAT as REGION_FORMAT
     from uavcert.cellfile import REGION_MAX_FILE_BYTES, leading_format
+    from uavcert.certificate import FORMAT as GLOBAL_FORMAT
     from uavcert.certificate import read_json_bounded
     from uavcert.recheck import check_certificate
 
+    if args.certificate.is_dir():
+        raise CertificateError(str(args.certificate), "", f"is a folder; give the file, e.g. "
+                               f"{args.certificate / 'certificate.json'}")
     fmt = leading_format(args.certificate) or read_json_bounded(args.certificate, REGION_MAX_FILE_BYTES).get("format")
+    if fmt not in (REGION_FORMAT, GLOBAL_FORMAT):
+        raise CertificateError(str(args.certificate), "format", f"expected {GLOBAL_FORMAT!r} or {REGION_FORMAT!r}, "
+                               f"got {fmt!r}")
     if fmt == REGION_FORMAT:
         return _cmd_check_region(args)
     res = check_certificate(args.certificate, band_seed=args.seed)
@@ -425,7 +434,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print("status: verified (every SOS identity and q > 0 re-proved from the file, in floats and exactly; "
               "for a trusted file also its kinematics and, statistically, its psi' band from its scenario)")
         return EXIT_OK
-    print(f"status: failed ({'; '.join(res.reasons)[:500]})")
+    print(f"status: failed ({clip('; '.join(res.reasons), 500)})")
     return EXIT_FAILED
 
 
@@ -479,10 +488,12 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    for name in builtin_names():
+    names = builtin_names()
+    width = max(map(len, names))
+    for name in names:
         s = load_scenario(name)
         d = s.domain
-        print(f"{name:10s} {len(s.obstacles)} obstacles, domain x {list(d.x)} y {list(d.y)} psi {list(d.psi)}")
+        print(f"{name:{width}s}  {len(s.obstacles)} obstacles, domain x {list(d.x)} y {list(d.y)} psi {list(d.psi)}")
     return EXIT_OK
 
 

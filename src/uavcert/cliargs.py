@@ -64,6 +64,14 @@ def _count(limit: str, lowest: int = 1) -> Any:
     return parse
 
 
+def _even_degree(text: str) -> int:
+    """``--degree``: an even whole number in ``[2, COUNT_LIMITS["degree"]]`` (an SOS barrier's degree)."""
+    value = _whole(text, 2, "degree")
+    if value % 2:
+        raise argparse.ArgumentTypeError(f"must be even, got {value}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     return _whole(text, 1, "samples")
 

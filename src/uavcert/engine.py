@@ -132,6 +132,13 @@ class BarrierResult:
             return f"{self.status.value} (form {self.form}; {self.seconds:.2g} s)"
         return f"{self.status.value} [tried {tried}]"
 
+    def __str__(self) -> str:
+        """:attr:`message`, and the barrier as a formula in :attr:`variables` (4 significant digits)."""
+        if self.barrier is None:
+            return self.message
+        names = self.variables if len(self.variables) == self.barrier.n_vars else None
+        return f"{self.message}\nB({', '.join(names or ())}) = {self.barrier.to_text(names)}"
+
     def evaluate(self, points: FloatArray) -> FloatArray:
         """B at ``(n, k)`` points (NaN if there is no barrier); with parameters, their values are the last columns."""
         p = np.asarray(points, dtype=float)

@@ -238,6 +238,30 @@ class Polynomial:
             out[tuple(row)] = out.get(tuple(row), 0.0) + c
         return out
 
+    def to_text(self, names: Sequence[str] | None = None, digits: int = 4) -> str:
+        """A readable formula, highest degree first, coefficients to ``digits`` significant digits.
+
+        ``names``: the variables' names (default ``z0``, ``z1``, ...). Terms that round to 0 are
+        left out; the zero polynomial is ``"0"``.
+
+        Examples
+        --------
+        >>> Polynomial.from_terms({(2, 0): 1.0, (1, 1): -0.5, (0, 0): 0.25}).to_text(["x", "y"])
+        'x^2 - 0.5 x*y + 0.25'
+        """
+        names = list(names) if names is not None else [f"z{i}" for i in range(self.n_vars)]
+        if len(names) != self.n_vars:
+            raise ValueError(f"{self.n_vars} names expected, got {len(names)}")
+        out = ""
+        for mono, c in sorted(self.terms().items(), key=lambda t: (-sum(t[0]), [-e for e in t[0]])):
+            text = f"{abs(c):.{digits}g}"
+            if float(text) == 0:
+                continue
+            var = "*".join(n if e == 1 else f"{n}^{e}" for n, e in zip(names, mono, strict=True) if e)
+            term = var if var and text == "1" else f"{text} {var}".strip()
+            out += (" - " if c < 0 else " + ") + term if out else ("-" if c < 0 else "") + term
+        return out or "0"
+
     def to_dict(self) -> dict[str, Any]:
         """``{"monomials": [[...]], "coefficients": [...]}`` as in the certificate file."""
         return {"monomials": self.monomials.tolist(), "coefficients": self.coefficients.tolist()}

@@ -93,8 +93,8 @@ def rederive_kinematics(
             failures.append(f"model.disturbance[{j}] = {have:.6g} is below the re-derived bound {need:.6g} of the "
                             f"{func} interpolant (degree {degree})")
             continue
-        notes.append(f"{rate}: re-derived as {func} interpolant (degree {degree}) times q, bound {need:.3g} <= "
-                     f"disturbance[{j}]")
+        notes.append(f"{rate}: re-derived as {func} interpolant (degree {degree}, error <= {err:.2g}) times q, "
+                     f"bound {need:.3g} <= disturbance[{j}] (a rate in z [1/s]: v error / half-width)")
     return failures, notes
 
 

@@ -41,6 +41,7 @@ __all__ = [
     "VerifyStatus",
     "certified_mask",
     "certified_value",
+    "clip",
     "proved_barrier",
 ]
 
@@ -254,8 +255,11 @@ class RoundRecord:
 
     def summary(self) -> str:
         """One line for the progress messages."""
-        return (f"round {self.round}: {sum(self.certified)}/{len(self.certified)} barriers certified, "
-                f"{self.collisions} of {self.simulations} true-loop runs from the certified set collided")
+        alt = len(self.alternation_volumes) - 1
+        after = f" after {alt} alternation round{'' if alt == 1 else 's'}" if alt > 0 else ""
+        return (f"refinement round {self.round}: {sum(self.certified)}/{len(self.certified)} barriers "
+                f"certified{after}; {self.collisions} of {self.simulations} true-loop runs from the certified set "
+                "collided (the refinement's sample; the final check follows)")
 
 
 @dataclass(frozen=True)
@@ -429,8 +433,9 @@ class Verification:
             out.append(f"the true field does not depend on {names} here: sparse bases (model in {kept}; each "
                        f"barrier a polynomial in {kept} plus a linear term in {names})")
         if how.get("kinematics") == "exact":
-            out.append(f"x', y' exact (sin, cos errors <= {how['sin_error_bound']:.2g}, "
-                       f"{how['cos_error_bound']:.2g}); psi' error band +-{how['psi_rate_band']:.3g} rad/s "
+            out.append(f"x', y' exact (sin, cos interpolation errors <= {how['sin_error_bound']:.2g}, "
+                       f"{how['cos_error_bound']:.2g}; times v / half-width, the rates' bounds in z that `uavcert "
+                       f"check` re-derives); psi' error band +-{how['psi_rate_band']:.3g} rad/s "
                        f"({how['psi_rate_band_how']})")
         out += [f"refinement round {r.round}: {r.collisions} of {r.simulations} true-loop runs collided; "
                 "refitted with counterexamples" for r in self.rounds[:-1]]
@@ -461,7 +466,7 @@ class Verification:
             word = "certified" if proved else "NOT certified"
             reasons = o.check.reasons if not o.certified else (("exact proof failed: " + "; ".join(exact.reasons),)
                                                                if exact is not None and not exact.ok else ())
-            why = "" if proved else f" - {'; '.join(reasons)[:200]}"
+            why = "" if proved else f" - {clip('; '.join(reasons), 200)}"
             out.append(f"{o.id.label}: {word} (degree {self.options.barrier.degree}, {o.solution.solver}: "
                        f"{o.solution.solver_status}, {o.solution.seconds:.1f} s){why}")
         for o in self.guards:
@@ -487,17 +492,49 @@ class Verification:
             )
             out.append(f"true ray-casting loop from the certified set: {tl.collisions} of {tl.n} simulations "
                        f"collided ({assumption})")
-        out.append("time [s]: " + ", ".join(f"{k} {t:.2f}" for k, t in self.seconds.items()))
+        each = {k: t for k, t in self.seconds.items() if "[" in k}  # one barrier's programs, in a worker
+        out.append("time [s]: " + ", ".join(f"{k} {t:.2f}" for k, t in self.seconds.items() if k not in each)
+                   + ("; per barrier (solved side by side, inside the wall times): "
+                      + ", ".join(f"{k} {t:.2f}" for k, t in each.items()) if each else ""))
         return out
 
     def outcome_lines(self) -> list[str]:
-        """The ``why:`` lines and the final ``status:`` line."""
+        """The ``why:`` lines, the ``next:`` lines and the final ``status:`` line."""
         lines = [f"why: {r}" for r in self.reasons if not r.startswith(("obstacle ", "heading guard "))]
-        why = "" if self.verified else f" ({'; '.join(self.reasons)[:300]})"
-        return lines + [f"status: {'verified' if self.verified else 'failed'}{why}"]
+        why = "" if self.verified else f" ({clip('; '.join(self.reasons), 300)})"
+        return lines + [f"next: {t}" for t in self.next_steps()] + [
+            f"status: {'verified' if self.verified else 'failed'}{why}"]
+
+    def next_steps(self) -> list[str]:
+        """What to try when the global certificate fails (empty when verified)."""
+        if self.verified or not self.scenario.obstacles:
+            return []
+        out = []
+        rms, signal = float(self.fit_report.rms[2]), float(self.fit_report.signal_rms[2])
+        if signal > 0 and rms > 0.5 * signal:
+            out.append(f"the global model p/q misses the true psi' (RMS error {rms:.2f} of a {signal:.2f} rad/s "
+                       "signal): the ray-casting loop jumps where obstacles' silhouettes change, and one rational "
+                       "model cannot follow; region certificates fit a model per slab of the flight")
+        out.append("--cells certifies the part of X0 that slab chains (one per passing class, local models, no "
+                   "global barrier) can prove; on forests only --cells --method paper certifies (docs/results.md)")
+        return out
 
     def __str__(self) -> str:
         return "\n".join([*self.summary_lines(), *self.outcome_lines()])
+
+
+def clip(text: str, most: int) -> str:
+    """``text`` cut to at most ``most`` characters at a word boundary, with " ..." where cut.
+
+    Examples
+    --------
+    >>> clip("no barrier exists here", 15)
+    'no barrier ...'
+    """
+    if len(text) <= most:
+        return text
+    cut = text[:max(most - 4, 1)]
+    return (cut.rsplit(" ", 1)[0] if " " in cut else cut).rstrip(" ,;(") + " ..."
 
 
 def _indent(lines: list[str]) -> list[str]:
