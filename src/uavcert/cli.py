@@ -268,7 +268,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"  safe fraction of the domain: {est.fraction:.3f}  (95% interval {lo:.3f} - {hi:.3f})")
     print(f"  safe fraction of the free space: {est.fraction_of_free:.3f}")
     if args.out is not None:
-        from uavcert.report import plot_simulation
+        from uavcert.figures import plot_simulation
 
         rng = np.random.default_rng(args.seed + 1)
         k = args.trajectories

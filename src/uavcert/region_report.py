@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from uavcert.cells import RegionVerification
-from uavcert.report import _pyplot, _save, draw_scene, true_outcome_slice
+from uavcert.figures import _pyplot, _save, draw_scene, legend_below, scene_handles
+from uavcert.report import _unsafe_outside, true_outcome_slice
 from uavcert.simulate import SimulateOptions, simulate
 
 __all__ = ["plot_region"]
@@ -63,19 +64,8 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
         assert res.trajectories is not None
         for tr in res.trajectories:
             ax.plot(tr[:, 0], tr[:, 1], color="k", lw=0.5, alpha=0.5, zorder=3)
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
-    handles = [Patch(color="#b9e4b9", label="certified at some heading"),
-               Patch(color="#2e8b2e", label=f"certified at psi = {heading:.2f} rad"),
-               Patch(color="#f4a6a6", label=f"true loop collides (psi = {heading:.2f} rad)"),
-               Patch(facecolor="none", edgecolor="0.35", label="tubes of proved chains"),
-               Patch(facecolor="none", edgecolor="tab:red", label="tubes of unproved chains"),
-               Patch(color="#7fd17f", label="initial set X0"),
-               Line2D([], [], color="k", lw=0.5, label="true-loop runs from certified states")]
-    if any(seeded):
-        handles.insert(5, Line2D([], [], color="tab:blue", lw=0.8, ls=":", label="tubes of chains seeded beyond X0"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8, frameon=False)
+    legend_below(ax, _region_handles(r, heading, some=bool(np.any(some & ~cert)), cert=bool(np.any(cert)),
+                                     red=_unsafe_outside(sc, gx, gy, unsafe), runs=len(starts) > 0))
     lo, hi = r.coverage_interval
     proved = sum(c.certified for c in r.chains)
     grown = sum(seeded)
@@ -84,3 +74,35 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
     ax.set_title(f"{sc.name}: {r.status}, X0 coverage {r.coverage:.2f} [{lo:.2f}, {hi:.2f}], "
                  f"{r.options.method} method\n{proved} of {len(r.chains)} chains proved{of_seeds}", fontsize=10)
     return _save(fig, plt, path)
+
+
+def _region_handles(r: RegionVerification, heading: float, *, some: bool, cert: bool, red: bool,
+                    runs: bool) -> list[Any]:
+    """The legend entries of :func:`plot_region`: only what the figure shows.
+
+    ``some``: light green shows (certified at some heading but not at ``heading`` [rad]);
+    ``cert``: dark green shows; ``red``: some colliding state lies outside the obstacles
+    (else the entry says there is none); ``runs``: true-loop runs are drawn.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles: list[Any] = []
+    if some:
+        handles.append(Patch(color="#b9e4b9", label="certified at some heading"))
+    if cert:
+        handles.append(Patch(color="#2e8b2e", label=f"certified at psi = {heading:.2f} rad"))
+    handles.append(Patch(color="#f4a6a6", label=f"true loop collides (psi = {heading:.2f} rad)" if red
+                         else "true loop collides: nowhere outside the obstacles" if r.scenario.polygons
+                         else "true loop collides: nowhere here"))
+    kinds = {("proved" if ch.certified else "unproved", seed and ch.certified)
+             for ch, seed in zip(r.chains, r.seeded, strict=True)}
+    if ("proved", False) in kinds:
+        handles.append(Patch(facecolor="none", edgecolor="0.35", label="tubes of proved chains"))
+    if ("proved", True) in kinds:
+        handles.append(Line2D([], [], color="tab:blue", lw=0.8, ls=":", label="tubes of chains seeded beyond X0"))
+    if any(k == "unproved" for k, _ in kinds):
+        handles.append(Patch(facecolor="none", edgecolor="tab:red", label="tubes of unproved chains"))
+    if runs:
+        handles.append(Line2D([], [], color="k", lw=0.5, label="true-loop runs from certified states"))
+    return handles + scene_handles(r.scenario)

@@ -1,7 +1,8 @@
-"""Figures and the HTML report. matplotlib is imported inside the functions only.
+"""Figures of a verification and the HTML report. matplotlib is imported inside the functions only.
 
-- :func:`plot_simulation`: the seed paper's Fig. 1 (obstacles, aircraft with their
-  whiskers drawn to the hit points, sample trajectories coloured by outcome).
+The seed paper's Fig. 1 (the true closed loop) and the drawing primitives are in
+:mod:`uavcert.figures`.
+
 - :func:`plot_field_comparison`: Fig. 2, true vs fitted field on the psi = 0 slice.
 - :func:`plot_level_sets`: Fig. 3 / 4, zero-level sets of each B_i and of max_i B_i.
 - :func:`plot_level_set_field`: Fig. 5, the psi-x plane at one y with the field along
@@ -15,20 +16,19 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from uavcert.figures import _pyplot, _save, draw_scene, label_obstacles, legend_below, scene_handles
 from uavcert.model import sparse_names
 from uavcert.options import true_loop_options
 from uavcert.results import Verification, certified_value
 from uavcert.scenario import Scenario
-from uavcert.sensing import cast_rays, ray_directions
 from uavcert.simulate import (
     Outcome,
     SimulateOptions,
-    SimulationResult,
     closed_loop_field,
     in_any_obstacle,
     simulate,
@@ -36,12 +36,7 @@ from uavcert.simulate import (
 
 FloatArray = NDArray[np.float64]
 
-if TYPE_CHECKING:  # pragma: no cover
-    from matplotlib.axes import Axes
-
 __all__ = [
-    "plot_simulation",
-    "draw_scene",
     "plot_field_comparison",
     "plot_level_sets",
     "true_outcome_slice",
@@ -49,114 +44,6 @@ __all__ = [
     "plot_fit_quality",
     "write_report",
 ]
-
-OUTCOME_COLOURS = {Outcome.EXITED: "tab:green", Outcome.COLLIDED: "tab:red", Outcome.HORIZON: "tab:gray"}
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def draw_scene(ax: Axes, scenario: Scenario, *, initial_set: bool = True, domain: bool = True) -> None:
-    """Draw obstacles (blue), the domain's x-y box (dashed) and the initial set (green) on ``ax``."""
-    from matplotlib.patches import Polygon, Rectangle
-
-    d = scenario.domain
-    for poly in scenario.polygons:
-        ax.add_patch(Polygon(poly.vertices, closed=True, facecolor="#3b6fb6", edgecolor="#1d3f73", alpha=0.9))
-    if domain:
-        ax.add_patch(
-            Rectangle((d.x[0], d.y[0]), d.x[1] - d.x[0], d.y[1] - d.y[0], fill=False, ls="--", ec="0.4", lw=1)
-        )
-    if initial_set:
-        x0 = scenario.initial_set
-        ax.add_patch(
-            Rectangle((x0.x[0], x0.y[0]), x0.x[1] - x0.x[0], x0.y[1] - x0.y[0], fc="#7fd17f", ec="darkgreen", alpha=0.8)
-        )
-    ax.set_xlim(d.x[0] - 1, d.x[1] + 1)
-    ax.set_ylim(d.y[0] - 1, d.y[1] + 1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-
-
-def _draw_aircraft(ax: Axes, scenario: Scenario, state: NDArray[np.float64]) -> None:
-    ranges = cast_rays(scenario, state[None])[0]
-    dirs = ray_directions(scenario, state[None])[0]
-    hit = np.isfinite(ranges)
-    length = np.where(hit, ranges, scenario.sensor.max_range)
-    ends = state[None, :2] + dirs * length[:, None]
-    for k in range(ranges.size):
-        ax.plot(
-            [state[0], ends[k, 0]], [state[1], ends[k, 1]],
-            color="tab:orange" if hit[k] else "0.75", lw=0.5, alpha=0.9 if hit[k] else 0.5, zorder=3,
-        )
-    ax.plot(ends[hit, 0], ends[hit, 1], ".", color="tab:red", ms=2, zorder=4)
-    h = np.array([-np.sin(state[2]), np.cos(state[2])])
-    side = np.array([h[1], -h[0]])
-    tri = np.array([state[:2] + 0.9 * h, state[:2] - 0.5 * h + 0.45 * side, state[:2] - 0.5 * h - 0.45 * side])
-    from matplotlib.patches import Polygon
-
-    ax.add_patch(Polygon(tri, closed=True, fc="k", ec="k", zorder=5))
-
-
-def plot_simulation(
-    scenario: Scenario,
-    result: SimulationResult,
-    path: str | Path,
-    *,
-    aircraft: NDArray[np.float64] | None = None,
-    title: str | None = None,
-) -> Path:
-    """Write a Fig. 1-style PNG: obstacles, whiskers of a few aircraft, trajectories by outcome.
-
-    Parameters
-    ----------
-    scenario
-        The scenario drawn.
-    result
-        A simulation recorded with ``SimulateOptions(record=True)``.
-    path
-        PNG file to write.
-    aircraft
-        ``(m, 3)`` states at which to draw the aircraft and its rays (default: three
-        states from the recorded trajectories).
-    title
-        Figure title.
-    """
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 9))
-    draw_scene(ax, scenario)
-    traj = result.trajectories
-    if traj is not None:
-        for i in range(traj.shape[0]):
-            t = traj[i]
-            t = t[np.isfinite(t[:, 0])]
-            ax.plot(t[:, 0], t[:, 1], color=OUTCOME_COLOURS[Outcome(int(result.outcome[i]))], lw=0.9, alpha=0.8)
-        hits = result.hit_point[np.isfinite(result.hit_point[:, 0])]
-        ax.plot(hits[:, 0], hits[:, 1], "x", color="darkred", ms=6, mew=1.5, zorder=6)
-    if aircraft is None and traj is not None and traj.shape[0] > 0:
-        picks = []
-        for i, k in zip(range(min(3, traj.shape[0])), (0.15, 0.45, 0.7), strict=False):
-            t = traj[i][np.isfinite(traj[i][:, 0])]
-            picks.append(t[int(k * (len(t) - 1))])
-        aircraft = np.array(picks)
-    if aircraft is not None:
-        for st in np.asarray(aircraft, dtype=float).reshape(-1, 3):
-            _draw_aircraft(ax, scenario, st)
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], color=c, label=o.name.lower()) for o, c in OUTCOME_COLOURS.items()]
-    handles.append(Line2D([], [], color="tab:orange", lw=0.8, label="ray (hit)"))
-    ax.legend(handles=handles, loc="lower right", fontsize=8, framealpha=0.9)
-    ax.set_title(title or f"{scenario.name}: true closed loop ({scenario.sensor.rays} rays)")
-    return _save(fig, plt, path, dpi=130)
-
 
 def _slice_grid(scenario: Scenario, n: int, psi: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
     d = scenario.domain
@@ -202,16 +89,6 @@ def plot_field_comparison(v: Verification, path: str | Path, *, grid: int = 17, 
     ax.legend(loc="lower right", framealpha=0.9)
     ax.set_title(f"{sc.name}: true vs fitted field at psi = 0 ({tau:g} s forward, psi' held)")
     return _save(fig, plt, path)
-
-
-def _save(fig: Any, plt: Any, path: str | Path, dpi: int = 120) -> Path:
-    """Lay out, write the PNG (parent folders created) and close the figure."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out
 
 
 LEVEL_COLOURS = ("tab:cyan", "tab:green", "tab:purple", "tab:orange", "tab:pink", "tab:olive", "tab:brown")
@@ -283,6 +160,7 @@ def plot_level_sets(
             tx, ty, unsafe = truth[key]
             ax.contourf(tx, ty, unsafe.astype(float), levels=[0.5, 1.5], colors=[UNSAFE_GREY], alpha=0.8)
         draw_scene(ax, sc)
+        label_obstacles(ax, sc)
         found = [(o.id.index, o.solution.barrier) for o in ver.obstacles if o.solution.barrier is not None]
         for i, b in found:
             ax.contour(gx, gy, b.evaluate(z).reshape(gx.shape), levels=[0.0],
@@ -294,7 +172,7 @@ def plot_level_sets(
             ax.contourf(gx, gy, bmax, levels=[-np.inf, 0.0], colors=[CERTIFIED_YELLOW], alpha=0.5)
             ax.contour(gx, gy, bmax, levels=[0.0], colors=["k"], linewidths=2.0)
         grey = _unsafe_outside(sc, tx, ty, unsafe) if truth_grid else None
-        _level_legend(ax, [i for i, _ in found], certified, grey)
+        _level_legend(ax, [i for i, _ in found], certified, grey, scene=sc)
         ax.set_title(f"{sc.name}{f' ({label})' if label else ''}: {ver.status.name.lower()}, "
                      f"certified {ver.certified_fraction:.1%} of domain\nslice psi = {psi:g} rad")
     return _save(fig, plt, path)
@@ -308,10 +186,12 @@ def _unsafe_outside(sc: Scenario, tx: FloatArray, ty: FloatArray, unsafe: NDArra
     return bool(np.any(unsafe.ravel() & ~in_any_obstacle(sc, np.stack([tx.ravel(), ty.ravel()], axis=1))))
 
 
-def _level_legend(ax: Any, obstacles: list[int], certified: bool, grey: bool | None) -> None:
+def _level_legend(ax: Any, obstacles: list[int], certified: bool, grey: bool | None,
+                  scene: Scenario | None = None) -> None:
     """The legend of :func:`plot_level_sets`, below the axes: what each colour is, in this slice.
 
     ``grey``: whether the slice has truly unsafe states (None: the true loop was not run).
+    ``scene``: the scenario drawn by :func:`draw_scene` with numbered obstacles (its entries last).
     """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -324,8 +204,10 @@ def _level_legend(ax: Any, obstacles: list[int], certified: bool, grey: bool | N
     if grey is not None:
         handles.append(Patch(color=UNSAFE_GREY, alpha=0.8, label="true loop unsafe" if grey
                              else "true loop unsafe: none outside the obstacles here"))
+    if scene is not None:
+        handles += scene_handles(scene, numbered=True)
     if handles:
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, fontsize=8, frameon=False)
+        legend_below(ax, handles)
 
 
 def plot_level_set_field(v: Verification, path: str | Path, *, y: float | None = None, grid: int = 201) -> Path:
@@ -339,11 +221,18 @@ def plot_level_set_field(v: Verification, path: str | Path, *, y: float | None =
     gx, gp = np.meshgrid(xs, ps)
     states = np.stack([gx.ravel(), np.full(gx.size, y0), gp.ravel()], axis=1)
     fig, ax = plt.subplots(figsize=(8, 6))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("psi [rad]")
     barriers = v.barriers
     if all(b is not None for b in barriers) and barriers:
         bmax = certified_value(barriers, v.model.normalization, states).reshape(gx.shape)
-        ax.contourf(gx, gp, bmax, levels=[-np.inf, 0.0], colors=["#ffe08a"], alpha=0.6)
+        ax.contourf(gx, gp, bmax, levels=[-np.inf, 0.0], colors=[CERTIFIED_YELLOW], alpha=0.6)
         cs = ax.contour(gx, gp, bmax, levels=[0.0], colors=["k"], linewidths=1.8)
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
+        handles: list[Any] = [Patch(color=CERTIFIED_YELLOW, alpha=0.6, label="certified (max_i B_i <= 0)"),
+                              Line2D([], [], color="k", lw=1.8, label="max_i B_i = 0")]
         segs = [seg for level in cs.allsegs for seg in level]
         pts = np.concatenate(segs) if segs else np.zeros((0, 2))
         if len(pts):
@@ -354,12 +243,12 @@ def plot_level_set_field(v: Verification, path: str | Path, *, y: float | None =
             norm = np.hypot(f[:, 0] / wx, f[:, 2] / wp) + 1e-12
             ux, up = 0.035 * (f[:, 0] / wx) / norm, 0.035 * (f[:, 2] / wp) / norm
             ax.quiver(pts[:, 0], pts[:, 1], ux * wx, up * wp, color="tab:red", angles="xy", scale_units="xy",
-                      scale=1.0, width=0.003, label="model field (x', psi') on the zero-level set (direction)")
-            ax.legend(loc="upper right", fontsize=8)
+                      scale=1.0, width=0.003)
+            handles.append(Line2D([], [], ls="none", marker=r"$\rightarrow$", ms=14, color="tab:red",
+                                  label="model field (x', psi') on max_i B_i = 0 (direction)"))
+        legend_below(ax, handles)
     else:
         ax.text(0.5, 0.5, "no certified set", transform=ax.transAxes, ha="center")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("psi [rad]")
     ax.set_title(f"{sc.name}: psi-x plane at y = {y0:g} m")
     return _save(fig, plt, path)
 
@@ -542,8 +431,9 @@ true-loop simulations started in the certified set collided.</p>
 <ul><li>certified fraction of the domain: {v.certified_fraction:.3f}
 (95% {v.certified_interval[0]:.3f}-{v.certified_interval[1]:.3f})</li>{safe}
 <li>fit: p{v.options.fit.p_degree}/q{v.options.fit.q_degree}{html.escape(sparse)}, psi' RMS error
-{fr.rms[2]:.3f} rad/s against a signal RMS of {fr.signal_rms[2]:.3f}; q &ge;
-{fr.q_min_sampled:.3g} on samples</li>
+{fr.rms[2]:.3f} rad/s against a signal RMS of {fr.signal_rms[2]:.3f}; q &gt; 0 on the domain
+{'proved' if v.q_check.ok else 'NOT proved'} (q &ge; {v.q_check.lower_bound:.3g}, a proved lower bound; the smallest
+q on the fit's samples is {fr.q_min_sampled:.3g})</li>
 <li>time per stage [s]: {html.escape(', '.join(f'{k} {t:.2f}' for k, t in v.seconds.items()))}</li></ul>
 <table><tr><th>obstacle</th><th>result</th><th>solver / status</th><th>seconds</th><th>reasons</th></tr>{rows}</table>
 {''.join(f'<h2>{k}</h2><img src="{p.name}">' for k, p in figs.items())}

@@ -1,6 +1,6 @@
 """The campaign's figure: per-task metrics of each controller as box plots over violins (issue 6).
 
-Matplotlib is imported lazily (:func:`uavcert.report._pyplot`), as for every figure.
+Matplotlib is imported lazily (:func:`uavcert.figures._pyplot`), as for every figure.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uavcert.report import _pyplot, _save
+from uavcert.figures import _pyplot, _save
 
 _CAMPAIGN_TITLES = {
     "certified_fraction": "certified fraction of the domain",
