@@ -188,7 +188,7 @@ def test_forest3_straddled_is_straddled_at_obstacle_0():
 
 
 @pytest.mark.slow
-def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set(tmp_path):
+def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_initial_set(tmp_path, monkeypatch):
     # The square sits dead ahead of the middle of the initial set: by continuity a fitted
     # (continuous) model flies some start into it.
     scene = make([SQUARE])
@@ -210,8 +210,21 @@ def test_verify_stops_before_the_sos_programs_when_the_model_collides_from_the_i
     assert rec["straddled"] == [0] and rec["left"][0] > 0 and rec["right"][0] > 0
     assert rec["bisection"]["obstacles"][0]["last_pair"] == found.brackets[0].tolist()
     # ... and is drawn; a verification with nothing straddled draws nothing.
+    import uavcert.report as report
+
+    seen, save = {}, report._save
+
+    def keep(fig, plt, path, dpi=120):
+        legend = fig.axes[0].get_legend()
+        seen["labels"] = [t.get_text() for t in legend.get_texts()]
+        seen["numbers"] = sorted(t.get_text() for t in fig.axes[0].texts)
+        return save(fig, plt, path, dpi)
+
+    monkeypatch.setattr(report, "_save", keep)
     png = plot_split(v, tmp_path / "split.png")
     assert png is not None and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert seen["labels"][:2] == ["passes obstacle 0 on the left", "passes obstacle 0 on the right"]
+    assert "initial set X0" in seen["labels"] and seen["numbers"] == ["0"]
     assert plot_split(dataclasses.replace(v, split_search=None), tmp_path / "none.png") is None
     assert not (tmp_path / "none.png").exists()
     # The counterexample is checked independently: its start is in the initial set.

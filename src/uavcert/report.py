@@ -21,7 +21,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.figures import _pyplot, _save, draw_scene, label_obstacles, legend_below, scene_handles
+from uavcert.figures import (
+    _pyplot,
+    _save,
+    draw_scene,
+    label_obstacles,
+    legend_below,
+    scene_handles,
+)
 from uavcert.model import sparse_names
 from uavcert.options import true_loop_options
 from uavcert.results import Verification, certified_value
@@ -310,23 +317,24 @@ def plot_split(v: Verification, path: str | Path) -> Path | None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 9))
     draw_scene(ax, sc)
-    for i, k in enumerate(search.obstacles):
-        ax.annotate(f"{k}", np.asarray(sc.obstacles[k].vertices, dtype=float).mean(axis=0), color="w",
-                    ha="center", va="center", fontsize=10, weight="bold")
+    label_obstacles(ax, sc)
+    names = f"obstacle{'s' if len(search.obstacles) > 1 else ''} {', '.join(map(str, search.obstacles))}"
+    for i, _ in enumerate(search.obstacles):
         for j, colour in ((0, "tab:purple"), (1, "tab:orange")):
             t = rec.trajectories[2 * i + j]
             t = t[np.isfinite(t[:, 0])]
-            label = f"passes the numbered obstacle {'left' if j == 0 else 'right'}" if i == 0 else None
+            label = f"passes {names} on the {'left' if j == 0 else 'right'}" if i == 0 else None
             ax.plot(t[:, 0], t[:, 1], color=colour, lw=1.4 - 0.6 * j, label=label)
     if search.crash is not None:
         t = rec.trajectories[-1]
         t = t[np.isfinite(t[:, 0])]
         ax.plot(t[:, 0], t[:, 1], color="tab:red", lw=1.6, label="colliding start found")
-    ax.legend(loc="lower right", fontsize=8, framealpha=0.9,
-              title="last pairs: " + ", ".join(f"{w:.0e}" for w in search.width) + " apart")
+    handles, _ = ax.get_legend_handles_labels()
+    legend_below(ax, handles + scene_handles(sc, numbered=True))
     what = ("a colliding start" if search.crash is not None else
             "the runs switch sides" if all(st == "closed" for st in search.stop) else "no colliding start")
-    ax.set_title(f"{sc.name}: bisection across the split ({what})", fontsize=10)
+    ax.set_title(f"{sc.name}: bisection across the split ({what})\nthe last pairs of starts: "
+                 + ", ".join(f"{w:.0e}" for w in search.width) + " apart", fontsize=10)
     return _save(fig, plt, path, dpi=130)
 
 
