@@ -54,7 +54,8 @@ def plot_region(r: RegionVerification, path: str | Path, *, psi: float | None = 
         for slab in ch.slabs:
             corners = slab.frame.to_s(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0], [-1, -1, 0]], float))
             colour = ("tab:blue" if seed else "0.35") if ch.certified else "tab:red"
-            ax.plot(corners[:, 0], corners[:, 1], color=colour, lw=0.5, zorder=2, ls=":" if seed else "-")
+            dotted = seed and ch.certified  # as the legend: unproved tubes are solid red, seeded or not
+            ax.plot(corners[:, 0], corners[:, 1], color=colour, lw=0.5, zorder=2, ls=":" if dotted else "-")
     draw_scene(ax, sc)
     from uavcert.region import sample_cells
 
