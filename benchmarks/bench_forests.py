@@ -33,7 +33,7 @@ from _common import add_margin, margin, scenario  # noqa: E402
 
 from uavcert.barrier import search_barrier  # noqa: E402
 from uavcert.campaign import process_map  # noqa: E402
-from uavcert.cells import CellOptions  # noqa: E402
+from uavcert.cells import CellOptions, RegionVerification  # noqa: E402
 from uavcert.obstruction import initial_samples, split_sides  # noqa: E402
 from uavcert.region import passing_pieces, verify_region  # noqa: E402
 from uavcert.scenario import Scenario  # noqa: E402
@@ -57,6 +57,21 @@ def baseline_seconds(sc: Scenario, opts: CellOptions) -> float:
     return time.perf_counter() - t0
 
 
+def print_chains(r: RegionVerification) -> None:
+    """Each chain of an answer: class, share of X0, the tube shape it ended with, answer and seconds."""
+    vol = r.scenario.initial_set.volume
+    print("\n| chain | class | share of X0 | tubes | answer | slabs | solve [s] | proof [s] | all [s] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for i, c in enumerate(r.chains):
+        print(f"| {i + 1} | {c.piece.side} | {c.piece.volume / vol:.3f} | {c.tubes} | "
+              f"{'proved' if c.certified else c.status[:60]} | {len(c.slabs)} | {c.solve_seconds:.0f} | "
+              f"{c.proof_seconds:.0f} | {c.seconds:.0f} |")
+    spent = sum(c.seconds for c in r.chains)
+    lost = sum(c.seconds for c in r.chains if not c.certified)
+    print(f"\nchains: {spent:.0f} s in all ({lost:.0f} s, {lost / max(spent, 1e-9):.0%}, in chains not proved); "
+          f"verify_region {r.seconds:.0f} s\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
@@ -74,6 +89,8 @@ def main() -> None:
                          "preset's)")
     ap.add_argument("--side-cells", type=int, default=None,
                     help="cells chained per passing class no piece has, 0: never (default the preset's)")
+    ap.add_argument("--chains", action="store_true",
+                    help="after each row, the time of each chain and how much went to chains not proved")
     add_margin(ap)
     args = ap.parse_args()
     extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces),
@@ -105,6 +122,8 @@ def main() -> None:
                    f"{r.seconds:.0f}", f"{r.seconds / base:.0f}",
                    next((c.why()[:90] for c in r.chains if not c.certified), "-" if r.chains else "no piece"))
             print(("| " + " | ".join(row) + " |") if args.markdown else "  ".join(row), flush=True)
+            if args.chains:
+                print_chains(r)
 
 
 if __name__ == "__main__":
