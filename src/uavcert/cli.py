@@ -39,6 +39,7 @@ from uavcert.scenario import Scenario, builtin_names, load_scenario, output_fold
 from uavcert.simulate import (
     Outcome,
     SimulateOptions,
+    default_horizon,
     estimate_safe_fraction,
     in_any_obstacle,
     simulate,
@@ -263,8 +264,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     c = est.result.counts
     lo, hi = est.interval
     print(f"scenario {scenario.name}: {args.n} states drawn uniformly in the domain (seed {args.seed})")
+    horizon = opts.horizon or default_horizon(scenario)
     print(f"  exited {c['exited']}, collided {c['collided']} ({est.n_in_obstacles} started inside an obstacle), "
-          f"horizon {c['horizon']}")
+          f"horizon {c['horizon']} (still flying in the domain after {horizon:.3g} s)")
     print(f"  safe fraction of the domain: {est.fraction:.3f}  (95% interval {lo:.3f} - {hi:.3f})")
     print(f"  safe fraction of the free space: {est.fraction_of_free:.3f}")
     if args.out is not None:
