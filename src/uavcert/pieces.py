@@ -185,6 +185,11 @@ def _tube_width(scenario: Scenario, piece: Piece, opts: CellOptions) -> float | 
     return min(widths) if widths else None
 
 
+def _width_job(job: tuple[Scenario, Piece, CellOptions]) -> float | None:
+    """:func:`_tube_width` of one picklable ``(scenario, piece, options)``."""
+    return _tube_width(*job)
+
+
 def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
                                                                                         tuple[Box, ...]]:
     """Halve in x every piece whose tubes cannot be posed, up to ``opts.split_depth`` times; then cut what is left.
@@ -314,8 +319,8 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
     every class is new. Per new class, up to ``opts.side_cells`` candidates whose tubes
     can be posed (the check of :func:`split_unposed`) become pieces: the first cut's
     before the second's, and within a cut those with the narrowest tubes
-    (:func:`_tube_width`, about half a second each, in this process); ``most``: at most
-    this many pieces in all (None: no limit). ``run``: how the octants' runs are mapped
+    (:func:`_tube_width`, about half a second each); ``most``: at most this many pieces in
+    all (None: no limit). ``run``: how the octants' runs and the tube widths are mapped
     (None: here).
 
     Returns the new pieces and the boxes still left out (a box with a piece cut from it is
@@ -348,9 +353,9 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
         if room <= 0:  # the file is full: no tube to plan
             break
         ranked: list[tuple[int, float, int, _Node, Piece]] = []
-        for c in (c for c in cands if c.key == key):
-            piece = Piece(c.box[0], c.box[1], key, opts.min_runs)
-            width = _tube_width(scenario, piece, opts)
+        mine = [(c, Piece(c.box[0], c.box[1], key, opts.min_runs)) for c in cands if c.key == key]
+        widths = mapper(_width_job, [(scenario, piece, opts) for _, piece in mine])
+        for (c, piece), width in zip(mine, widths, strict=True):
             if width is not None:  # by cut, not by volume: octants of one cut differ in volume by rounding
                 ranked.append((c.depth, width, len(ranked), c, piece))
         for *_, c, piece in sorted(ranked)[:room]:
