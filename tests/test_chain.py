@@ -612,6 +612,28 @@ def test_split_unposed_halves_until_posed_by_hand(monkeypatch):
     assert pieces.split_unposed(None, [piece], TOY.updated(split_depth=None)) == ((piece,), ())
 
 
+def test_split_unposed_maps_each_level_at_once_with_the_answer_of_one_process(monkeypatch):
+    """The rule of the test below: one map per level (the piece, its 2 halves, 4 quarters, 8 cells), any mapper."""
+    import uavcert.pieces as pieces
+    from uavcert.campaign import process_map
+    from uavcert.cells import Piece
+
+    monkeypatch.setattr(pieces, "_posed", lambda sc, p, o: p.upper[0] - p.lower[0] <= 0.5 and (
+        p.lower[0] >= 0 or p.lower[2] >= 0))
+    piece = Piece((-1.0, -10.0, -0.1), (1.0, -8.0, 0.1), "L", 100)
+    opts = TOY.updated(split_depth=2, cut_depth=1, max_pieces=6)
+    calls = []
+
+    def counting(fn, jobs):
+        calls.append(len(jobs))
+        return [fn(j) for j in jobs]
+
+    here = pieces.split_unposed(None, [piece], opts)
+    assert pieces.split_unposed(None, [piece], opts, counting) == here
+    assert calls == [1, 2, 4, 8]
+    assert pieces.split_unposed(None, [piece], opts, process_map(2)) == here  # the workers fork the patched rule
+
+
 def test_split_unposed_cuts_the_quarters_left_out_into_cells_by_hand(monkeypatch):
     """Posed iff at most 0.5 m wide and either x >= 0 or psi >= 0 (a stand-in rule).
 

@@ -190,8 +190,14 @@ def _width_job(job: tuple[Scenario, Piece, CellOptions]) -> float | None:
     return _tube_width(*job)
 
 
-def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions) -> tuple[tuple[Piece, ...],
-                                                                                        tuple[Box, ...]]:
+def _posed_job(job: tuple[Scenario, Piece, CellOptions]) -> bool:
+    """:func:`_posed` of one picklable ``(scenario, piece, options)``."""
+    return _posed(*job)
+
+
+def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions,
+                  run: Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]] | None = None
+                  ) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """Halve in x every piece whose tubes cannot be posed, up to ``opts.split_depth`` times; then cut what is left.
 
     A flight that turns hard from one side of a piece makes the whole piece's tube leave
@@ -201,24 +207,37 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     the cells that can be posed join them; the others are left out (returned as boxes).
     Where no half can be posed the piece stays as it is (its chain then says why, and
     :func:`cut_failed` cuts it). At most ``opts.max_pieces`` pieces are kept, the largest
-    first.
+    first. ``run``: how the posedness checks (about a second each) are mapped, a level of
+    halves or cells at a time (None: here).
     """
+    mapper = run or (lambda fn, jobs: [fn(j) for j in jobs])
     memo: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = {}
 
+    def check(ps: Sequence[Piece]) -> None:
+        """Whether each piece of ``ps`` not checked yet can be posed, all in one map."""
+        todo = list({(p.lower, p.upper): p for p in ps if (p.lower, p.upper) not in memo}.values())
+        if not todo:
+            return
+        for p, ok in zip(todo, mapper(_posed_job, [(scenario, p, opts) for p in todo]), strict=True):
+            memo[(p.lower, p.upper)] = bool(ok)
+
     def posed(p: Piece) -> bool:
-        if (p.lower, p.upper) not in memo:
-            memo[(p.lower, p.upper)] = _posed(scenario, p, opts)
         return memo[(p.lower, p.upper)]
 
+    if opts.split_depth:
+        check(pieces)
     out: list[Piece] = []
     dropped: list[Box] = []
     for piece in pieces:
         level, kept = [piece], []
         for _ in range(opts.split_depth or 0):
+            check(level)
             kept += [p for p in level if posed(p)]
             level = [h for p in level if not posed(p) for h in _halves(p)]
             if not level:
                 break
+        if opts.split_depth:
+            check(level)
         kept += [p for p in level if opts.split_depth and posed(p)]
         if not kept:
             out.append(piece)
@@ -226,6 +245,7 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
         level = [p for p in level if p not in kept]
         for _ in range(opts.cut_depth or 0):
             cells = [q for p in level for q in quarters(p)]
+            check(cells)
             kept += [q for q in cells if posed(q)]
             level = [q for q in cells if not posed(q)]
         out += kept

@@ -328,7 +328,8 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
     out: list[ChainResult] = []
     for r in range(1, (opts.domain_rounds or 0) + 1):
         seeds = seed_boxes(scenario, r)
-        pieces = [p for box in seeds for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts)[0]]
+        pieces = [p for box in seeds
+                  for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts, run)[0]]
         room = _room(scenario, [*chains, *out], opts)
         if not pieces or not room:
             proved = [c for c in (*chains, *out) if c.certified]
@@ -385,7 +386,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     run = mapper or (lambda fn, jobs: [fn(j) for j in jobs])
     t0 = time.perf_counter()
     pieces, dropped = passing_pieces(scenario, opts)
-    pieces, more = split_unposed(scenario, pieces, opts)
+    pieces, more = split_unposed(scenario, pieces, opts, run)
     if opts.side_cells and dropped:
         say(f"looking for passing classes no piece has in the {len(dropped)} boxes left out (cut in x, y and psi)")
         side, dropped = side_pieces(scenario, dropped, pieces, opts, run, most=_room(scenario, (), opts) - len(pieces))
