@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable
 from concurrent.futures import BrokenExecutor
 from dataclasses import dataclass
 from fractions import Fraction
@@ -41,7 +41,7 @@ from uavcert.cellfile import (
     sos_label,
     z_bounds,
 )
-from uavcert.cells import METHODS, CellOptions
+from uavcert.cells import METHODS, CellOptions, Mapper
 from uavcert.chainproof import prove_chain
 from uavcert.errors import CertificateError
 from uavcert.polynomial import Normalization, Polynomial
@@ -253,10 +253,6 @@ def _covers(boxes: list[tuple[np.ndarray, np.ndarray]], lo: np.ndarray, hi: np.n
         if not any(np.all(cell >= bl) and np.all(cell <= bh) for bl, bh in boxes):
             return False
     return True
-
-
-Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
-"""A ``map``-like function (``map`` itself, or :func:`uavcert.campaign.process_imap`)."""
 
 
 def check_region_certificate(path: str | Path, samples: int = 20000, seed: int = 0, mapper: Mapper | None = None,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,9 +24,18 @@ from uavcert.problem import SosCertificate
 from uavcert.scenario import Scenario
 from uavcert.tubes import TUBE_SHAPES, Slab
 
-__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status", "MAX_CHAINS"]
+__all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status", "MAX_CHAINS",
+           "Mapper", "in_process"]
 
 FloatArray = NDArray[np.float64]
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
+"""``map``-like: the results in the jobs' order, as a list or yielded one by one (then each chain is
+reported as it is done); :func:`uavcert.campaign.process_imap` maps over worker processes."""
+
+
+def in_process(fn: Callable[[Any], Any], jobs: Sequence[Any]) -> list[Any]:
+    """The :data:`Mapper` of the region stages when none is given: every job here, in order."""
+    return [fn(j) for j in jobs]
 
 METHODS = ("paper", "trusted")
 

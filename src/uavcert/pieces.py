@@ -19,13 +19,12 @@ Boxes are ``(lower, upper)`` in (x [m], y [m], psi [rad]).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.cells import CellOptions, Piece
+from uavcert.cells import CellOptions, Mapper, Piece, in_process
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.tubes import chain_faults, piece_corners, plan_tubes
@@ -196,8 +195,7 @@ def _posed_job(job: tuple[Scenario, Piece, CellOptions]) -> bool:
 
 
 def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions,
-                  run: Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]] | None = None
-                  ) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+                  run: Mapper | None = None) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """Halve in x every piece whose tubes cannot be posed, up to ``opts.split_depth`` times; then cut what is left.
 
     A flight that turns hard from one side of a piece makes the whole piece's tube leave
@@ -210,7 +208,7 @@ def split_unposed(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     first. ``run``: how the posedness checks (about a second each) are mapped, a level of
     halves or cells at a time (None: here).
     """
-    mapper = run or (lambda fn, jobs: [fn(j) for j in jobs])
+    mapper = run or in_process
     memo: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = {}
 
     def check(ps: Sequence[Piece]) -> None:
@@ -324,8 +322,7 @@ class _Node:
 
 
 def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Piece], opts: CellOptions,
-                run: Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]] | None = None,
-                most: int | None = None) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+                run: Mapper | None = None, most: int | None = None) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """Pieces of the passing classes that no piece has, cut from the boxes left out; and what stays left out.
 
     On a straddled forest the other side of an obstacle can be a thin wedge of X0 whose
@@ -353,7 +350,7 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
     def new(key: str) -> bool:
         return all(not _agree(_unkey(key), h) for h in have)
 
-    mapper = run or (lambda fn, jobs: [fn(j) for j in jobs])
+    mapper = run or in_process
     roots = [_Node(b) for b in left_out]
     level, cands = roots, []
     for depth in range(MIXED_CUTS):

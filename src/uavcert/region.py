@@ -31,7 +31,6 @@ import copy
 import dataclasses
 import time
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,8 +40,10 @@ from uavcert.cells import (
     MAX_CHAINS,
     CellOptions,
     ChainResult,
+    Mapper,
     Piece,
     RegionVerification,
+    in_process,
     region_mask,
     region_status,
 )
@@ -67,9 +68,6 @@ __all__ = ["passing_pieces", "split_unposed", "side_pieces", "plan_piece", "cert
            "grow_domain", "verify_region", "sample_cells"]
 
 FloatArray = NDArray[np.float64]
-Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
-"""``map``-like: the results in the jobs' order, as a list or yielded one by one (then each chain is
-reported as it is done)."""
 
 
 def _room(scenario: Scenario, chains: Iterable[ChainResult], opts: CellOptions) -> int:
@@ -383,7 +381,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
                          "yet (the per-slab models and bands are fitted at the nominal positions); use uavcert "
                          "verify without --cells")
     say = progress or (lambda msg: None)
-    run = mapper or (lambda fn, jobs: [fn(j) for j in jobs])
+    run = mapper or in_process
     t0 = time.perf_counter()
     pieces, dropped = passing_pieces(scenario, opts)
     pieces, more = split_unposed(scenario, pieces, opts, run)
