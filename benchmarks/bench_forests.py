@@ -17,7 +17,7 @@ program alone (:func:`uavcert.barrier.search_barrier` on the first piece's first
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_forests.py [--quick] [--markdown]
         [--methods paper trusted] [--workers 2] [--true-loop 10000] [--margin 0.6 0.2] [--slab-length 2]
-        [--max-pieces 6] [--tubes fitted faces] [--cut-depth 1] [--side-cells 2]
+        [--max-pieces 6] [--tubes fitted faces] [--cut-depth 1] [--side-cells 2] [--no-join]
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ def print_chains(r: RegionVerification) -> None:
     print("\n| chain | class | share of X0 | tubes | answer | slabs | solve [s] | proof [s] | all [s] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for i, c in enumerate(r.chains):
-        print(f"| {i + 1} | {c.piece.side} | {c.piece.volume / vol:.3f} | {c.tubes} | "
+        joined = f" ({len(c.piece.parts)} boxes joined)" if c.piece.parts else ""
+        print(f"| {i + 1} | {c.piece.side}{joined} | {c.piece.volume / vol:.3f} | {c.tubes} | "
               f"{'proved' if c.certified else c.status[:60]} | {len(c.slabs)} | {c.solve_seconds:.0f} | "
               f"{c.proof_seconds:.0f} | {c.seconds:.0f} |")
     spent = sum(c.seconds for c in r.chains)
@@ -89,13 +90,16 @@ def main() -> None:
                          "preset's)")
     ap.add_argument("--side-cells", type=int, default=None,
                     help="cells chained per passing class no piece has, 0: never (default the preset's)")
+    ap.add_argument("--no-join", action="store_true",
+                    help="one chain per box of a passing class (default: touching boxes of one class joined)")
     ap.add_argument("--chains", action="store_true",
                     help="after each row, the time of each chain and how much went to chains not proved")
     add_margin(ap)
     args = ap.parse_args()
     extra = margin(args) | {k: v for k, v in (("slab_length", args.slab_length), ("max_pieces", args.max_pieces),
                                               ("tubes", args.tubes and tuple(args.tubes)),
-                                              ("cut_depth", args.cut_depth), ("side_cells", args.side_cells))
+                                              ("cut_depth", args.cut_depth), ("side_cells", args.side_cells),
+                                              ("join", False if args.no_join else None))
                             if v is not None}
     names = args.only or (QUICK if args.quick else ["forest3", "forest3-straddled"] + [f"{k}:{s}" for k, s in RANDOM])
     head = ("forest", "straddled", "method", "status", "X0 coverage [95 %]", "safe X0", "tightness", "domain",

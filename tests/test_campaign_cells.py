@@ -110,9 +110,10 @@ def test_region_task_keys_follow_the_resolved_settings(monkeypatch):
     assert key({"domain_stop": 0.5}) == base == key({"domain_rounds": 0})  # growth off: its settings play no part
     assert key({"tubes": cells.CellOptions().tubes}) == base
     assert key({"cut_depth": cells.CellOptions().cut_depth}) == base != key({"cut_depth": 0})
-    # the key of {} before tube shapes, cuts and side cells existed (computed by 56a4ff0's code): tubes =
-    # [fitted], no cuts and no side cells keep it
-    assert key({"tubes": ["fitted"], "cut_depth": 0, "side_cells": 0}) == "a7f70f4dcfa12eea"
+    # the key of {} before tube shapes, cuts, side cells and joined pieces existed (computed by 56a4ff0's code):
+    # tubes = [fitted], no cuts, no side cells and no joining keep it
+    assert key({"tubes": ["fitted"], "cut_depth": 0, "side_cells": 0, "join": False}) == "a7f70f4dcfa12eea"
+    assert key({"join": True}) == base != key({"join": False})
     assert key({"side_cells": cells.CellOptions().side_cells}) == base != key({"side_cells": 0})
     assert key({"tubes": ["faces"]}) != key({"tubes": ["fitted"]}) != key({"tubes": ["fitted", "faces"]})
     monkeypatch.setattr(cells.CellOptions, "__init__", _with_default(cells.CellOptions.__init__, "psi_strips", 1))

@@ -391,7 +391,7 @@ def test_a_piece_draws_its_runs_once_for_every_tube_shape(monkeypatch):
     sc = _toy([])
     (piece,), _ = region.passing_pieces(sc, TOY)
     plans, real = [], region.plan_tubes
-    monkeypatch.setattr(region, "plan_tubes", lambda *a, **k: plans.append(a[-1]) or real(*a, **k))
+    monkeypatch.setattr(region, "plan_tubes", lambda *a, **k: plans.append(a[6]) or real(*a, **k))
     monkeypatch.setattr(region, "solve_chain", lambda *a, **k: region.ChainSolution(status="infeasible", solver="s"))
     opts = dataclasses.replace(TOY, tubes=("joined", "faces", "fitted"))
     ch = region.certify_piece((sc, piece, opts))
@@ -406,7 +406,7 @@ def test_an_earlier_shape_that_cannot_be_posed_fits_no_models(monkeypatch):
     (piece,), _ = region.passing_pieces(sc, TOY)
     fits = []
     real_fit = region.fit_slab
-    monkeypatch.setattr(region, "chain_faults", lambda *a: ["slab 1: stub"])
+    monkeypatch.setattr(region, "chain_faults", lambda *a, **k: ["slab 1: stub"])
     monkeypatch.setattr(region, "fit_slab", lambda *a: fits.append(a[1]) or real_fit(*a))
     ch = region.certify_piece((sc, piece, dataclasses.replace(TOY, tubes=("faces", "fitted"))))
     fitted, _ = region.plan_piece(sc, piece.box, TOY, "fitted")
@@ -424,7 +424,8 @@ def test_a_piece_is_posed_when_only_its_joined_tubes_can_be(monkeypatch):
     (piece,), _ = pieces.passing_pieces(sc, TOY)
     joined = plan_tubes(sc, piece.box, TOY.slab_length, TOY.margin, TOY.runs,
                         np.random.default_rng([TOY.seed, 11]))["joined"]
-    monkeypatch.setattr(pieces, "chain_faults", lambda sc_, frames, box: [] if frames == joined else ["slab 0: stub"])
+    monkeypatch.setattr(pieces, "chain_faults", lambda sc_, frames, box, more=(): [] if frames == joined
+                        else ["slab 0: stub"])
     assert pieces._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "joined")))
     assert not pieces._posed(sc, piece, dataclasses.replace(TOY, tubes=("fitted", "faces")))
 

@@ -182,9 +182,46 @@ def _frame(d: Any, name: str, where: str) -> Frame:
         raise CertificateError(name, where, f"not a frame ({exc})") from None
 
 
-def _geometry(scenario: Scenario, frames: list[Frame], piece: tuple[np.ndarray, np.ndarray], i: int) -> list[str]:
-    """The chain's shape the certificate's meaning rests on (exact): :func:`uavcert.tubes.chain_faults`."""
-    out = [f"chain {i}: {f}" for f in chain_faults(scenario, tuple(frames), piece)]
+def _box(lower: Any, upper: Any, name: str, at: str) -> tuple[np.ndarray, np.ndarray]:
+    """A box ``(lower, upper)`` of 3 finite numbers each, read from the file."""
+    if not isinstance(lower, list) or not isinstance(upper, list) or len(lower) != 3 or len(upper) != 3:
+        raise CertificateError(name, at, "lower and upper must be 3 numbers each")
+    return (np.array([_num(v, name, f"{at}.lower") for v in lower]),
+            np.array([_num(v, name, f"{at}.upper") for v in upper]))
+
+
+MAX_PARTS = 64
+"""Most boxes of one joined piece (``proof.chains[*].piece.parts``)."""
+
+
+def _parts(parts: Any, box: tuple[np.ndarray, np.ndarray], name: str, at: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A chain's piece as boxes: its ``parts`` ([lower, upper] each, bounded by ``lower``/``upper``), or its box."""
+    if parts is None:
+        return [box]
+    if not isinstance(parts, list) or not 2 <= len(parts) <= MAX_PARTS:
+        raise CertificateError(name, at, f"must be a list of 2 to {MAX_PARTS} boxes [lower, upper]")
+    out = []
+    for j, b in enumerate(parts):
+        if not isinstance(b, list) or len(b) != 2:
+            raise CertificateError(name, f"{at}[{j}]", "must be [lower, upper]")
+        out.append(_box(b[0], b[1], name, f"{at}[{j}]"))
+    lo, hi = np.min([b[0] for b in out], axis=0), np.max([b[1] for b in out], axis=0)
+    if not (np.array_equal(lo, box[0]) and np.array_equal(hi, box[1])):
+        raise CertificateError(name, at.removesuffix(".parts"), "lower and upper must be the bounding box of its parts")
+    return out
+
+
+def _geometry(scenario: Scenario, frames: list[Frame], boxes: list[tuple[np.ndarray, np.ndarray]],
+              i: int) -> list[str]:
+    """The chain's shape the certificate's meaning rests on (exact): :func:`uavcert.tubes.chain_faults`.
+
+    A joined piece's boxes must not overlap (the status counts their volume once each).
+    """
+    out = [f"chain {i}: {f}" for f in chain_faults(scenario, tuple(frames), boxes[0], boxes[1:])]
+    for j, a in enumerate(boxes):
+        if any(np.all(np.minimum(a[1], b[1]) > np.maximum(a[0], b[0])) for b in boxes[j + 1:]):
+            out.append(f"chain {i}: box {j} of the piece overlaps another of its boxes")
+            break
     a0, c0 = frames[0].exact()
     if c0[1] - a0[1][1] < to_rational(float(scenario.domain.y[0])):
         out.append(f"chain {i}: slab 0 starts below the domain")
@@ -283,7 +320,7 @@ def check_region_certificate(path: str | Path, samples: int = 20000, seed: int =
                                "--workers 1") from None
 
 
-def _chain_job(job: tuple) -> tuple[list[str], list[str], set[str], tuple | None, int, float]:
+def _chain_job(job: tuple) -> tuple[list[str], list[str], set[str], list | None, int, float]:
     """:func:`_chain` of one ``(chain, index, scenario, normalization, options, cells, seed, name)``."""
     ch, ci, scenario, nz, opts, cells, seed, name = job
     with np.errstate(all="ignore"):
@@ -300,8 +337,8 @@ def _chain_cells(ch: Any, cells: dict[str, Any]) -> dict[str, Any]:
 
 
 def _chain(ch: Any, ci: int, scenario: Scenario, nz: Normalization, opts: dict[str, Any], cells: dict[str, Any],
-           rng: np.random.Generator, name: str) -> tuple[list[str], list[str], set[str], tuple | None, int, float]:
-    """Re-prove one stored chain: (reasons, derived notes, cell ids it backs, its piece if proved, slabs, seconds)."""
+           rng: np.random.Generator, name: str) -> tuple[list[str], list[str], set[str], list | None, int, float]:
+    """Re-prove one stored chain: (reasons, notes, cell ids it backs, its piece's boxes if proved, slabs, seconds)."""
     at = f"proof.chains[{ci}]"
     if not isinstance(ch, dict) or not isinstance(ch.get("slabs"), list) or not 1 <= len(ch["slabs"]) <= MAX_SLABS:
         raise CertificateError(name, at, "must be an object with 1 to 200 slabs")
@@ -309,10 +346,8 @@ def _chain(ch: Any, ci: int, scenario: Scenario, nz: Normalization, opts: dict[s
     pd = ch.get("piece")
     if not isinstance(pd, dict):
         raise CertificateError(name, f"{at}.piece", "must be an object")
-    box = (np.array([_num(v, name, f"{at}.piece.lower") for v in pd.get("lower", [])]),
-           np.array([_num(v, name, f"{at}.piece.upper") for v in pd.get("upper", [])]))
-    if box[0].shape != (3,) or box[1].shape != (3,):
-        raise CertificateError(name, f"{at}.piece", "lower and upper must be 3 numbers each")
+    box = _box(pd.get("lower"), pd.get("upper"), name, f"{at}.piece")
+    boxes = _parts(pd.get("parts"), box, name, f"{at}.piece.parts")
     slabs, barriers = [], []
     for k, sd in enumerate(ch["slabs"]):
         w = f"{at}.slabs[{k}]"
@@ -323,9 +358,9 @@ def _chain(ch: Any, ci: int, scenario: Scenario, nz: Normalization, opts: dict[s
                           _int(sd.get("band_samples"), name, f"{w}.band_samples")))
         barriers.append(_poly(sd.get("barrier"), f"{w}.barrier", name))
     frames = tuple(s.frame for s in slabs)
-    reasons = _geometry(scenario, list(frames), box, ci)
+    reasons = _geometry(scenario, list(frames), boxes, ci)
     derived: list[str] = []
-    sets = [slab_sets(scenario, frames, k, box, opts["collar"]) for k in range(len(frames))]
+    sets = [slab_sets(scenario, frames, k, boxes[0], opts["collar"], boxes[1:]) for k in range(len(frames))]
     problems = [slab_problem(scenario, slabs[k], sets[k], opts["degree"], opts["trig_degrees"],  # type: ignore[arg-type]
                              opts["gram_margin"]) for k in range(len(frames))]
     grams: dict[tuple[int, str], Any] = {}
@@ -352,7 +387,7 @@ def _chain(ch: Any, ci: int, scenario: Scenario, nz: Normalization, opts: dict[s
         reasons += cr
         if ok and not cr:
             backed.add(cid)
-    return reasons, derived, backed, (box if ok else None), len(slabs), pr.seconds
+    return reasons, derived, backed, (boxes if ok else None), len(slabs), pr.seconds
 
 
 def _coverage_and_status(data: dict[str, Any], scenario: Scenario, proved_boxes: list, opts: dict[str, Any],
@@ -426,7 +461,7 @@ def _check(path: str | Path, name: str, samples: int, seed: int, mapper: Mapper,
         n_slabs += n
         exact_s += sec
         if box is not None:
-            proved_boxes.append(box)
+            proved_boxes += box
     reasons += [f"certified_set: cell {cid} is not a slab of a proved chain" for cid in cells if cid not in backed]
     derived.append(f"{len(chains)} chains re-proved from the scenario ({n_slabs} slabs, exact, stored Gram matrices)")
     why, note, est = _coverage_and_status(data, scenario, proved_boxes, opts, samples, seed, rng, name)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.cells import ChainResult, RegionVerification
+from uavcert.cells import ChainResult, Piece, RegionVerification
 from uavcert.certificate import _finite, _sos_dict, read_json_bounded
 from uavcert.errors import CertificateError
 from uavcert.polynomial import Normalization, Polynomial
@@ -210,6 +210,14 @@ def _slab_proof(chain: ChainResult, k: int) -> dict[str, Any]:
             "band_samples": int(slab.band_samples), "barrier": chain.barriers[k].to_dict(), "conditions": conds}
 
 
+def _piece_dict(p: Piece) -> dict[str, Any]:
+    """A chain's piece in the file: its box and class; a joined piece adds its boxes as ``parts`` ([lower, upper])."""
+    d: dict[str, Any] = {"lower": list(p.lower), "upper": list(p.upper), "side": p.side}
+    if p.parts:
+        d["parts"] = [[list(lo), list(hi)] for lo, hi in p.parts]
+    return d
+
+
 def region_certificate_dict(r: RegionVerification) -> dict[str, Any]:
     """The ``uavcert.certificate/2`` file of a region answer, as a JSON-ready dict."""
     sc, o = r.scenario, r.options
@@ -220,8 +228,7 @@ def region_certificate_dict(r: RegionVerification) -> dict[str, Any]:
         if not ch.certified:
             continue
         cells += [_cell(sc, ch, i, k, trig, nz) for k in range(len(ch.slabs))]
-        p = ch.piece
-        chains.append({"index": i, "piece": {"lower": list(p.lower), "upper": list(p.upper), "side": p.side},
+        chains.append({"index": i, "piece": _piece_dict(ch.piece),
                        "slabs": [_slab_proof(ch, k) for k in range(len(ch.slabs))]})
     lo, hi = r.coverage_interval
     checks = {
@@ -230,8 +237,7 @@ def region_certificate_dict(r: RegionVerification) -> dict[str, Any]:
         "empirical_safe_fraction": r.safe_fraction,
         "domain_fraction": r.domain_fraction,
         "true_loop": {"runs": r.true_loop_runs, "collisions": r.true_loop_collisions},
-        "chains": [{"index": i, "piece": {"lower": list(ch.piece.lower), "upper": list(ch.piece.upper),
-                                          "side": ch.piece.side},
+        "chains": [{"index": i, "piece": _piece_dict(ch.piece),
                     "slabs": len(ch.slabs), "certified": ch.certified, "why": ch.why(), "seconds": ch.seconds,
                     "solve_seconds": ch.solve_seconds, "proof_seconds": ch.proof_seconds, "tubes": ch.tubes,
                     "earlier": list(ch.earlier)}

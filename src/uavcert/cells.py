@@ -133,6 +133,12 @@ class CellOptions:
         left out hold no run of a new class pay one classification of their octants
         (about 2 s per box on one core); where such runs are mixed in, the mixed octants
         are classified again (random-k4-s5: 55 s for 3 boxes, no pure octant of a new class).
+    join
+        Touching pieces of one passing class (a class that fills a staircase of X0's grid
+        cells comes out as several boxes) are chained as one *joined* piece, the union of
+        their boxes, where its tubes can be posed (:func:`uavcert.pieces.join_classes`):
+        one chain instead of one per box. A joined chain that is not proved is chained
+        again box by box. False: one chain per box (the pieces before 2026-12-18).
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
@@ -174,6 +180,7 @@ class CellOptions:
     split_depth: int | None = 2
     cut_depth: int | None = 1
     side_cells: int | None = 2
+    join: bool = True
     min_runs: int = 10
     trig_degrees: tuple[int, int] = (3, 2)
     gram_margin: float = 1e-6
@@ -202,6 +209,8 @@ class CellOptions:
             lo, hi = LIMITS[name]
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi):
                 raise ValueError(f"{name} must be None or an integer in [{lo}, {hi}], got {v!r}")
+        if not isinstance(self.join, bool):
+            raise ValueError(f"join must be true or false, got {self.join!r}")
         if (isinstance(self.tubes, str) or not self.tubes or len(set(self.tubes)) != len(self.tubes)
                 or any(t not in TUBE_SHAPES for t in self.tubes)):
             raise ValueError(f"tubes must be a list of distinct shapes of {TUBE_SHAPES}, got {self.tubes!r}")
@@ -240,35 +249,53 @@ class Piece:
     """A box of X0 or a seed beside it (``lower``, ``upper`` in m, m, rad); its runs share one passing class ``side``.
 
     ``side``: one letter per obstacle, ``L`` passed on the left, ``R`` on the right, ``-``
-    missed (as :func:`uavcert.obstruction.split_sides` reads it).
+    missed (as :func:`uavcert.obstruction.split_sides` reads it). ``parts``: a *joined*
+    piece, the union of these touching boxes of one class, chained as one
+    (:func:`uavcert.pieces.join_classes`); ``lower`` and ``upper`` are then their bounding
+    box, which may hold states of other classes. Empty: the piece is the box itself.
     """
 
     lower: tuple[float, ...]
     upper: tuple[float, ...]
     side: str = ""
     runs: int = 0
+    parts: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...] = ()
 
     @property
     def box(self) -> tuple[FloatArray, FloatArray]:
-        """``(lower, upper)`` as arrays."""
+        """``(lower, upper)`` as arrays (the bounding box of a joined piece)."""
         return np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
 
     @property
+    def boxes(self) -> tuple[tuple[FloatArray, FloatArray], ...]:
+        """The boxes ``(lower, upper)`` whose union is the piece: its parts, or its one box."""
+        if not self.parts:
+            return (self.box,)
+        return tuple((np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)) for lo, hi in self.parts)
+
+    def split(self) -> tuple[Piece, ...]:
+        """A joined piece's boxes as pieces of its class (runs shared by volume); a box: itself."""
+        if not self.parts:
+            return (self,)
+        vols = [float(np.prod(np.subtract(hi, lo))) for lo, hi in self.parts]
+        return tuple(Piece(tuple(lo), tuple(hi), self.side, max(int(round(self.runs * v / sum(vols))), 1))
+                     for (lo, hi), v in zip(self.parts, vols, strict=True))
+
+    @property
     def volume(self) -> float:
-        """Volume [m^2 rad]."""
-        lo, hi = self.box
-        return float(np.prod(hi - lo))
+        """Volume [m^2 rad] (of the union, for a joined piece: its parts are disjoint)."""
+        return float(sum(np.prod(hi - lo) for lo, hi in self.boxes))
 
     def within(self, other: Piece) -> bool:
-        """Whether this box lies inside ``other`` (and is not it): a cell cut from ``other``."""
+        """Whether this box lies inside ``other``'s box (and is not it): a cell cut from ``other``, or a part of it."""
         inside = all(a <= b for a, b in zip(other.lower, self.lower, strict=True)) and all(
             a <= b for a, b in zip(self.upper, other.upper, strict=True))
-        return inside and (self.lower, self.upper) != (other.lower, other.upper)
+        return inside and (self.lower, self.upper, self.parts) != (other.lower, other.upper, other.parts)
 
     def overlap(self, lower: FloatArray, upper: FloatArray) -> float:
         """Volume [m^2 rad] of the piece's intersection with the box [lower, upper] (0 for a seed beside X0)."""
-        lo, hi = self.box
-        return float(np.prod(np.clip(np.minimum(hi, upper) - np.maximum(lo, lower), 0.0, None)))
+        return float(sum(np.prod(np.clip(np.minimum(hi, upper) - np.maximum(lo, lower), 0.0, None))
+                         for lo, hi in self.boxes))
 
 
 def first_reason(why: str) -> str:
@@ -427,7 +454,10 @@ class RegionVerification:
         for i, (ch, seeded) in enumerate(zip(self.chains, self.seeded, strict=True)):
             p = ch.piece
             ys = "" if (p.lower[1], p.upper[1]) == tuple(ini.y) else f", y [{p.lower[1]:.2f}, {p.upper[1]:.2f}] m"
-            what = "cell" if any(p.within(c.piece) for c in self.chains[:i]) else "piece"
+            parent = next((c.piece for c in self.chains[:i] if p.within(c.piece)), None)
+            what = ("piece" if parent is None else "box of a joined piece" if (p.lower, p.upper) in parent.parts
+                    else "cell")
+            what += f" of {len(p.parts)} joined boxes" if p.parts else ""
             band = f", largest psi' band {ch.max_band:.2f} rad/s" if o.method == "trusted" else ""
             seed = " (seeded beside X0)" if seeded else ""
             before = " | ".join(first_reason(e) for e in ch.earlier)

@@ -69,7 +69,8 @@ def _conditions(prog: MathematicalProgram, k: int, problem: BarrierProblem, sets
     bar = bars[k]
     conds = []
     if k == 0:
-        conds.append(_Condition("initial", 0, -bar - problem.initial_margin, problem.initial, problem.degree))
+        for i, box in enumerate((problem.initial, *problem.extra_initial)):  # a joined piece: one per box
+            conds.append(_Condition("initial", i, -bar - problem.initial_margin, box, problem.degree))
     for i, piece in enumerate((problem.unsafe, *problem.extra_unsafe)):
         conds.append(_Condition("unsafe", i, bar - problem.unsafe_margin, piece, problem.degree))
     deriv, dd, w = _derivative_target(prog, problem, bar, x, None, 0)

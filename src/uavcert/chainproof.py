@@ -51,7 +51,7 @@ def prove_slab(job: SlabJob) -> tuple[tuple[ExactCheck, ...], list[str], dict[st
     targets = exact_barrier_targets(problem, barrier)
     needed = {f"unsafe[{i}]" for i in range(len(st["unsafe"]))} | {"derivative"}
     if k == 0:
-        needed.add("initial[0]")
+        needed |= {f"initial[{i}]" for i in range(1 + len(st.get("more_initial") or []))}
     if st["handover"] is not None:
         needed.add("handover")
     seen: set[str] = set()
@@ -63,7 +63,7 @@ def prove_slab(job: SlabJob) -> tuple[tuple[ExactCheck, ...], list[str], dict[st
             continue
         seen.add(label)
         if cert.condition == "initial":
-            lhs, cset = targets["initial"], st["initial"]
+            lhs, cset = targets["initial"], st["initial"] if cert.piece == 0 else st["more_initial"][cert.piece - 1]
         elif cert.condition == "unsafe":
             lhs, cset = targets["unsafe"], st["unsafe"][cert.piece]
         elif cert.condition == "derivative":
@@ -100,7 +100,8 @@ def prove_chain(problems: list[BarrierProblem], sets: list[dict],
                 ) -> ChainProof:
     """Check every identity of every slab exactly, with the exact sets of ``sets``.
 
-    Each slab needs: slab 0 ``initial[0]``; every ``unsafe[i]`` of its pieces;
+    Each slab needs: slab 0 ``initial[0]`` (and ``initial[i]`` for each further box of a
+    joined piece, ``sets[0]["more_initial"]``); every ``unsafe[i]`` of its pieces;
     ``derivative``; ``handover`` unless it is the last slab. ``exact_grams`` (by ``(slab,
     label)``, with ``label.multiplier[j]`` for multipliers): stored exact proofs, checked
     as they are; without them the float Gram matrices are rounded and projected.

@@ -165,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
                           f"straddled obstacle), chain up to N cells of the boxes left out, cut in x, y and psi; "
                           f"0: never (default {CellOptions().side_cells or 0})")
 
+    ver.add_argument("--no-join", action="store_true",
+                     help="with --cells: chain every box of a passing class on its own (default: touching boxes of "
+                          "one class are joined into one chain where its tubes can be posed)")
+
     chk = sub.add_parser("check", help="re-run the independent checks of a certificate file")
     chk.add_argument("certificate", type=Path, help="certificate.json")
     chk.add_argument("--seed", type=_nonneg_int, default=None,
@@ -296,13 +300,14 @@ def _cmd_verify_cells(args: argparse.Namespace, scenario: Scenario) -> int:
     if unused or args.psi_slices != (0.0,):
         print(f"uavcert verify: error: {', '.join(unused or ['--psi-slices'])} does not apply with --cells "
               "(its settings: --method, --degree, --seed, --collar, --true-loop, --slab-length, --tubes, "
-              "--cut-failed, --side-cells, --grow-domain, --workers)",
+              "--cut-failed, --side-cells, --no-join, --grow-domain, --workers)",
               file=sys.stderr)
         return EXIT_USAGE
     changes = {k: v for k, v in (("slab_length", args.slab_length), ("degree", args.degree), ("seed", args.seed),
                                  ("collar", args.collar), ("true_loop", args.true_loop),
                                  ("tubes", args.tubes and tuple(args.tubes)), ("domain_rounds", args.grow_domain),
-                                 ("cut_depth", args.cut_failed), ("side_cells", args.side_cells))
+                                 ("cut_depth", args.cut_failed), ("side_cells", args.side_cells),
+                                 ("join", False if args.no_join else None))
                if v is not None}
     try:
         opts = CellOptions.preset(args.method, **changes)
@@ -340,7 +345,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         return _cmd_verify_cells(args, scenario)
     only_cells = [f for f, v in (("--slab-length", args.slab_length), ("--tubes", args.tubes),
                                  ("--grow-domain", args.grow_domain), ("--cut-failed", args.cut_failed),
-                                 ("--side-cells", args.side_cells)) if v is not None]
+                                 ("--side-cells", args.side_cells), ("--no-join", args.no_join or None))
+                  if v is not None]
     if only_cells:
         print(f"uavcert verify: error: {', '.join(only_cells)} apply only with --cells", file=sys.stderr)
         return EXIT_USAGE

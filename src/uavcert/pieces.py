@@ -12,6 +12,8 @@ The first stage of the region pipeline (:func:`uavcert.region.verify_region`):
 - :func:`side_pieces`: the boxes left out are cut into octants (halves in x, y and psi)
   in search of the passing classes no piece has (the other side of a straddled obstacle,
   where that side is a thin wedge of X0); pure octants of such a class become pieces.
+- :func:`join_classes`: touching pieces of one class become one *joined* piece (a union
+  of boxes, one chain), where the union's tubes can be posed.
 
 Boxes are ``(lower, upper)`` in (x [m], y [m], psi [rad]).
 """
@@ -29,8 +31,8 @@ from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.tubes import chain_faults, piece_corners, plan_tubes
 
-__all__ = ["Box", "passing_pieces", "split_unposed", "side_pieces", "quarters", "octants", "STRIPS_ENOUGH",
-           "MIXED_CUTS"]
+__all__ = ["Box", "passing_pieces", "split_unposed", "side_pieces", "join_classes", "touching", "quarters", "octants",
+           "STRIPS_ENOUGH", "MIXED_CUTS"]
 
 
 def _sides(side: NDArray[np.int8]) -> list[set[int]]:
@@ -177,10 +179,11 @@ def _tube_width(scenario: Scenario, piece: Piece, opts: CellOptions) -> float | 
 
     About half a second (the piece's true-loop runs, as :func:`certify_piece` draws them).
     """
-    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs,
-                       np.random.default_rng([opts.seed, 11]), opts.tubes)
+    first, *more = piece.boxes
+    tubes = plan_tubes(scenario, first, opts.slab_length, opts.margin, opts.runs,
+                       np.random.default_rng([opts.seed, 11]), opts.tubes, more=more)
     widths = [max(float(f.A[0][0]) for f in frames) for frames in tubes.values()
-              if frames and not chain_faults(scenario, frames, piece.box)]
+              if frames and not chain_faults(scenario, frames, first, more=more)]
     return min(widths) if widths else None
 
 
@@ -379,3 +382,70 @@ def side_pieces(scenario: Scenario, left_out: Sequence[Box], pieces: Sequence[Pi
             c.chosen = True
             out.append(piece)
     return tuple(out), tuple(b for r in roots for b in r.rest())
+
+
+def touching(a: Box, b: Box) -> bool:
+    """Whether the closed boxes ``a`` and ``b`` meet in more than an edge: they overlap or share part of a face.
+
+    (Their intersection has a positive extent in at least two of x, y and psi.)
+    """
+    extent = [min(a[1][j], b[1][j]) - max(a[0][j], b[0][j]) for j in range(3)]
+    return min(extent) >= 0 and sum(e > 0 for e in extent) >= 2
+
+
+def _groups(pieces: Sequence[Piece]) -> list[list[int]]:
+    """The indices of ``pieces`` by class and touching (connected components), each group in the input's order."""
+    parent = list(range(len(pieces)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, a in enumerate(pieces):
+        for j in range(i + 1, len(pieces)):
+            b = pieces[j]
+            if a.side == b.side and not a.parts and not b.parts and touching((a.lower, a.upper), (b.lower, b.upper)):
+                parent[root(j)] = root(i)
+    out: dict[int, list[int]] = {}
+    for i in range(len(pieces)):
+        out.setdefault(root(i), []).append(i)
+    return list(out.values())
+
+
+def joined(group: Sequence[Piece]) -> Piece:
+    """One piece of the union of ``group``'s disjoint boxes of one class: their bounding box, the largest part first.
+
+    (Parts of equal volume in the order of their lower corners, so the piece is the same whatever ``group``'s order.)
+    """
+    members = sorted(group, key=lambda p: (-p.volume, p.lower, p.upper))
+    lo = tuple(float(min(p.lower[j] for p in members)) for j in range(3))
+    hi = tuple(float(max(p.upper[j] for p in members)) for j in range(3))
+    return Piece(lo, hi, members[0].side, sum(p.runs for p in members), tuple((p.lower, p.upper) for p in members))
+
+
+def join_classes(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions,
+                 run: Mapper | None = None) -> tuple[Piece, ...]:
+    """Pieces of one passing class that touch, joined into one piece each where the union's tubes can be posed.
+
+    The grid of :func:`passing_pieces` makes a class that fills a staircase of X0's cells
+    into several boxes, and each box cost a chain of its own (random-k3-s1: five LLL
+    pieces, 84-90 s each). A joined piece is their union: one chain whose tubes hold the
+    runs of every box and whose slab 0 barrier is at most 0 on each box
+    (:class:`~uavcert.cells.Piece` ``parts``). A group whose union cannot be posed
+    (:func:`_posed`, about a second each, mapped through ``run``; None: here) keeps its
+    boxes; a joined chain that is not proved is chained box by box after it
+    (:func:`uavcert.region.cut_failed`). Returns the pieces, the largest first.
+    """
+    groups = [[pieces[i] for i in g] for g in _groups(pieces)]
+    cands = [joined(g) for g in groups if len(g) > 1]
+    ok = list((run or in_process)(_posed_job, [(scenario, c, opts) for c in cands])) if cands else []
+    posed = iter(ok)
+    out: list[Piece] = []
+    for g in groups:
+        if len(g) > 1 and next(posed):
+            out.append(joined(g))
+        else:
+            out += g
+    return tuple(sorted(out, key=lambda p: -p.volume))

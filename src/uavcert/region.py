@@ -15,8 +15,11 @@
    band) per slab, the joint SOS program of all slabs (:func:`uavcert.chain.solve_chain`)
    and its exact proof (:func:`uavcert.chainproof.prove_chain`); a chain not proved is
    tried again with the next tube shape of ``CellOptions.tubes``.
-   With ``CellOptions.cut_depth``, :func:`cut_failed` cuts each piece not proved into 2 x 2
-   cells in x and psi and chains them the same way (smaller cells, narrower tubes).
+   With ``CellOptions.join``, touching pieces of one class are first joined into one
+   (:func:`~uavcert.pieces.join_classes`: one chain for their union); :func:`cut_failed`
+   chains the boxes of a joined piece not proved one by one, and with
+   ``CellOptions.cut_depth`` cuts each box not proved into 2 x 2 cells in x and psi and
+   chains them the same way (smaller cells, narrower tubes).
    With ``CellOptions.domain_rounds``, :func:`grow_domain` then seeds boxes of X0's size
    beside it, round after round, and chains them the same way (the certified set grows
    into the domain; the coverage of X0 counts X0 only).
@@ -49,7 +52,7 @@ from uavcert.cells import (
 )
 from uavcert.chain import ChainSolution, solve_chain
 from uavcert.chainproof import ChainProof, prove_chain
-from uavcert.pieces import Box, passing_pieces, quarters, side_pieces, split_unposed
+from uavcert.pieces import Box, join_classes, passing_pieces, quarters, side_pieces, split_unposed
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
 from uavcert.tubes import (
@@ -144,7 +147,8 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | Non
     scenario, piece, opts = job
     t0 = time.perf_counter()
     after_runs = np.random.default_rng([opts.seed, 11])
-    tubes = plan_tubes(scenario, piece.box, opts.slab_length, opts.margin, opts.runs, after_runs, opts.tubes)
+    first, *more = piece.boxes
+    tubes = plan_tubes(scenario, first, opts.slab_length, opts.margin, opts.runs, after_runs, opts.tubes, more=more)
     earlier: list[str] = []
     solve = proof = 0.0
     for shape in opts.tubes:
@@ -171,11 +175,11 @@ def _certify_with(scenario: Scenario, piece: Piece, opts: CellOptions, shape: st
     the models are fitted: only its reason is kept.
     """
     t0 = time.perf_counter()
-    box = piece.box
+    box, *more = piece.boxes
     frames, rng = planned
     if not frames:
         return ChainResult(piece, (), NO_TUBE, seconds=time.perf_counter() - t0, tubes=shape)
-    faults = chain_faults(scenario, frames, box)
+    faults = chain_faults(scenario, frames, box, more=more)
     if faults and not final:
         return ChainResult(piece, (), "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
                            tubes=shape)
@@ -183,7 +187,7 @@ def _certify_with(scenario: Scenario, piece: Piece, opts: CellOptions, shape: st
     if faults:
         return ChainResult(piece, slabs, "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
                            tubes=shape)
-    sets = [slab_sets(scenario, frames, k, box, opts.collar) for k in range(len(frames))]
+    sets = [slab_sets(scenario, frames, k, box, opts.collar, more=more) for k in range(len(frames))]
     try:
         problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
                     for k in range(len(frames))]
@@ -259,33 +263,48 @@ def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
         what, where = (("chain", f"{share:.1%} of X0" if share >= 1e-3 else f"{share:.3%} of X0") if in_x0 > 0 else
                        ("seeded chain", f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, "
                                         f"psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad"))
-        say(f"{what} {len(chains)}/{len(pieces)} (class {p.side}, {where}): {answer} ({ch.seconds:.0f} s)")
+        boxes = f", {len(p.parts)} boxes joined" if p.parts else ""
+        say(f"{what} {len(chains)}/{len(pieces)} (class {p.side}, {where}{boxes}): {answer} ({ch.seconds:.0f} s)")
     return tuple(chains)
 
 
 def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOptions, run: Mapper,
                say: Callable[[str], None]) -> tuple[ChainResult, ...]:
-    """Chains of the 2 x 2 cells of every piece whose chain was not proved, cut again up to ``opts.cut_depth`` times.
+    """Chains of the boxes of every joined piece not proved, and of the 2 x 2 cells of every other piece not proved.
 
-    Returns the cells' chains only. A piece with no tube at all (every run left the domain
-    at once) is not cut: its cells' runs leave too. A cut chains no more cells than fit in
-    the region file (:func:`_room`); the others are not chained.
+    A joined piece's boxes are chained one by one (as without joining; that is no cut). A
+    box whose chain is not proved is cut into its 2 x 2 cells in x and psi, and cells not
+    proved are cut again, up to ``opts.cut_depth`` times (None or 0: never). Returns the
+    new chains only. A piece with no tube at all (every run left the domain at once) is
+    not cut: its cells' runs leave too. A round chains no more pieces than fit in the
+    region file (:func:`_room`); the others are not chained.
     """
-    failed = [c.piece for c in chains if not c.certified and c.status != NO_TUBE]
+    most = opts.cut_depth or 0
+    todo = [(c.piece, 0) for c in chains if not c.certified and c.status != NO_TUBE]
     out: list[ChainResult] = []
-    for depth in range(1, (opts.cut_depth or 0) + 1):
-        cells = [q for p in failed for q in quarters(p)]
-        if not cells:
+    while True:
+        joined = [p for p, _ in todo if p.parts]
+        cut = [(p, d) for p, d in todo if not p.parts and d < most]
+        level = [(q, d) for p, d in todo if p.parts for q in p.split()]
+        level += [(q, d + 1) for p, d in cut for q in quarters(p)]
+        if not level:
             break
         room = _room(scenario, [*chains, *out], opts)
-        full = f"; {len(cells) - room} more would outgrow the file" if len(cells) > room else ""
-        say(f"cut {depth}: {min(len(cells), room)} cells (2 x 2 in x and psi) of the {len(failed)} "
-            f"chain{'' if len(failed) == 1 else 's'} not proved{full}")
-        if not room:
+        n_boxes = sum(len(p.parts) for p in joined)
+        full = f"; {len(level) - room} more would outgrow the file" if len(level) > room else ""
+        if joined:
+            say(f"{min(n_boxes, room)} boxes of the {len(joined)} joined piece{'' if len(joined) == 1 else 's'} not "
+                f"proved, chained one by one{'' if cut else full}")
+        if cut:
+            depths = "/".join(str(d) for d in sorted({d + 1 for _, d in cut}))
+            say(f"cut {depths}: {max(min(len(level), room) - n_boxes, 0)} cells (2 x 2 in x and psi) of the "
+                f"{len(cut)} chain{'' if len(cut) == 1 else 's'} not proved{full}")
+        level = level[:room]
+        if not level:
             break
-        new = _solve_chains(scenario, cells[:room], opts, run, say)
+        new = _solve_chains(scenario, [q for q, _ in level], opts, run, say)
         out += new
-        failed = [c.piece for c in new if not c.certified and c.status != NO_TUBE]
+        todo = [(q, d) for (q, d), c in zip(level, new, strict=True) if not c.certified and c.status != NO_TUBE]
     return tuple(out)
 
 
@@ -328,6 +347,8 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
         seeds = seed_boxes(scenario, r)
         pieces = [p for box in seeds
                   for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts, run)[0]]
+        if opts.join:
+            pieces = list(join_classes(scenario, pieces, opts, run))
         room = _room(scenario, [*chains, *out], opts)
         if not pieces or not room:
             proved = [c for c in (*chains, *out) if c.certified]
@@ -359,7 +380,7 @@ def _covered(chains: Sequence[ChainResult], lower: FloatArray, upper: FloatArray
     """
     proved = [c.piece for c in chains if c.certified]
     for i, a in enumerate(proved):
-        if any(a.overlap(*b.box) > 0 for b in proved[i + 1:]):
+        if any(a.overlap(*box) > 0 for b in proved[i + 1:] for box in b.boxes):
             raise RuntimeError(f"proved pieces overlap ({a.lower}, {a.upper}): their volume would count twice")
     return float(sum(p.overlap(lower, upper) for p in proved))
 
@@ -394,12 +415,16 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
             say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
                 f"{', '.join(keys)} that no piece has")
     dropped += more
-    say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class ({len(dropped)} "
+    if opts.join:
+        pieces = join_classes(scenario, pieces, opts, run)
+    joined = [p for p in pieces if p.parts]
+    joins = (f", {len(joined)} of them joined from {sum(len(p.parts) for p in joined)} touching boxes of one class"
+             if joined else "")
+    say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class{joins} ({len(dropped)} "
         f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "
         "each (1-3 min per chain on one core)")
     chains = _solve_chains(scenario, pieces, opts, run, say)
-    if opts.cut_depth:
-        chains += cut_failed(scenario, chains, opts, run, say)
+    chains += cut_failed(scenario, chains, opts, run, say)
     if opts.domain_rounds:
         chains += grow_domain(scenario, chains, opts, run, say)
     rng = np.random.default_rng([opts.seed, 13])

@@ -1,7 +1,8 @@
 """Tubes along the flight: the slabs, frames, local models and exact sets of a chain certificate.
 
 A *chain* certifies one box ``piece`` of the initial set X0 (the states of one passing
-class), or of a seed beside X0 when the certified set is grown. The flight is cut into
+class), or of a seed beside X0 when the certified set is grown, or a union of touching
+boxes of one class (``more``: the boxes after the first). The flight is cut into
 slabs in y (the aircraft's heading stays in the guarded range, so y grows along every
 trajectory and acts as a clock). Slab k has a *tube* W_k,
 a sheared box given by an affine :class:`Frame` ``s = A w + c`` with w in ``[-1, 1]^3``::
@@ -16,7 +17,7 @@ slab edges on the 1/64 grid, multiples of 1/128; every other entry a multiple of
 every set below is exact in rationals (:class:`~uavcert.rational.RationalPolynomial`, in
 w). The proof of a chain (:mod:`uavcert.chain`) imposes on each slab's barrier B_k:
 
-* slab 0: ``B_0 <= 0`` on the piece (``"initial"``);
+* slab 0: ``B_0 <= 0`` on the piece, on each of its boxes (``"initial"``, ``"initial[i]"``);
 * ``B_k >= 1`` on each *unsafe piece*: the four sideways faces ``u = +-1``, ``v = +-1``
   (where they lie inside the domain's x range: leaving the x-y box is a safe exit), the
   part of the top face ``t = 1`` outside the next tube (the whole top face for a last
@@ -209,28 +210,34 @@ def slab_edges(scenario: Scenario, length: float) -> list[float]:
     return edges
 
 
-def chain_faults(scenario: Scenario, frames: tuple[Frame, ...], piece: tuple[FloatArray, FloatArray]) -> list[str]:
+def chain_faults(scenario: Scenario, frames: tuple[Frame, ...], piece: tuple[FloatArray, FloatArray],
+                 more: Sequence[tuple[FloatArray, FloatArray]] = ()) -> list[str]:
     """What would break the chain argument in the frames' shape, checked exactly (empty: none).
 
     The piece is a box inside the domain (a piece of X0, or a seed beside it when the
-    certified set is grown) and inside slab 0's tube; each slab ends exactly where the next
+    certified set is grown) and inside slab 0's tube, and so is each box of ``more`` (a
+    joined piece's further boxes); each slab ends exactly where the next
     one starts; every tube's headings lie in [-HEADING_LIMIT, HEADING_LIMIT] rad. Where
     the piece lies does not matter to the chain argument (its cells are invariant
     whatever the piece).
     """
-    out = []
+    out: list[str] = []
     dom = scenario.domain
-    lo, hi = (np.asarray(p, dtype=float) for p in piece)
-    if not (np.all(lo >= dom.lower) and np.all(hi <= dom.upper) and np.all(lo < hi)):
-        out.append("the piece is not a box inside the domain")
     a0, c0 = frames[0].exact()
     inv = frames[0].exact_inverse()
-    for corner in piece_corners((lo, hi)):
-        w = [sum(((to_rational(float(corner[m])) - c0[m]) * inv[j][m] for m in range(3)), Fraction(0))
-             for j in range(3)]
-        if any(abs(v) > 1 for v in w):
-            out.append("the piece is not inside slab 0's tube")
-            break
+    for i, box in enumerate((piece, *more)):
+        lo, hi = (np.asarray(p, dtype=float) for p in box)
+        which = "the piece" if not more else f"box {i} of the piece"
+        if not (lo.shape == hi.shape == (3,) and np.all(lo >= dom.lower) and np.all(hi <= dom.upper)
+                and np.all(lo < hi)):
+            out.append(f"{which} is not a box inside the domain")
+            continue
+        for corner in piece_corners((lo, hi)):
+            w = [sum(((to_rational(float(corner[m])) - c0[m]) * inv[j][m] for m in range(3)), Fraction(0))
+                 for j in range(3)]
+            if any(abs(v) > 1 for v in w):
+                out.append(f"{which} is not inside slab 0's tube")
+                break
     for k, fr in enumerate(frames):
         a, c = fr.exact()
         r = abs(a[2][1]) + abs(a[2][2])
@@ -284,17 +291,31 @@ def piece_corners(piece: tuple[FloatArray, FloatArray]) -> FloatArray:
     return np.array(np.meshgrid(*[[lo[j], hi[j]] for j in range(3)], indexing="ij")).reshape(3, -1).T
 
 
+def _starts(boxes: Sequence[tuple[FloatArray, FloatArray]], runs: int,
+            rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
+    """Uniform starts of a union of disjoint boxes (``runs``, shared by volume, at least 10 each); their corners."""
+    arr = [(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)) for lo, hi in boxes]
+    corners = np.concatenate([piece_corners(b) for b in arr])
+    if len(arr) == 1:
+        return np.concatenate([rng.uniform(arr[0][0], arr[0][1], size=(runs, 3)), corners]), corners
+    vols = np.array([float(np.prod(hi - lo)) for lo, hi in arr])
+    per = [max(int(round(runs * v / vols.sum())), 10) for v in vols]
+    return np.concatenate([rng.uniform(lo, hi, size=(n, 3)) for (lo, hi), n in zip(arr, per, strict=True)]
+                          + [corners]), corners
+
+
 def slab_states(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float, runs: int,
-                rng: np.random.Generator) -> Iterator[tuple[float, float, FloatArray]]:
+                rng: np.random.Generator,
+                more: Sequence[tuple[FloatArray, FloatArray]] = ()) -> Iterator[tuple[float, float, FloatArray]]:
     """Per slab: its faces' y [m] and the true-loop states ``(m, 3)`` in it.
 
     The runs start from ``runs`` uniform states of ``piece`` and its 8 corners (slab 0 also
-    holds the corners themselves). Stops at the first slab with fewer than 10 states, or
-    after the last slab any run reaches (every run has left the domain's x range).
+    holds the corners themselves); with ``more`` (a joined piece's further boxes), from
+    the union: the runs shared by volume, and every box's corners. Stops at the first slab
+    with fewer than 10 states, or after the last slab any run reaches (every run has left
+    the domain's x range).
     """
-    lo, hi = (np.asarray(p, dtype=float) for p in piece)
-    corners = piece_corners((lo, hi))
-    cur = np.concatenate([rng.uniform(lo, hi, size=(runs, 3)), corners])
+    cur, corners = _starts((piece, *more), runs, rng)
     edges = slab_edges(scenario, length)
     for k, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
         seen, cross = _propagate(scenario, cur, b)
@@ -379,17 +400,18 @@ def _up(v: float) -> float:
 
 def plan_tubes(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
                margin: tuple[float, float], runs: int, rng: np.random.Generator,
-               shapes: Sequence[str] = TUBE_SHAPES) -> dict[str, tuple[Frame, ...]]:
+               shapes: Sequence[str] = TUBE_SHAPES,
+               more: Sequence[tuple[FloatArray, FloatArray]] = ()) -> dict[str, tuple[Frame, ...]]:
     """The tubes of each of ``shapes``, all shaped by the same true-loop runs (:func:`plan_frames`).
 
     ``length``: slab length [m]; ``margin``: widths beyond the runs [m, rad]; ``runs``: uniform
     starts of ``piece`` (plus its corners). The draws from ``rng`` are those of :func:`slab_states`
-    alone, whatever the shapes.
+    alone, whatever the shapes. ``more``: a joined piece's further boxes (:func:`slab_states`).
     """
     bad = [s for s in shapes if s not in TUBE_SHAPES]
     if bad:
         raise ValueError(f"tube shape must be one of {TUBE_SHAPES}, got {bad[0]!r}")
-    data = list(slab_states(scenario, piece, length, runs, rng))
+    data = list(slab_states(scenario, piece, length, runs, rng, more))
     fitted = tuple(_fit_frame(st, a, b, margin) for a, b, st in data)
     build = {"fitted": lambda: fitted, "faces": lambda: hold_faces(fitted),
              "joined": lambda: hold_faces(_joined_frames(data, margin)) if data else ()}
@@ -398,7 +420,7 @@ def plan_tubes(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length:
 
 def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length: float,
                 margin: tuple[float, float], runs: int, rng: np.random.Generator,
-                shape: str = "fitted") -> tuple[Frame, ...]:
+                shape: str = "fitted", more: Sequence[tuple[FloatArray, FloatArray]] = ()) -> tuple[Frame, ...]:
     """One frame per slab, fitted to true-loop runs from ``runs`` uniform starts of ``piece`` and its corners.
 
     The chain ends early where every run has left the domain's x range (:func:`slab_states`).
@@ -406,8 +428,9 @@ def plan_frames(scenario: Scenario, piece: tuple[FloatArray, FloatArray], length
     those tubes widened by :func:`hold_faces`; ``"joined"``, tubes whose centre lines are
     continuous across the faces and whose widths never shrink (:func:`_joined_frames`), so
     that each lower face holds the face below with nothing added for a mismatch of centres.
+    ``more``: a joined piece's further boxes (:func:`slab_states`).
     """
-    return plan_tubes(scenario, piece, length, margin, runs, rng, (shape,))[shape]
+    return plan_tubes(scenario, piece, length, margin, runs, rng, (shape,), more)[shape]
 
 
 def tube_samples(scenario: Scenario, frame: Frame, n: int, rng: np.random.Generator,
@@ -477,10 +500,12 @@ def _near(scenario: Scenario, frame: Frame, index: int, collar: float) -> bool:
 
 
 def slab_sets(scenario: Scenario, frames: tuple[Frame, ...], k: int, piece: tuple[FloatArray, FloatArray] | None,
-              collar: float) -> dict[str, object]:
+              collar: float, more: Sequence[tuple[FloatArray, FloatArray]] = ()) -> dict[str, object]:
     """The exact sets of slab ``k`` (see the module docstring), all in slab k's w.
 
-    Keys: ``"initial"`` (slab 0: the piece; else None), ``"unsafe"`` (a list of
+    Keys: ``"initial"`` (slab 0: the piece; else None), ``"more_initial"`` (slab 0: a
+    list with the set of each box of ``more``, a joined piece's further boxes; else
+    empty), ``"unsafe"`` (a list of
     pieces, each a list of set polynomials), ``"domain"`` (the tube), ``"handover"`` (the
     top face inside the next tube, or None for the last slab) and ``"next"`` (``w_{k+1}``
     as polynomials of ``w_k``, or None). ``"labels"``: a name per unsafe piece.
@@ -511,12 +536,14 @@ def slab_sets(scenario: Scenario, frames: tuple[Frame, ...], k: int, piece: tupl
         edges = ex["unsafe"][:len(ob.vertices)]
         unsafe.append([substitute(g, s) for g in edges] + [_unit(0), _unit(1), _unit(2)])
         labels.append(f"obstacle {i}")
-    initial = None
-    if k == 0 and piece is not None:
-        lo, hi = piece
-        initial = [(s[j] - to_rational(float(lo[j]))) * (to_rational(float(hi[j])) - s[j]) for j in range(3)]
-    return {"initial": initial, "unsafe": unsafe, "labels": labels, "domain": [_unit(0), _unit(1), _unit(2)],
-            "handover": handover, "next": nxt}
+    def box_set(box: tuple[FloatArray, FloatArray]) -> list[RP]:
+        lo, hi = box
+        return [(s[j] - to_rational(float(lo[j]))) * (to_rational(float(hi[j])) - s[j]) for j in range(3)]
+
+    first = k == 0 and piece is not None
+    return {"initial": box_set(piece) if first else None,  # type: ignore[arg-type]
+            "more_initial": [box_set(b) for b in more] if first else [], "unsafe": unsafe, "labels": labels,
+            "domain": [_unit(0), _unit(1), _unit(2)], "handover": handover, "next": nxt}
 
 
 def _unit_of(p: RP) -> RP:
@@ -553,7 +580,10 @@ def slab_problem(scenario: Scenario, slab: Slab, sets: dict[str, object], degree
     unsafe = sets["unsafe"]
     assert isinstance(unsafe, list)
     initial = sets["initial"]
+    more = sets.get("more_initial") or []
+    assert isinstance(more, list)
     return BarrierProblem(variables=("u", "t", "v"), field=rates, initial=fl(initial) if initial else (),
+                          extra_initial=tuple(fl(m) for m in more),
                           unsafe=fl(unsafe[0]), extra_unsafe=tuple(fl(u) for u in unsafe[1:]),
                           domain=(fl(sets["domain"]),), degree=degree, disturbance=dist,  # type: ignore[arg-type]
                           gram_margin=gram_margin, initial_margin=INITIAL_MARGIN)

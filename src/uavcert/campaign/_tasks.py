@@ -79,6 +79,8 @@ def _task_key(payload: Mapping[str, Any]) -> str:
             cells.pop("cut_depth")
         if not cells["side_cells"]:  # no side pieces (None or 0): the keys of the files before them stay
             cells.pop("side_cells")
+        if not cells["join"]:  # pieces not joined: the keys of the files before joined pieces stay
+            cells.pop("join")
         if tuple(cells["tubes"]) == ("fitted",):  # the tubes of the files before tube shapes: their keys stay
             cells.pop("tubes")
         ident["cells"] = cells
