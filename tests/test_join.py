@@ -65,6 +65,11 @@ def test_joined_piece_by_hand():
     assert [p.runs for p in j.split()] == [20, 20, 20]  # 60 runs shared by volume
     assert all(p.within(j) for p in j.split()) and not j.within(j)
     assert A.boxes[0][0].tolist() == list(A.lower) and len(j.boxes) == 3 and A.split() == (A,)
+    # the fourth quarter lies in the bounding box but in none of the boxes: not a cell of the joined piece
+    fourth = Piece((0.0, -10.0, 0.0), (1.0, -8.0, 0.1), "R", 10)
+    assert not fourth.within(j) and fourth.within(Piece(j.lower, j.upper))
+    with pytest.raises(ValueError, match="overlap"):
+        joined([A, Piece((-0.5, -10.0, -0.1), (0.5, -8.0, 0.0), "L", 10)])
 
 
 def test_join_classes_joins_touching_boxes_of_one_class_where_posed(monkeypatch):
@@ -84,9 +89,9 @@ def test_join_classes_joins_touching_boxes_of_one_class_where_posed(monkeypatch)
     ok = True
     out = pieces.join_classes(_free(), [A, D, B, E, C], TOY)
     assert len(asked) == 1 and asked[0] == pieces.joined([C, B, A])
-    assert out == (pieces.joined([A, B, C]), D, E)  # the largest first: 0.6, then 0.4 and 0.4 m^2 rad
+    assert out == (pieces.joined([A, B, C]), D, E)  # the joined piece where its first box was
     ok, asked[:] = False, []
-    assert pieces.join_classes(_free(), [A, D, B, E, C], TOY) == (D, E, A, B, C) and len(asked) == 1
+    assert pieces.join_classes(_free(), [A, D, B, E, C], TOY) == (A, D, B, E, C) and len(asked) == 1
 
 
 def test_each_box_of_a_joined_piece_gets_its_own_initial_set():

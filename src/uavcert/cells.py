@@ -287,10 +287,16 @@ class Piece:
         return float(sum(np.prod(hi - lo) for lo, hi in self.boxes))
 
     def within(self, other: Piece) -> bool:
-        """Whether this box lies inside ``other``'s box (and is not it): a cell cut from ``other``, or a part of it."""
-        inside = all(a <= b for a, b in zip(other.lower, self.lower, strict=True)) and all(
-            a <= b for a, b in zip(self.upper, other.upper, strict=True))
+        """Whether this box lies inside one of ``other``'s boxes (and is not ``other``): a cell cut from it, or a box
+        of a joined ``other``."""
+        inside = any(all(a <= b for a, b in zip(lo, self.lower, strict=True)) and all(
+            a <= b for a, b in zip(self.upper, hi, strict=True)) for lo, hi in self.boxes_of(other))
         return inside and (self.lower, self.upper, self.parts) != (other.lower, other.upper, other.parts)
+
+    @staticmethod
+    def boxes_of(piece: Piece) -> tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]:
+        """``piece``'s boxes as tuples (lower, upper): its parts, or its one box."""
+        return piece.parts or ((piece.lower, piece.upper),)
 
     def overlap(self, lower: FloatArray, upper: FloatArray) -> float:
         """Volume [m^2 rad] of the piece's intersection with the box [lower, upper] (0 for a seed beside X0)."""

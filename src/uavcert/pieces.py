@@ -420,6 +420,9 @@ def joined(group: Sequence[Piece]) -> Piece:
     (Parts of equal volume in the order of their lower corners, so the piece is the same whatever ``group``'s order.)
     """
     members = sorted(group, key=lambda p: (-p.volume, p.lower, p.upper))
+    for i, a in enumerate(members):
+        if any(a.overlap(*b.box) > 0 for b in members[i + 1:]):
+            raise ValueError(f"pieces overlap at {a.lower}, {a.upper}: a joined piece's boxes must be disjoint")
     lo = tuple(float(min(p.lower[j] for p in members)) for j in range(3))
     hi = tuple(float(max(p.upper[j] for p in members)) for j in range(3))
     return Piece(lo, hi, members[0].side, sum(p.runs for p in members), tuple((p.lower, p.upper) for p in members))
@@ -436,16 +439,12 @@ def join_classes(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions,
     (:class:`~uavcert.cells.Piece` ``parts``). A group whose union cannot be posed
     (:func:`_posed`, about a second each, mapped through ``run``; None: here) keeps its
     boxes; a joined chain that is not proved is chained box by box after it
-    (:func:`uavcert.region.cut_failed`). Returns the pieces, the largest first.
+    (:func:`uavcert.region.cut_failed`). Returns the pieces in their order, each joined piece in place of the
+    first of its boxes (so nothing moves where nothing is joined).
     """
-    groups = [[pieces[i] for i in g] for g in _groups(pieces)]
-    cands = [joined(g) for g in groups if len(g) > 1]
+    groups = [g for g in _groups(pieces) if len(g) > 1]
+    cands = [joined([pieces[i] for i in g]) for g in groups]
     ok = list((run or in_process)(_posed_job, [(scenario, c, opts) for c in cands])) if cands else []
-    posed = iter(ok)
-    out: list[Piece] = []
-    for g in groups:
-        if len(g) > 1 and next(posed):
-            out.append(joined(g))
-        else:
-            out += g
-    return tuple(sorted(out, key=lambda p: -p.volume))
+    at = {g[0]: c for g, c, posed in zip(groups, cands, ok, strict=True) if posed}
+    gone = {i for g, posed in zip(groups, ok, strict=True) if posed for i in g[1:]}
+    return tuple(at.get(i, p) for i, p in enumerate(pieces) if i not in gone)

@@ -88,6 +88,8 @@ def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: Cel
                shape: str | None = None) -> tuple[tuple[Frame, ...], tuple[Slab, ...]]:
     """The tubes of a piece ``box`` (of X0 or a seed) and each slab's psi' model (and band, for the trusted method).
 
+    One box: a joined piece's chain (:attr:`~uavcert.cells.Piece.parts`) is planned by :func:`certify_piece`.
+
     ``shape``: the tube shape (None: the first of ``opts.tubes``). The draws (seed
     ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that calls this sees
     the chain that ``verify_region`` solves first.
@@ -347,8 +349,6 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
         seeds = seed_boxes(scenario, r)
         pieces = [p for box in seeds
                   for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts, run)[0]]
-        if opts.join:
-            pieces = list(join_classes(scenario, pieces, opts, run))
         room = _room(scenario, [*chains, *out], opts)
         if not pieces or not room:
             proved = [c for c in (*chains, *out) if c.certified]
