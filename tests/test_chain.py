@@ -486,6 +486,14 @@ def test_straddled_toy_forest_splits_into_two_classes():
     assert {p.side for p in pieces} == {"L", "R"} and dropped
     assert passing_pieces(sc, opts.updated(psi_strips=1))[0] == ()  # x strips alone: every strip is mixed
     assert CellOptions().psi_strips == 4  # so the default classifies this grid where the strips keep nothing
+    maps: list[int] = []
+
+    def counting(fn, jobs):
+        maps.append(len(jobs))
+        return [fn(j) for j in jobs]
+
+    # the cells' runs through a mapper: one map per partition (8 strips, then the 8 x 4 grid), the same answer
+    assert passing_pieces(sc, opts, run=counting) == (pieces, dropped) and maps == [8, 32]
     rng = np.random.default_rng(9)
     for p in pieces:
         lo, hi = p.box
@@ -552,6 +560,8 @@ def test_cli_verify_cells_refuses_settings_that_do_not_apply(capsys):
     capsys.readouterr()
     assert main(["verify", "forest3", "--side-cells", "2"]) == 2
     assert capsys.readouterr().err.strip() == "uavcert verify: error: --side-cells apply only with --cells"
+    assert main(["verify", "forest3", "--no-join"]) == 2
+    assert capsys.readouterr().err.strip() == "uavcert verify: error: --no-join apply only with --cells"
     for count in ("17", "-1", "two"):
         with pytest.raises(SystemExit) as exc:
             main(["verify", "forest3", "--cells", "--side-cells", count])
@@ -586,6 +596,9 @@ def test_cli_tubes_and_cuts_reach_the_region_options(monkeypatch, tmp_path):
     for flags, count in (([], 2), (["--side-cells", "0"], 0), (["--side-cells", "16"], 16)):
         assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
         assert got[-1].side_cells == count
+    for flags, join in (([], True), (["--no-join"], False)):
+        assert main(["verify", "forest3", "--cells", "--out", str(tmp_path / "o"), *flags]) == 2
+        assert got[-1].join is join
 
 
 # ----------------------------------------------------------------------------- pieces whose tubes cannot be posed
@@ -677,7 +690,7 @@ def test_psi_grid_is_classified_only_where_the_strips_keep_too_little(monkeypatc
     calls = []
 
     def stand_in(strip_keep, grid_keep):
-        def fake(scenario, opts, box):
+        def fake(scenario, opts, box, run=None):
             assert box == (tuple(scenario.initial_set.lower), tuple(scenario.initial_set.upper))  # X0 by default
             calls.append(opts.psi_strips)
             keep = strip_keep if opts.psi_strips == 1 else grid_keep

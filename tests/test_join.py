@@ -83,6 +83,7 @@ def test_join_classes_joins_touching_boxes_of_one_class_where_posed(monkeypatch)
 
     def posed(job):
         asked.append(job[1])
+        assert job[2].tubes == TOY.tubes[:1]  # posed with the first shape, the one its chain will use
         return ok
 
     monkeypatch.setattr(pieces, "_posed_job", posed)
@@ -155,6 +156,18 @@ def test_covered_volume_counts_a_joined_piece_by_its_boxes():
     assert _covered((ok(joined([A, B, C])), ok(fourth)), lo, hi) == pytest.approx(0.8)
     with pytest.raises(RuntimeError, match="overlap"):
         _covered((ok(joined([A, B, C])), ok(A)), lo, hi)
+
+
+def test_a_joined_piece_is_chained_with_the_first_shape_only(monkeypatch):
+    """Its chain stubbed infeasible: no other shape is tried (its boxes get them, chained after it)."""
+    import uavcert.region as region
+    from uavcert.pieces import joined
+
+    monkeypatch.setattr(region, "solve_chain", lambda *a, **k: region.ChainSolution(status="infeasible", solver="s"))
+    ch = region.certify_piece((_free(), joined([A, B, C]), TOY))
+    assert (ch.tubes, ch.earlier, ch.certified) == (TOY.tubes[0], (), False)
+    box = region.certify_piece((_free(), A, TOY))
+    assert box.tubes == TOY.tubes[-1] and len(box.earlier) == len(TOY.tubes) - 1  # a box tries every shape
 
 
 @pytest.fixture(scope="module")

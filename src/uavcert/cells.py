@@ -136,9 +136,10 @@ class CellOptions:
     join
         Touching pieces of one passing class (a class that fills a staircase of X0's grid
         cells comes out as several boxes) are chained as one *joined* piece, the union of
-        their boxes, where its tubes can be posed (:func:`uavcert.pieces.join_classes`):
-        one chain instead of one per box. A joined chain that is not proved is chained
-        again box by box. False: one chain per box (the pieces before 2026-12-18).
+        their boxes, where its tubes of the first shape of ``tubes`` can be posed
+        (:func:`uavcert.pieces.join_classes`): one chain, of that shape, instead of one per
+        box. A joined chain that is not proved is chained again box by box. False: one
+        chain per box (the pieces before 2026-12-18).
     min_runs
         Runs a cell needs (of ``runs``, spread over the cells) to be classified.
     trig_degrees
@@ -287,8 +288,7 @@ class Piece:
         return float(sum(np.prod(hi - lo) for lo, hi in self.boxes))
 
     def within(self, other: Piece) -> bool:
-        """Whether this box lies inside one of ``other``'s boxes (and is not ``other``): a cell cut from it, or a box
-        of a joined ``other``."""
+        """Whether this box lies inside one of ``other``'s boxes (and is not ``other``): a cell or box of ``other``."""
         inside = any(all(a <= b for a, b in zip(lo, self.lower, strict=True)) and all(
             a <= b for a, b in zip(self.upper, hi, strict=True)) for lo, hi in self.boxes_of(other))
         return inside and (self.lower, self.upper, self.parts) != (other.lower, other.upper, other.parts)

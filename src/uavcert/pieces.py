@@ -56,34 +56,43 @@ STRIPS_ENOUGH = 0.9
 too, and the strips still win when they hold this fraction of what the grid's pieces hold."""
 
 
-def _classify(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                                        list[list[list[set[int]] | None]], int]:
-    """The grid of ``box`` (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed)."""
+def _cell_sides(job: tuple[Scenario, NDArray[np.float64]]) -> list[set[int]] | None:
+    """The sides per obstacle of one grid cell's runs (a picklable ``(scenario, starts)``); None: mixed or a crash."""
+    scenario, starts = job
+    res = split_sides(scenario, starts)
+    sides = _sides(res.side) if res.side is not None else []
+    return sides if res.crash is None and all(len(x) <= 1 for x in sides) else None
+
+
+def _classify(scenario: Scenario, opts: CellOptions, box: Box,
+              run: Mapper | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                  list[list[list[set[int]] | None]], int]:
+    """The grid of ``box`` (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed).
+
+    The starts are drawn here, cell after cell; their runs go through ``run`` (None: here).
+    """
     blo, bhi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
     rng = np.random.default_rng([opts.seed, 7])
     xe = np.linspace(blo[0], bhi[0], opts.strips + 1)
     pe = np.linspace(blo[2], bhi[2], opts.psi_strips + 1)
     per = max(opts.runs // (opts.strips * opts.psi_strips), opts.min_runs)
-    grid: list[list[list[set[int]] | None]] = []
+    jobs = []
     for j in range(opts.psi_strips):
-        row: list[list[set[int]] | None] = []
         for i in range(opts.strips):
             lo, hi = blo.copy(), bhi.copy()
             lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
-            starts = np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])
-            res = split_sides(scenario, starts)
-            sides = _sides(res.side) if res.side is not None else []
-            ok = res.crash is None and all(len(x) <= 1 for x in sides)
-            row.append(sides if ok else None)
-        grid.append(row)
+            jobs.append((scenario, np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])))
+    found = list((run or in_process)(_cell_sides, jobs))
+    grid = [found[j * opts.strips:(j + 1) * opts.strips] for j in range(opts.psi_strips)]
     return xe, pe, grid, per
 
 
-def passing_pieces(scenario: Scenario, opts: CellOptions, box: Box | None = None) -> tuple[tuple[Piece, ...],
-                                                                                         tuple[Box, ...]]:
+def passing_pieces(scenario: Scenario, opts: CellOptions, box: Box | None = None,
+                   run: Mapper | None = None) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """X0's pieces by passing class, and the boxes of X0 left out (mixed cells).
 
     ``box``: classify this box (lower, upper) instead of X0 (a seed of the domain).
+    ``run``: how the cells' true-loop runs are mapped (None: here; the answer is the same).
 
     Strips in x come first; where their pieces hold less than :data:`STRIPS_ENOUGH` of X0
     (a split line that runs across x and psi, as on ``forest3-straddled``, mixes every
@@ -93,15 +102,16 @@ def passing_pieces(scenario: Scenario, opts: CellOptions, box: Box | None = None
     """
     ini = scenario.initial_set
     whole: Box = box if box is not None else (tuple(ini.lower), tuple(ini.upper))
-    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1), whole)
+    strips = _grid_pieces(scenario, dataclasses.replace(opts, psi_strips=1), whole, run=run)
     held = sum(p.volume for p in strips[0])
     if opts.psi_strips == 1 or held >= STRIPS_ENOUGH * float(np.prod(np.subtract(whole[1], whole[0]))):
         return strips
-    grid = _grid_pieces(scenario, opts, whole)
+    grid = _grid_pieces(scenario, opts, whole, run=run)
     return strips if held >= STRIPS_ENOUGH * sum(p.volume for p in grid[0]) else grid
 
 
-def _grid_pieces(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
+def _grid_pieces(scenario: Scenario, opts: CellOptions, box: Box,
+                 run: Mapper | None = None) -> tuple[tuple[Piece, ...], tuple[Box, ...]]:
     """The pieces of one grid partition (see :func:`passing_pieces`).
 
     The box (X0 or a seed) is cut into a grid of ``opts.strips`` (x) by ``opts.psi_strips`` (psi) cells, each
@@ -115,7 +125,7 @@ def _grid_pieces(scenario: Scenario, opts: CellOptions, box: Box) -> tuple[tuple
     names, per obstacle, L, R or - (missed).
     """
     ylo, yhi = float(box[0][1]), float(box[1][1])
-    xe, pe, grid, per = _classify(scenario, opts, box)
+    xe, pe, grid, per = _classify(scenario, opts, box, run)
     runs_: list[tuple[int, int, int, list[set[int]]]] = []  # (row, i0, i1, sides)
     dropped: list[Box] = []
     for j, row in enumerate(grid):
@@ -436,15 +446,19 @@ def join_classes(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions,
     into several boxes, and each box cost a chain of its own (random-k3-s1: five LLL
     pieces, 84-90 s each). A joined piece is their union: one chain whose tubes hold the
     runs of every box and whose slab 0 barrier is at most 0 on each box
-    (:class:`~uavcert.cells.Piece` ``parts``). A group whose union cannot be posed
-    (:func:`_posed`, about a second each, mapped through ``run``; None: here) keeps its
-    boxes; a joined chain that is not proved is chained box by box after it
-    (:func:`uavcert.region.cut_failed`). Returns the pieces in their order, each joined piece in place of the
-    first of its boxes (so nothing moves where nothing is joined).
+    (:class:`~uavcert.cells.Piece` ``parts``). A group whose union cannot be posed with
+    the first tube shape of ``opts.tubes`` (:func:`_posed`, about a second each, mapped
+    through ``run``; None: here) keeps its boxes: on random-k5-s3 a union posed with fitted
+    tubes only was infeasible, and its 87 s were lost before its boxes were chained. A
+    joined piece is chained with that shape alone, and where its chain is not proved its
+    boxes are chained one by one after it (:func:`uavcert.region.cut_failed`), with every shape.
+    Returns the pieces in their order, each joined piece in place of the first of its boxes
+    (so nothing moves where nothing is joined).
     """
     groups = [g for g in _groups(pieces) if len(g) > 1]
     cands = [joined([pieces[i] for i in g]) for g in groups]
-    ok = list((run or in_process)(_posed_job, [(scenario, c, opts) for c in cands])) if cands else []
+    first = dataclasses.replace(opts, tubes=opts.tubes[:1])
+    ok = list((run or in_process)(_posed_job, [(scenario, c, first) for c in cands])) if cands else []
     at = {g[0]: c for g, c, posed in zip(groups, cands, ok, strict=True) if posed}
     gone = {i for g, posed in zip(groups, ok, strict=True) if posed for i in g[1:]}
     return tuple(at.get(i, p) for i, p in enumerate(pieces) if i not in gone)

@@ -143,10 +143,13 @@ def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | Non
     last chain tried, with the seconds of all and why the earlier shapes failed. Every
     shape is shaped by the same true-loop runs, drawn once (:func:`uavcert.tubes.plan_tubes`),
     and each shape's models draw from the generator as it was after the runs, so each
-    chain is the one :func:`plan_piece` plans for its shape.
+    chain is the one :func:`plan_piece` plans for its shape. A joined piece (``piece.parts``) is chained with the
+    first shape only (:func:`uavcert.pieces.join_classes`).
     ``mapper``: how the proof's slabs are run (:func:`uavcert.chainproof.prove_chain`); None: in this process.
     """
     scenario, piece, opts = job
+    if piece.parts:  # a joined piece: the first shape only (its boxes get every shape if it fails)
+        opts = dataclasses.replace(opts, tubes=opts.tubes[:1])
     t0 = time.perf_counter()
     after_runs = np.random.default_rng([opts.seed, 11])
     first, *more = piece.boxes
@@ -348,7 +351,7 @@ def grow_domain(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpt
     for r in range(1, (opts.domain_rounds or 0) + 1):
         seeds = seed_boxes(scenario, r)
         pieces = [p for box in seeds
-                  for p in split_unposed(scenario, passing_pieces(scenario, opts, box)[0], opts, run)[0]]
+                  for p in split_unposed(scenario, passing_pieces(scenario, opts, box, run)[0], opts, run)[0]]
         room = _room(scenario, [*chains, *out], opts)
         if not pieces or not room:
             proved = [c for c in (*chains, *out) if c.certified]
@@ -404,7 +407,7 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     say = progress or (lambda msg: None)
     run = mapper or in_process
     t0 = time.perf_counter()
-    pieces, dropped = passing_pieces(scenario, opts)
+    pieces, dropped = passing_pieces(scenario, opts, run=run)
     pieces, more = split_unposed(scenario, pieces, opts, run)
     if opts.side_cells and dropped:
         say(f"looking for passing classes no piece has in the {len(dropped)} boxes left out (cut in x, y and psi)")
