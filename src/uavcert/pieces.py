@@ -13,7 +13,7 @@ The first stage of the region pipeline (:func:`uavcert.region.verify_region`):
   in search of the passing classes no piece has (the other side of a straddled obstacle,
   where that side is a thin wedge of X0); pure octants of such a class become pieces.
 - :func:`join_classes`: touching pieces of one class become one *joined* piece (a union
-  of boxes, one chain), where the union's tubes can be posed.
+  of boxes, one chain), where the union's tubes of the first shape can be posed.
 
 Boxes are ``(lower, upper)`` in (x [m], y [m], psi [rad]).
 """
