@@ -49,6 +49,15 @@ def test_touching_by_hand():
     assert not touching(unit, ((1.5, 0.0, 0.0), (2.0, 1.0, 1.0)))  # apart
 
 
+def test_first_overlap_by_hand():
+    """Boxes that share a face do not overlap; the first pair that shares a volume is named."""
+    from uavcert.cells import first_overlap
+
+    boxes = [(A.lower, A.upper), (B.lower, B.upper), (C.lower, C.upper)]  # an L: faces shared only
+    assert first_overlap(boxes) is None
+    assert first_overlap([*boxes, ((-0.5, -9.0, -0.05), (0.5, -8.5, 0.05))]) == (0, 3)
+
+
 def test_joined_piece_by_hand():
     """The L of A, B, C: bounding box X0, volume 3 x 0.2 m^2 rad, the largest box first; its split gives them back."""
     from uavcert.pieces import joined

@@ -41,7 +41,7 @@ from uavcert.cellfile import (
     sos_label,
     z_bounds,
 )
-from uavcert.cells import METHODS, CellOptions, Mapper
+from uavcert.cells import METHODS, CellOptions, Mapper, first_overlap
 from uavcert.chainproof import prove_chain
 from uavcert.errors import CertificateError
 from uavcert.polynomial import Normalization, Polynomial
@@ -218,10 +218,9 @@ def _geometry(scenario: Scenario, frames: list[Frame], boxes: list[tuple[np.ndar
     A joined piece's boxes must not overlap (the status counts their volume once each).
     """
     out = [f"chain {i}: {f}" for f in chain_faults(scenario, tuple(frames), boxes[0], boxes[1:])]
-    for j, a in enumerate(boxes):
-        if any(np.all(np.minimum(a[1], b[1]) > np.maximum(a[0], b[0])) for b in boxes[j + 1:]):
-            out.append(f"chain {i}: box {j} of the piece overlaps another of its boxes")
-            break
+    pair = first_overlap(boxes)
+    if pair is not None:
+        out.append(f"chain {i}: box {pair[0]} of the piece overlaps another of its boxes")
     a0, c0 = frames[0].exact()
     if c0[1] - a0[1][1] < to_rational(float(scenario.domain.y[0])):
         out.append(f"chain {i}: slab 0 starts below the domain")

@@ -25,7 +25,7 @@ from uavcert.scenario import Scenario
 from uavcert.tubes import TUBE_SHAPES, Slab
 
 __all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status", "MAX_CHAINS",
-           "Mapper", "in_process"]
+           "Mapper", "in_process", "first_overlap"]
 
 FloatArray = NDArray[np.float64]
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
@@ -289,14 +289,8 @@ class Piece:
 
     def within(self, other: Piece) -> bool:
         """Whether this box lies inside one of ``other``'s boxes (and is not ``other``): a cell or box of ``other``."""
-        inside = any(all(a <= b for a, b in zip(lo, self.lower, strict=True)) and all(
-            a <= b for a, b in zip(self.upper, hi, strict=True)) for lo, hi in self.boxes_of(other))
+        inside = any(bool(np.all(lo <= self.lower) and np.all(np.asarray(self.upper) <= hi)) for lo, hi in other.boxes)
         return inside and (self.lower, self.upper, self.parts) != (other.lower, other.upper, other.parts)
-
-    @staticmethod
-    def boxes_of(piece: Piece) -> tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]:
-        """``piece``'s boxes as tuples (lower, upper): its parts, or its one box."""
-        return piece.parts or ((piece.lower, piece.upper),)
 
     def overlap(self, lower: FloatArray, upper: FloatArray) -> float:
         """Volume [m^2 rad] of the piece's intersection with the box [lower, upper] (0 for a seed beside X0)."""
@@ -373,6 +367,16 @@ class ChainResult:
             out |= inside
         dom = scenario.domain
         return out & (s[:, 0] >= dom.x[0]) & (s[:, 0] <= dom.x[1]) & (s[:, 1] >= dom.y[0]) & (s[:, 1] <= dom.y[1])
+
+
+def first_overlap(boxes: Sequence[tuple[Any, Any]]) -> tuple[int, int] | None:
+    """The first pair ``(i, j)``, ``i < j``, of ``boxes`` (lower, upper) that share a positive volume; None: none."""
+    arr = [(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)) for lo, hi in boxes]
+    for i, (alo, ahi) in enumerate(arr):
+        for j in range(i + 1, len(arr)):
+            if np.all(np.minimum(ahi, arr[j][1]) > np.maximum(alo, arr[j][0])):
+                return i, j
+    return None
 
 
 def region_status(covered: float, coverage: float, method: str, collisions: int) -> str:

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcert.cells import CellOptions, Mapper, Piece, in_process
+from uavcert.cells import CellOptions, Mapper, Piece, first_overlap, in_process
 from uavcert.obstruction import split_sides
 from uavcert.scenario import Scenario
 from uavcert.tubes import chain_faults, piece_corners, plan_tubes
@@ -430,9 +430,10 @@ def joined(group: Sequence[Piece]) -> Piece:
     (Parts of equal volume in the order of their lower corners, so the piece is the same whatever ``group``'s order.)
     """
     members = sorted(group, key=lambda p: (-p.volume, p.lower, p.upper))
-    for i, a in enumerate(members):
-        if any(a.overlap(*b.box) > 0 for b in members[i + 1:]):
-            raise ValueError(f"pieces overlap at {a.lower}, {a.upper}: a joined piece's boxes must be disjoint")
+    pair = first_overlap([(p.lower, p.upper) for p in members])
+    if pair is not None:
+        a = members[pair[0]]
+        raise ValueError(f"pieces overlap at {a.lower}, {a.upper}: a joined piece's boxes must be disjoint")
     lo = tuple(float(min(p.lower[j] for p in members)) for j in range(3))
     hi = tuple(float(max(p.upper[j] for p in members)) for j in range(3))
     return Piece(lo, hi, members[0].side, sum(p.runs for p in members), tuple((p.lower, p.upper) for p in members))

@@ -46,6 +46,7 @@ from uavcert.cells import (
     Mapper,
     Piece,
     RegionVerification,
+    first_overlap,
     in_process,
     region_mask,
     region_status,
@@ -382,9 +383,11 @@ def _covered(chains: Sequence[ChainResult], lower: FloatArray, upper: FloatArray
     overlapping ones would count a volume twice, so that is refused (a programming error).
     """
     proved = [c.piece for c in chains if c.certified]
-    for i, a in enumerate(proved):
-        if any(a.overlap(*box) > 0 for b in proved[i + 1:] for box in b.boxes):
-            raise RuntimeError(f"proved pieces overlap ({a.lower}, {a.upper}): their volume would count twice")
+    owner = [p for p in proved for _ in p.boxes]
+    pair = first_overlap([b for p in proved for b in p.boxes])
+    if pair is not None:
+        a = owner[pair[0]]
+        raise RuntimeError(f"proved pieces overlap ({a.lower}, {a.upper}): their volume would count twice")
     return float(sum(p.overlap(lower, upper) for p in proved))
 
 
