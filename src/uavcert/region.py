@@ -9,7 +9,9 @@
    line). :func:`~uavcert.pieces.split_unposed` halves a piece whose tubes would leave the
    guarded heading range, and cuts what is still not posed into cells.
    :func:`~uavcert.pieces.side_pieces` (``CellOptions.side_cells``) cuts the boxes left
-   out in x, y and psi and makes pieces of cells of the passing classes no piece has.
+   out in x, y and psi and makes pieces of cells of the passing classes no piece has; it
+   runs beside the chains of X0's pieces (:func:`_first_chains`: one more job of their
+   map), and its cells are chained after them.
 2. :func:`certify_piece` per piece (in parallel through ``mapper``; a single piece's proof
    goes through it slab by slab): tubes from the piece's true-loop runs, a psi' model (and
    band) per slab, the joint SOS program of all slabs (:func:`uavcert.chain.solve_chain`)
@@ -25,7 +27,8 @@
    into the domain; the coverage of X0 counts X0 only).
 3. The answer: coverage of X0 by the proved chains' cells (uniform samples, Wilson
    interval), the truly safe fraction of X0, the certified fraction of the domain, and
-   true-loop runs from certified states (collisions and collar breaks counted).
+   true-loop runs from certified states (collisions and collar breaks counted); the runs
+   of both go through ``mapper`` in one map (:func:`_true_loops`).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import copy
 import dataclasses
 import time
 from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -235,19 +239,44 @@ def sample_cells(scenario: Scenario, chains: Sequence[ChainResult], n: int, rng:
     return allp[rng.permutation(len(allp))[:n]]
 
 
-def _true_loop(job: tuple[Scenario, FloatArray, float]) -> tuple[int, int]:
-    """True-loop runs from ``starts`` (a picklable job): how many, and how many collided or broke the collar."""
+def _true_loop(job: tuple[Scenario, FloatArray, float | None]) -> tuple[int, int]:
+    """True-loop runs from ``starts`` (a picklable job): how many, and how many collided or broke the collar.
+
+    ``collar`` None: collisions only (the truly safe fraction of X0; no clearance tracked).
+    """
     scenario, starts, collar = job
     if not len(starts):
         return 0, 0
-    res = simulate(scenario, starts, SimulateOptions(exit_through_heading=False, track_clearance=True))
-    bad = (res.outcome == Outcome.COLLIDED) | (res.clearance is not None and res.clearance < collar)
+    res = simulate(scenario, starts, SimulateOptions(exit_through_heading=False, track_clearance=collar is not None))
+    bad = res.outcome == Outcome.COLLIDED
+    if collar is not None and res.clearance is not None:
+        bad = bad | (res.clearance < collar)
     return len(starts), int(np.sum(bad))
 
 
+SAFE_RUNS = 2000
+"""True-loop runs from X0's coverage samples that measure its truly safe fraction."""
+
+
 TRUE_LOOP_CHUNKS = 2
-"""The true-loop runs from certified states go to the mapper in this many chunks (the runs are
-independent, so the counts are those of one batch)."""
+"""The true-loop runs from certified states (and those from X0 for its truly safe fraction) go to
+the mapper in this many chunks each (the runs are independent, so the counts are those of one
+batch)."""
+
+
+def _true_loops(scenario: Scenario, x0: FloatArray, starts: FloatArray, collar: float,
+                run: Mapper) -> tuple[float, int, int]:
+    """The truly safe fraction of the states ``x0`` and, from ``starts``, how many runs and how many bad ones.
+
+    Bad: collided or closer than ``collar`` [m] to an obstacle. Both sets of runs go through
+    ``run`` in one map, :data:`TRUE_LOOP_CHUNKS` chunks each.
+    """
+    mine = [c for c in np.array_split(x0, TRUE_LOOP_CHUNKS) if len(c)]
+    theirs = [c for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)]
+    jobs = [(scenario, c, None) for c in mine] + [(scenario, c, collar) for c in theirs]
+    parts = list(run(_true_loop, jobs))
+    safe = 1.0 - sum(p[1] for p in parts[:len(mine)]) / max(len(x0), 1)
+    return safe, sum(p[0] for p in parts[len(mine):]), sum(p[1] for p in parts[len(mine):])
 
 
 def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions, run: Mapper,
@@ -257,10 +286,17 @@ def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     A single piece is solved here, and its proof's slabs go through ``run``: the solver
     uses one core, the proof can use them all.
     """
+    jobs = [(scenario, p, opts) for p in pieces]
+    return _said(scenario, [certify_piece(jobs[0], run)] if len(jobs) == 1 else run(certify_piece, jobs),
+                 len(pieces), say)
+
+
+def _said(scenario: Scenario, results: Iterable[ChainResult], n: int,
+          say: Callable[[str], None]) -> tuple[ChainResult, ...]:
+    """The chains of ``results`` (``n`` of them), each answer said as it comes."""
     ini = scenario.initial_set
     chains: list[ChainResult] = []
-    jobs = [(scenario, p, opts) for p in pieces]
-    for ch in ([certify_piece(jobs[0], run)] if len(jobs) == 1 else run(certify_piece, jobs)):
+    for ch in results:
         chains.append(ch)
         answer = "proved" if ch.certified else ch.why()
         p = ch.piece
@@ -270,8 +306,52 @@ def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
                        ("seeded chain", f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, "
                                         f"psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad"))
         boxes = f", {len(p.parts)} boxes joined" if p.parts else ""
-        say(f"{what} {len(chains)}/{len(pieces)} (class {p.side}, {where}{boxes}): {answer} ({ch.seconds:.0f} s)")
+        say(f"{what} {len(chains)}/{n} (class {p.side}, {where}{boxes}): {answer} ({ch.seconds:.0f} s)")
     return tuple(chains)
+
+
+SideSearch = tuple[Scenario, tuple[Box, ...], tuple[Piece, ...], CellOptions, int]
+"""The side-cell search as a job: the boxes left out, X0's pieces, the options and the most pieces it may add."""
+
+
+def _chain_or_side(job: tuple[Scenario, Piece, CellOptions] | SideSearch) -> Any:
+    """A job of the first map (a picklable job): a piece's chain, or the side-cell search (here, on one core)."""
+    if len(job) == 3:
+        return certify_piece(job)
+    scenario, left_out, pieces, opts, most = job
+    return side_pieces(scenario, left_out, pieces, opts, in_process, most)
+
+
+def _first_chains(scenario: Scenario, pieces: Sequence[Piece], left_out: Sequence[Box], opts: CellOptions,
+                  run: Mapper, say: Callable[[str], None]) -> tuple[tuple[ChainResult, ...], tuple[Box, ...]]:
+    """The chains of X0's ``pieces``, then those of the side cells (:func:`side_pieces`); and what stays left out.
+
+    The side-cell search needs none of the chains' answers, so it is one more job of their
+    map, the first (on one core, beside the chains: a single piece's chain is then solved
+    in a worker, its proof there too). Its pieces are joined (:func:`join_classes`, with
+    ``opts.join``) and chained after X0's; their classes are new, so none joins one of X0's
+    pieces. Without side cells (``opts.side_cells``) or boxes left out: :func:`_solve_chains`;
+    without pieces of X0, the search's own jobs go through ``run``.
+    """
+    if not opts.side_cells or not left_out:
+        return _solve_chains(scenario, pieces, opts, run, say), tuple(left_out)
+    say(f"looking for passing classes no piece has in the {len(left_out)} boxes left out (cut in x, y and psi), "
+        "beside the chains")
+    most = _room(scenario, (), opts) - len(pieces)
+    search: SideSearch = (scenario, tuple(left_out), tuple(pieces), opts, most)
+    if pieces:
+        results = iter(run(_chain_or_side, [search, *[(scenario, p, opts) for p in pieces]]))
+        side, left = next(results)
+    else:  # nothing to chain beside it: the search's own jobs go through ``run``
+        results, (side, left) = iter(()), side_pieces(scenario, left_out, pieces, opts, run, most)
+    if side:
+        keys = sorted({p.side for p in side})
+        say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
+            f"{', '.join(keys)} that no piece has; chained after X0's pieces")
+    chains = _said(scenario, results, len(pieces), say)
+    if side and opts.join:
+        side = join_classes(scenario, list(side), opts, run)
+    return chains + (_solve_chains(scenario, side, opts, run, say) if side else ()), left
 
 
 def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOptions, run: Mapper,
@@ -412,24 +492,16 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     t0 = time.perf_counter()
     pieces, dropped = passing_pieces(scenario, opts, run=run)
     pieces, more = split_unposed(scenario, pieces, opts, run)
-    if opts.side_cells and dropped:
-        say(f"looking for passing classes no piece has in the {len(dropped)} boxes left out (cut in x, y and psi)")
-        side, dropped = side_pieces(scenario, dropped, pieces, opts, run, most=_room(scenario, (), opts) - len(pieces))
-        pieces += side
-        if side:
-            keys = sorted({p.side for p in side})
-            say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
-                f"{', '.join(keys)} that no piece has")
-    dropped += more
     if opts.join:
         pieces = join_classes(scenario, pieces, opts, run)
     joined = [p for p in pieces if p.parts]
     joins = (f", {len(joined)} of them joined from {sum(len(p.parts) for p in joined)} touching boxes of one class"
              if joined else "")
-    say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class{joins} ({len(dropped)} "
-        f"box{'' if len(dropped) == 1 else 'es'} of X0 left out); solving a chain per piece, one joint SOS program "
-        "each (1-3 min per chain on one core)")
-    chains = _solve_chains(scenario, pieces, opts, run, say)
+    say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class{joins} "
+        f"({len(dropped) + len(more)} box{'' if len(dropped) + len(more) == 1 else 'es'} of X0 left out); solving a "
+        "chain per piece, one joint SOS program each (1-3 min per chain on one core)")
+    chains, dropped = _first_chains(scenario, pieces, dropped, opts, run, say)
+    dropped += more
     chains += cut_failed(scenario, chains, opts, run, say)
     if opts.domain_rounds:
         chains += grow_domain(scenario, chains, opts, run, say)
@@ -437,16 +509,11 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     x0 = scenario.initial_set.sample(rng, opts.coverage_samples)
     inside = region_mask(scenario, chains, x0)
     cov = float(np.mean(inside))
-    n_safe = min(2000, len(x0))
-    res = simulate(scenario, x0[:n_safe], SimulateOptions(exit_through_heading=False))
-    safe = float(np.mean(res.outcome != Outcome.COLLIDED))
     dom = scenario.domain.sample(rng, 200_000)
     dom_frac = float(np.mean(region_mask(scenario, chains, dom)))
-    say("true loop from the certified set")
+    say("true loop from X0 and from the certified set")
     starts = sample_cells(scenario, chains, opts.true_loop, rng)
-    chunks = [c for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)]
-    parts = list(run(_true_loop, [(scenario, c, opts.collar) for c in chunks]))
-    runs, bad = sum(p[0] for p in parts), sum(p[1] for p in parts)
+    safe, runs, bad = _true_loops(scenario, x0[:SAFE_RUNS], starts, opts.collar, run)
     ini = scenario.initial_set
     covered = _covered(chains, ini.lower, ini.upper) / ini.volume
     reasons = []

@@ -1,0 +1,108 @@
+"""The side-cell search beside X0's chains (:func:`uavcert.region._first_chains`) and the true-loop runs in one map.
+
+Stand-ins replace the search and the chains, so the tests count what goes where without a
+solver: the search is the first job of the chains' map and runs there on one core; its
+cells are chained after X0's pieces, joined among themselves; with no piece of X0 or no
+search, the old paths. The true-loop counts are checked against :func:`simulate` called
+directly on the same states (collisions counted by hand from its outcomes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uavcert import region
+from uavcert.cells import CellOptions, ChainResult, Piece, in_process
+from uavcert.scenario import load_scenario
+from uavcert.simulate import Outcome, SimulateOptions, simulate
+
+OPTS = CellOptions.paper(side_cells=2, join=True)
+P1 = Piece((-1.0, -10.0, -0.1), (0.0, -8.0, 0.1), "LR", 40)
+P2 = Piece((0.0, -10.0, -0.1), (1.0, -8.0, 0.1), "RR", 40)
+S1 = Piece((1.0, -10.0, -0.1), (1.5, -9.0, 0.0), "RL", 10)
+S2 = Piece((1.0, -9.0, -0.1), (1.5, -8.0, 0.0), "RL", 10)
+LEFT = (((1.0, -10.0, 0.0), (1.5, -8.0, 0.1)),)
+REST = (((1.0, -10.0, 0.05), (1.5, -8.0, 0.1)),)
+
+
+@pytest.fixture
+def stand_ins(monkeypatch):
+    """Stand-in search (two RL cells), chains (every piece infeasible) and joins (touching RL cells: one piece);
+    returns the log of what each was called with."""
+    log: dict[str, list] = {"maps": [], "search": [], "chained": [], "joined": []}
+
+    def search(scenario, left_out, pieces, opts, run, most):
+        log["search"].append((tuple(left_out), tuple(pieces), run, most))
+        return (S1, S2), REST
+
+    def chain(job, mapper=None):
+        log["chained"].append(job[1])
+        return ChainResult(job[1], (), "infeasible")
+
+    def join(scenario, pieces, opts, run):
+        log["joined"].append(tuple(pieces))
+        return [Piece(S1.lower, S2.upper, "RL", 20, parts=((S1.lower, S1.upper), (S2.lower, S2.upper)))]
+
+    monkeypatch.setattr(region, "side_pieces", search)
+    monkeypatch.setattr(region, "certify_piece", chain)
+    monkeypatch.setattr(region, "join_classes", join)
+
+    def mapper(fn, jobs):
+        log["maps"].append((fn, list(jobs)))
+        return [fn(j) for j in jobs]
+
+    return log, mapper
+
+
+def test_the_search_is_the_first_job_beside_the_chains_and_its_cells_come_after(stand_ins):
+    log, mapper = stand_ins
+    sc = load_scenario("forest3")
+    said: list[str] = []
+    chains, left = region._first_chains(sc, [P1, P2], list(LEFT), OPTS, mapper, said.append)
+    fn, jobs = log["maps"][0]
+    assert fn is region._chain_or_side and len(jobs) == 3
+    assert jobs[0] == (sc, LEFT, (P1, P2), OPTS, region._room(sc, (), OPTS) - 2)
+    assert [j[1] for j in jobs[1:]] == [P1, P2]
+    (l_out, have, run, most), = log["search"]
+    assert run is in_process, "the search runs inside its job, on one core"
+    assert have == (P1, P2) and l_out == LEFT and most == region._room(sc, (), OPTS) - 2
+    assert log["joined"] == [(S1, S2)], "the side cells are joined among themselves, not with X0's pieces"
+    assert [c.piece.side for c in chains] == ["LR", "RR", "RL"] and chains[2].piece.parts
+    assert left == REST
+    assert any("2 cells of class RL that no piece has" in m for m in said)
+    assert sum("/2 (class" in m for m in said) == 2 and sum("1/1 (class RL" in m for m in said) == 1
+
+
+def test_without_pieces_the_search_maps_its_own_jobs(stand_ins):
+    log, mapper = stand_ins
+    sc = load_scenario("forest3")
+    chains, _ = region._first_chains(sc, [], list(LEFT), OPTS, mapper, lambda m: None)
+    assert log["search"][0][2] is mapper
+    assert [c.piece.side for c in chains] == ["RL"]
+    assert all(fn is not region._chain_or_side for fn, _ in log["maps"])
+
+
+def test_without_side_cells_or_boxes_left_out_no_search(stand_ins):
+    log, mapper = stand_ins
+    sc = load_scenario("forest3")
+    for opts, left_out in ((CellOptions.paper(side_cells=None), list(LEFT)), (OPTS, [])):
+        log["search"].clear()
+        chains, left = region._first_chains(sc, [P1, P2], left_out, opts, mapper, lambda m: None)
+        assert log["search"] == [] and [c.piece for c in chains] == [P1, P2] and left == tuple(left_out)
+
+
+def test_true_loop_counts_match_simulate_run_directly():
+    """The safe fraction and the bad runs of :func:`region._true_loops` against one direct batch each."""
+    sc = load_scenario("forest3")
+    rng = np.random.default_rng(4)
+    x0 = sc.initial_set.sample(rng, 41)
+    starts = sc.domain.sample(rng, 37)  # some of them start close to or inside an obstacle
+    collar = 0.5
+    safe, n, bad = region._true_loops(sc, x0, starts, collar, in_process)
+    a = simulate(sc, x0, SimulateOptions(exit_through_heading=False))
+    b = simulate(sc, starts, SimulateOptions(exit_through_heading=False, track_clearance=True))
+    want_bad = int(np.sum((b.outcome == Outcome.COLLIDED) | (b.clearance < collar)))
+    assert safe == pytest.approx(np.mean(a.outcome != Outcome.COLLIDED))
+    assert n == 37 and bad == want_bad and 0 < bad < 37
+    assert region._true_loops(sc, x0[:0], starts[:0], collar, in_process) == (1.0, 0, 0)
