@@ -7,7 +7,8 @@ worker processes (``process_imap``, as ``uavcert verify`` maps), first as before
 (the search one job of the chains' map, the safe fraction's runs in the map of the
 certified set's runs), in the same process. The baseline is this module's
 :func:`searched_first` and :func:`safe_here`, put in place of the region module's
-functions for its run. The answers must agree (status, coverage, chains, runs).
+functions for its run (X0's pieces are joined before the search in both). The answers must
+agree (status, coverage, safe fraction, chains, true-loop counts, boxes left out).
 
 Run:  PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/bench_first_map.py [--only 4:5 3:1]
 """
@@ -68,7 +69,7 @@ def main() -> None:
             base = base or r.seconds
             lo, hi = r.coverage_interval
             answers.append((r.status, r.coverage, r.safe_fraction, [(c.piece, c.certified) for c in r.chains],
-                            r.true_loop_runs, r.true_loop_collisions))
+                            r.true_loop_runs, r.true_loop_collisions, r.dropped))
             print(f"| {sc.name} | {label} | {r.status} | {r.coverage:.3f} [{lo:.3f}, {hi:.3f}] | "
                   f"{r.safe_fraction:.3f} | {sum(c.certified for c in r.chains)}/{len(r.chains)} | {r.seconds:.0f} | "
                   f"{r.seconds / base:.2f} |", flush=True)

@@ -18,12 +18,12 @@ from uavcert.scenario import load_scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate
 
 OPTS = CellOptions.paper(side_cells=2, join=True)
-P1 = Piece((-1.0, -10.0, -0.1), (0.0, -8.0, 0.1), "LR", 40)
-P2 = Piece((0.0, -10.0, -0.1), (1.0, -8.0, 0.1), "RR", 40)
-S1 = Piece((1.0, -10.0, -0.1), (1.5, -9.0, 0.0), "RL", 10)
-S2 = Piece((1.0, -9.0, -0.1), (1.5, -8.0, 0.0), "RL", 10)
-LEFT = (((1.0, -10.0, 0.0), (1.5, -8.0, 0.1)),)
-REST = (((1.0, -10.0, 0.05), (1.5, -8.0, 0.1)),)
+P1 = Piece((-1.0, -10.0, -0.1), (0.0, -8.0, 0.0), "LR", 40)  # X0 of forest3 is [-1, 1] x [-10, -8] x [-0.1, 0.1]
+P2 = Piece((0.0, -10.0, -0.1), (1.0, -8.0, 0.0), "RR", 40)
+S1 = Piece((0.5, -10.0, 0.0), (1.0, -9.0, 0.1), "RL", 10)
+S2 = Piece((0.5, -9.0, 0.0), (1.0, -8.0, 0.1), "RL", 10)
+LEFT = (((-1.0, -10.0, 0.0), (1.0, -8.0, 0.1)),)
+REST = (((-1.0, -10.0, 0.0), (0.5, -8.0, 0.1)),)
 
 
 @pytest.fixture
@@ -70,8 +70,9 @@ def test_the_search_is_the_first_job_beside_the_chains_and_its_cells_come_after(
     assert log["joined"] == [(S1, S2)], "the side cells are joined among themselves, not with X0's pieces"
     assert [c.piece.side for c in chains] == ["LR", "RR", "RL"] and chains[2].piece.parts
     assert left == REST
-    assert any("2 cells of class RL that no piece has" in m for m in said)
-    assert sum("/2 (class" in m for m in said) == 2 and sum("1/1 (class RL" in m for m in said) == 1
+    assert any("2 cells of class RL that no piece has, chained after X0's pieces; 1 box of those left out still "
+               "left out" in m for m in said)
+    assert [m.split(" (")[0] for m in said if "/" in m.split(" (")[0]] == ["chain 1/2", "chain 2/2", "side chain 1/1"]
 
 
 def test_without_pieces_the_search_maps_its_own_jobs(stand_ins):
@@ -92,17 +93,40 @@ def test_without_side_cells_or_boxes_left_out_no_search(stand_ins):
         assert log["search"] == [] and [c.piece for c in chains] == [P1, P2] and left == tuple(left_out)
 
 
+def test_verify_region_joins_x0_first_searches_beside_and_keeps_the_boxes_in_order(stand_ins, monkeypatch):
+    """The wiring in :func:`region.verify_region`: X0's pieces joined before the search, the side cells after
+    it; the boxes left out are the search's, then those the halvings left out."""
+    log, mapper = stand_ins
+    more = (((-1.0, -10.0, 0.1), (-0.5, -8.0, 0.2)),)
+    monkeypatch.setattr(region, "passing_pieces", lambda sc, opts, run=None: ([P1, P2], list(LEFT)))
+    monkeypatch.setattr(region, "split_unposed", lambda sc, pieces, opts, run=None: (list(pieces), more))
+    monkeypatch.setattr(region, "join_classes", lambda sc, pieces, opts, run: log["joined"].append(tuple(pieces))
+                        or list(pieces))
+    sc = load_scenario("forest3")
+    opts = CellOptions.paper(side_cells=2, cut_depth=None, coverage_samples=50, true_loop=10)
+    said: list[str] = []
+    r = region.verify_region(sc, opts, mapper=mapper, progress=said.append)
+    assert log["joined"] == [(P1, P2), (S1, S2)]
+    assert log["maps"][0][0] is region._chain_or_side
+    assert [c.piece for c in r.chains] == [P1, P2, S1, S2] and r.dropped == REST + more
+    assert r.status == "failed" and r.true_loop_runs == 0
+    assert any(m.startswith("side chain 2/2 (class RL, 6.2% of X0") for m in said), said
+
+
 def test_true_loop_counts_match_simulate_run_directly():
     """The safe fraction and the bad runs of :func:`region._true_loops` against one direct batch each."""
     sc = load_scenario("forest3")
     rng = np.random.default_rng(4)
-    x0 = sc.initial_set.sample(rng, 41)
-    starts = sc.domain.sample(rng, 37)  # some of them start close to or inside an obstacle
-    collar = 0.5
+    x0 = sc.domain.sample(rng, 41)  # from the domain: some collide, some come closer than the collar
+    starts = sc.domain.sample(rng, 37)
+    collar = 2.0
     safe, n, bad = region._true_loops(sc, x0, starts, collar, in_process)
-    a = simulate(sc, x0, SimulateOptions(exit_through_heading=False))
+    a = simulate(sc, x0, SimulateOptions(exit_through_heading=False, track_clearance=True))
     b = simulate(sc, starts, SimulateOptions(exit_through_heading=False, track_clearance=True))
+    collided = a.outcome == Outcome.COLLIDED
+    assert 0 < collided.sum() < np.sum(collided | (a.clearance < collar)), "the states must tell the two apart"
+    assert safe == float(np.mean(~collided)), "collisions only, and the same rounding as the mean"
     want_bad = int(np.sum((b.outcome == Outcome.COLLIDED) | (b.clearance < collar)))
-    assert safe == pytest.approx(np.mean(a.outcome != Outcome.COLLIDED))
     assert n == 37 and bad == want_bad and 0 < bad < 37
-    assert region._true_loops(sc, x0[:0], starts[:0], collar, in_process) == (1.0, 0, 0)
+    safe0, n0, bad0 = region._true_loops(sc, x0[:0], starts[:0], collar, in_process)
+    assert np.isnan(safe0) and (n0, bad0) == (0, 0)

@@ -268,32 +268,35 @@ def _true_loops(scenario: Scenario, x0: FloatArray, starts: FloatArray, collar: 
                 run: Mapper) -> tuple[float, int, int]:
     """The truly safe fraction of the states ``x0`` and, from ``starts``, how many runs and how many bad ones.
 
-    Bad: collided or closer than ``collar`` [m] to an obstacle. Both sets of runs go through
-    ``run`` in one map, :data:`TRUE_LOOP_CHUNKS` chunks each.
+    The safe fraction: the share [0, 1] of the runs from ``x0`` that do not collide (NaN
+    without states). Bad: collided or closer than ``collar`` [m] to an obstacle. Both sets
+    of runs go through ``run`` in one map, :data:`TRUE_LOOP_CHUNKS` chunks each.
     """
-    mine = [c for c in np.array_split(x0, TRUE_LOOP_CHUNKS) if len(c)]
-    theirs = [c for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)]
-    jobs = [(scenario, c, None) for c in mine] + [(scenario, c, collar) for c in theirs]
-    parts = list(run(_true_loop, jobs))
-    safe = 1.0 - sum(p[1] for p in parts[:len(mine)]) / max(len(x0), 1)
-    return safe, sum(p[0] for p in parts[len(mine):]), sum(p[1] for p in parts[len(mine):])
+    x0_parts = [c for c in np.array_split(x0, TRUE_LOOP_CHUNKS) if len(c)]
+    cert_parts = [c for c in np.array_split(starts, TRUE_LOOP_CHUNKS) if len(c)]
+    jobs = [(scenario, c, None) for c in x0_parts] + [(scenario, c, collar) for c in cert_parts]
+    counts = list(run(_true_loop, jobs))
+    collided = sum(c[1] for c in counts[:len(x0_parts)])
+    safe = (len(x0) - collided) / len(x0) if len(x0) else float("nan")
+    rest = counts[len(x0_parts):]
+    return safe, sum(c[0] for c in rest), sum(c[1] for c in rest)
 
 
 def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions, run: Mapper,
-                  say: Callable[[str], None]) -> tuple[ChainResult, ...]:
+                  say: Callable[[str], None], kind: str = "chain") -> tuple[ChainResult, ...]:
     """:func:`certify_piece` for every piece through ``run``, saying each chain's answer as it comes.
 
     A single piece is solved here, and its proof's slabs go through ``run``: the solver
-    uses one core, the proof can use them all.
+    uses one core, the proof can use them all. ``kind``: how the messages name a chain of X0.
     """
     jobs = [(scenario, p, opts) for p in pieces]
-    return _said(scenario, [certify_piece(jobs[0], run)] if len(jobs) == 1 else run(certify_piece, jobs),
-                 len(pieces), say)
+    return _report_chains(scenario, [certify_piece(jobs[0], run)] if len(jobs) == 1 else run(certify_piece, jobs),
+                          len(pieces), say, kind)
 
 
-def _said(scenario: Scenario, results: Iterable[ChainResult], n: int,
-          say: Callable[[str], None]) -> tuple[ChainResult, ...]:
-    """The chains of ``results`` (``n`` of them), each answer said as it comes."""
+def _report_chains(scenario: Scenario, results: Iterable[ChainResult], n: int, say: Callable[[str], None],
+                   kind: str = "chain") -> tuple[ChainResult, ...]:
+    """The chains of ``results`` (``n`` of them), each answer said as it comes (a chain of X0 named ``kind``)."""
     ini = scenario.initial_set
     chains: list[ChainResult] = []
     for ch in results:
@@ -302,7 +305,7 @@ def _said(scenario: Scenario, results: Iterable[ChainResult], n: int,
         p = ch.piece
         in_x0 = p.overlap(ini.lower, ini.upper)
         share = in_x0 / ini.volume
-        what, where = (("chain", f"{share:.1%} of X0" if share >= 1e-3 else f"{share:.3%} of X0") if in_x0 > 0 else
+        what, where = ((kind, f"{share:.1%} of X0" if share >= 1e-3 else f"{share:.3%} of X0") if in_x0 > 0 else
                        ("seeded chain", f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, "
                                         f"psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad"))
         boxes = f", {len(p.parts)} boxes joined" if p.parts else ""
@@ -310,13 +313,19 @@ def _said(scenario: Scenario, results: Iterable[ChainResult], n: int,
     return tuple(chains)
 
 
+ChainJob = tuple[Scenario, Piece, CellOptions]
+"""A piece's chain as a job (:func:`certify_piece`)."""
+
 SideSearch = tuple[Scenario, tuple[Box, ...], tuple[Piece, ...], CellOptions, int]
 """The side-cell search as a job: the boxes left out, X0's pieces, the options and the most pieces it may add."""
 
+SideAnswer = tuple[tuple[Piece, ...], tuple[Box, ...]]
+"""What the side-cell search returns: its pieces, and the boxes still left out."""
 
-def _chain_or_side(job: tuple[Scenario, Piece, CellOptions] | SideSearch) -> Any:
+
+def _chain_or_side(job: ChainJob | SideSearch) -> ChainResult | SideAnswer:
     """A job of the first map (a picklable job): a piece's chain, or the side-cell search (here, on one core)."""
-    if len(job) == 3:
+    if isinstance(job[1], Piece):
         return certify_piece(job)
     scenario, left_out, pieces, opts, most = job
     return side_pieces(scenario, left_out, pieces, opts, in_process, most)
@@ -330,28 +339,35 @@ def _first_chains(scenario: Scenario, pieces: Sequence[Piece], left_out: Sequenc
     map, the first (on one core, beside the chains: a single piece's chain is then solved
     in a worker, its proof there too). Its pieces are joined (:func:`join_classes`, with
     ``opts.join``) and chained after X0's; their classes are new, so none joins one of X0's
-    pieces. Without side cells (``opts.side_cells``) or boxes left out: :func:`_solve_chains`;
-    without pieces of X0, the search's own jobs go through ``run``.
+    pieces. The search adds no more pieces than fit in the region file beside ``pieces``
+    (one chain each, so joined pieces count once). Without side cells
+    (``opts.side_cells``) or boxes left out: :func:`_solve_chains`; without pieces of X0,
+    the search's own jobs go through ``run``.
     """
     if not opts.side_cells or not left_out:
         return _solve_chains(scenario, pieces, opts, run, say), tuple(left_out)
-    say(f"looking for passing classes no piece has in the {len(left_out)} boxes left out (cut in x, y and psi), "
-        "beside the chains")
+    say(f"looking for passing classes no piece has in the {len(left_out)} boxes left out (cut in x, y and psi)"
+        + (", beside the chains" if pieces else ""))
     most = _room(scenario, (), opts) - len(pieces)
     search: SideSearch = (scenario, tuple(left_out), tuple(pieces), opts, most)
-    if pieces:
-        results = iter(run(_chain_or_side, [search, *[(scenario, p, opts) for p in pieces]]))
-        side, left = next(results)
-    else:  # nothing to chain beside it: the search's own jobs go through ``run``
-        results, (side, left) = iter(()), side_pieces(scenario, left_out, pieces, opts, run, most)
-    if side:
-        keys = sorted({p.side for p in side})
-        say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
-            f"{', '.join(keys)} that no piece has; chained after X0's pieces")
-    chains = _said(scenario, results, len(pieces), say)
+    results: Iterable[Any] = iter(())
+    try:
+        if pieces:
+            results = iter(run(_chain_or_side, [search, *[(scenario, p, opts) for p in pieces]]))
+            side, left = next(results)
+        else:  # nothing to chain beside it: the search's own jobs go through ``run``
+            side, left = side_pieces(scenario, left_out, pieces, opts, run, most)
+        if side:
+            keys = sorted({p.side for p in side})
+            say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
+                f"{', '.join(keys)} that no piece has, chained after X0's pieces; {len(left)} box"
+                f"{'' if len(left) == 1 else 'es'} of those left out still left out")
+        chains = _report_chains(scenario, results, len(pieces), say)
+    finally:  # a generator left early (Ctrl-C, a raise) stops its workers
+        getattr(results, "close", lambda: None)()
     if side and opts.join:
-        side = join_classes(scenario, list(side), opts, run)
-    return chains + (_solve_chains(scenario, side, opts, run, say) if side else ()), left
+        side = tuple(join_classes(scenario, list(side), opts, run))
+    return chains + (_solve_chains(scenario, side, opts, run, say, "side chain") if side else ()), left
 
 
 def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOptions, run: Mapper,
