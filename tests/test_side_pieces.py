@@ -31,7 +31,7 @@ def wedge(monkeypatch, calls: list | None = None) -> None:
             calls.append(len(starts))
         right = (starts[:, 0] >= 0.75) & (starts[:, 1] <= -9.5)
         side = np.column_stack([np.where(right, 1, -1), -np.ones(len(starts), dtype=int)]).astype(np.int8)
-        return types.SimpleNamespace(side=side, crash=None)
+        return types.SimpleNamespace(side=side, crash=None, collided=np.zeros(len(starts), dtype=bool))
 
     monkeypatch.setattr(pieces, "split_sides", split_sides)
     monkeypatch.setattr(pieces, "_tube_width", lambda sc, p, o: 1.0)
@@ -67,12 +67,13 @@ def test_the_wedge_is_found_two_cuts_deep_and_the_rest_stays_left_out(monkeypatc
 
 def test_no_new_class_costs_one_cut_and_leaves_the_boxes(monkeypatch):
     """With pieces of classes RL and LL already, no run is of a new class: the box is cut once (8
-    octants classified), nothing is chosen and the box stays left out whole. Off: nothing is run."""
+    octants classified, their runs in one batch), nothing is chosen and the box stays left out whole. Off:
+    nothing is run."""
     calls: list = []
     wedge(monkeypatch, calls)
     have = [Piece((0.0, -10.0, 0.1), (1.0, -8.0, 0.2), "RL", 40), Piece((0.0, -10.0, 0.2), (1.0, -8.0, 0.3), "LL", 40)]
     assert pieces.side_pieces(None, [X0], have, OPTS) == ((), (X0,))
-    assert calls == [40 + 8] * 8
+    assert calls == [8 * (40 + 8)]
     calls.clear()
     for off in (0, None):
         assert pieces.side_pieces(None, [X0], [], OPTS.updated(side_cells=off)) == ((), (X0,))
@@ -115,7 +116,7 @@ def test_within_a_cut_the_narrowest_tubes_win_whatever_the_rounding_of_volumes(m
     def split_sides(scenario, starts):
         right = (starts[:, 0] >= 0.125) & (starts[:, 1] <= -9.5)
         side = np.column_stack([np.where(right, 1, -1), -np.ones(len(starts), dtype=int)]).astype(np.int8)
-        return types.SimpleNamespace(side=side, crash=None)
+        return types.SimpleNamespace(side=side, crash=None, collided=np.zeros(len(starts), dtype=bool))
 
     monkeypatch.setattr(pieces, "split_sides", split_sides)
     monkeypatch.setattr(pieces, "_tube_width", lambda sc, p, o: p.volume)

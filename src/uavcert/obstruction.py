@@ -156,6 +156,8 @@ class SplitSides:
     crash
         ``(3,)`` the first start whose true run collided, or None; ``crash_obstacle`` and
         ``crash_time`` [s] say where and when (-1 and nan without one).
+    collided
+        ``(n,)`` per run: whether it collided (None if not kept).
     """
 
     left: NDArray[np.int64]
@@ -166,6 +168,7 @@ class SplitSides:
     crash: FloatArray | None = None
     crash_obstacle: int = -1
     crash_time: float = float("nan")
+    collided: NDArray[np.bool_] | None = None
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready record (plain floats and ints): counts, clearances [m], straddled obstacles, the crash."""
@@ -225,7 +228,7 @@ def split_sides(scenario: Scenario, starts: FloatArray, options: SimulateOptions
         np.sum(side == -1, axis=0), np.sum(side == 1, axis=0), np.sum(side == 0, axis=0),
         np.min(clearance, axis=0) if len(side) else np.full(len(scenario.obstacles), np.inf), side,
         start[j].copy() if j >= 0 else None, int(rec.obstacle[j]) if j >= 0 else -1,
-        float(rec.end_time[j]) if j >= 0 else float("nan"),
+        float(rec.end_time[j]) if j >= 0 else float("nan"), rec.outcome == Outcome.COLLIDED,
     )
 
 

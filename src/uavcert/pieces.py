@@ -56,12 +56,31 @@ STRIPS_ENOUGH = 0.9
 too, and the strips still win when they hold this fraction of what the grid's pieces hold."""
 
 
-def _cell_sides(job: tuple[Scenario, NDArray[np.float64]]) -> list[set[int]] | None:
-    """The sides per obstacle of one grid cell's runs (a picklable ``(scenario, starts)``); None: mixed or a crash."""
-    scenario, starts = job
-    res = split_sides(scenario, starts)
-    sides = _sides(res.side) if res.side is not None else []
-    return sides if res.crash is None and all(len(x) <= 1 for x in sides) else None
+RUN_BATCHES = 2
+"""The grid cells' true-loop runs go to the mapper in this many batches (cells in order). A
+simulation's time is mostly per integration step, not per run (about 0.2 s for 10 runs, 1.5 s
+for 1,000 on random-k3-s1), so a few large batches beat a job per cell; the runs are
+independent, so the answer is that of one batch."""
+
+
+def _cells_sides(job: tuple[Scenario, list[NDArray[np.float64]]]) -> list[list[set[int]] | None]:
+    """The sides per obstacle of each cell's runs (a picklable ``(scenario, [starts, ...])``); None: mixed or a crash.
+
+    The cells' runs are simulated as one batch (:func:`~uavcert.obstruction.split_sides`).
+    """
+    scenario, cells = job
+    if not cells:
+        return []
+    res = split_sides(scenario, np.concatenate(cells))
+    out: list[list[set[int]] | None] = []
+    at = 0
+    for starts in cells:
+        part = slice(at, at + len(starts))
+        at += len(starts)
+        sides = _sides(res.side[part]) if res.side is not None else []
+        crash = res.collided is None or bool(np.any(res.collided[part]))
+        out.append(sides if not crash and all(len(x) <= 1 for x in sides) else None)
+    return out
 
 
 def _classify(scenario: Scenario, opts: CellOptions, box: Box,
@@ -69,20 +88,23 @@ def _classify(scenario: Scenario, opts: CellOptions, box: Box,
                                                   list[list[list[set[int]] | None]], int]:
     """The grid of ``box`` (``strips`` in x, ``psi_strips`` in psi) and each cell's sides (None: mixed).
 
-    The starts are drawn here, cell after cell; their runs go through ``run`` (None: here).
+    The starts are drawn here, cell after cell; their runs go through ``run`` (None: here), in
+    :data:`RUN_BATCHES` batches of cells.
     """
     blo, bhi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
     rng = np.random.default_rng([opts.seed, 7])
     xe = np.linspace(blo[0], bhi[0], opts.strips + 1)
     pe = np.linspace(blo[2], bhi[2], opts.psi_strips + 1)
     per = max(opts.runs // (opts.strips * opts.psi_strips), opts.min_runs)
-    jobs = []
+    cells: list[NDArray[np.float64]] = []
     for j in range(opts.psi_strips):
         for i in range(opts.strips):
             lo, hi = blo.copy(), bhi.copy()
             lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
-            jobs.append((scenario, np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))])))
-    found = list((run or in_process)(_cell_sides, jobs))
+            cells.append(np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))]))
+    batches = [list(b) for b in np.array_split(np.arange(len(cells)), RUN_BATCHES) if len(b)]
+    found = [f for part in (run or in_process)(_cells_sides, [(scenario, [cells[i] for i in b]) for b in batches])
+             for f in part]
     grid = [found[j * opts.strips:(j + 1) * opts.strips] for j in range(opts.psi_strips)]
     return xe, pe, grid, per
 
@@ -294,16 +316,19 @@ def _octant_keys(job: tuple[Scenario, Box, int, tuple[int, ...]]) -> list[tuple[
     """
     scenario, box, runs, seed = job
     rng = np.random.default_rng(list(seed))
+    parts = [np.concatenate([rng.uniform(lo, hi, size=(runs, 3)), piece_corners((np.array(lo), np.array(hi)))])
+             for lo, hi in octants(box)]
+    res = split_sides(scenario, np.concatenate(parts))  # one batch: the time is per step, not per run
+    if res.side is None or res.collided is None:
+        return [(None, []) for _ in parts]
     out: list[tuple[str | None, list[str]]] = []
-    for lo, hi in octants(box):
-        starts = np.concatenate([rng.uniform(lo, hi, size=(runs, 3)), piece_corners((np.array(lo), np.array(hi)))])
-        res = split_sides(scenario, starts)
-        if res.side is None:
-            out.append((None, []))
-            continue
-        sides = _sides(res.side)
-        run_keys = [_key(_sides(res.side[i:i + 1])) for i in range(len(starts))]
-        pure = res.crash is None and all(len(x) <= 1 for x in sides)
+    at = 0
+    for starts in parts:
+        side, collided = res.side[at:at + len(starts)], res.collided[at:at + len(starts)]
+        at += len(starts)
+        sides = _sides(side)
+        run_keys = [_key(_sides(side[i:i + 1])) for i in range(len(starts))]
+        pure = not np.any(collided) and all(len(x) <= 1 for x in sides)
         out.append((_key(sides) if pure else None, run_keys))
     return out
 
