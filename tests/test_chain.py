@@ -492,8 +492,11 @@ def test_straddled_toy_forest_splits_into_two_classes():
         maps.append(len(jobs))
         return [fn(j) for j in jobs]
 
-    # the cells' runs through a mapper: one map per partition (8 strips, then the 8 x 4 grid), the same answer
-    assert passing_pieces(sc, opts, run=counting) == (pieces, dropped) and maps == [8, 32]
+    # the cells' runs through a mapper: one map per partition (8 strips, then the 8 x 4 grid), each in
+    # RUN_BATCHES jobs of cells, the same answer
+    from uavcert.pieces import RUN_BATCHES
+
+    assert passing_pieces(sc, opts, run=counting) == (pieces, dropped) and maps == [RUN_BATCHES] * 2
     rng = np.random.default_rng(9)
     for p in pieces:
         lo, hi = p.box

@@ -7,7 +7,10 @@ obstacle 0 runs through X0) and crashing (a box around obstacle 0).
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
+import pytest
 
 from uavcert import pieces
 from uavcert.obstruction import split_sides
@@ -54,3 +57,45 @@ def test_batched_octants_agree_with_each_octant_alone():
         want.append((pieces._key(sides) if pure else None, keys))
     assert got == want
     assert len({k for _, ks in got for k in ks}) > 1, "runs of more than one class: the octants differ"
+
+
+def _stand_in(monkeypatch, calls):
+    """A stand-in ``split_sides``: obstacle 0 passed on the right iff x >= 0, obstacle 1 on the left; a run from
+    y > 0 collides. Records each batch's size."""
+
+    def split_sides(scenario, starts):
+        calls.append(len(starts))
+        side = np.column_stack([np.where(starts[:, 0] >= 0, 1, -1), -np.ones(len(starts))]).astype(np.int8)
+        return types.SimpleNamespace(side=side, crash=None, collided=starts[:, 1] > 0)
+
+    monkeypatch.setattr(pieces, "split_sides", split_sides)
+
+
+def _cell(n, x, y=-5.0):
+    return np.column_stack([np.full(n, x), np.full(n, y), np.zeros(n)])
+
+
+@pytest.mark.parametrize("most", [1, 4, 2048])
+def test_a_crash_or_a_mix_stays_in_its_own_cell_whatever_the_batches(monkeypatch, most):
+    """Cells of 3, 1 and 5 runs around a crashing one and a mixed one, in batches of at most ``most`` runs."""
+    calls: list[int] = []
+    _stand_in(monkeypatch, calls)
+    monkeypatch.setattr(pieces, "RUN_BATCH_MOST", most)
+    mixed = np.concatenate([_cell(2, -1.0), _cell(2, 1.0)])
+    cells = [_cell(3, 1.0), _cell(1, 1.0, y=1.0), _cell(5, -1.0), mixed, _cell(2, 1.0)]
+    got = pieces._cells_sides((None, cells))
+    assert got == [[{1}, {-1}], None, [{-1}, {-1}], None, [{1}, {-1}]]
+    assert sum(calls) == 15 and all(c <= max(most, 5) for c in calls)
+    assert len(calls) == {1: 5, 4: 4, 2048: 1}[most]  # 4: [3, 1], [5], [4], [2]
+
+
+def test_one_crashing_octant_leaves_its_neighbours_pure(monkeypatch):
+    """Box y in [-2, 2]: the octants above y = 0 crash (class None), those below are pure, each with its own
+    runs' keys; all eight in one simulation."""
+    calls: list[int] = []
+    _stand_in(monkeypatch, calls)
+    got = pieces._octant_keys((None, ((0.5, -2.0, -0.1), (1.5, 2.0, 0.1)), 4, (0,)))
+    lows = [lo for lo, _ in pieces.octants(((0.5, -2.0, -0.1), (1.5, 2.0, 0.1)))]
+    assert calls == [8 * (4 + 8)]
+    for lo, (key, keys) in zip(lows, got, strict=True):
+        assert key == (None if lo[1] >= 0 else "RL") and len(keys) == 12 and set(keys) == {"RL"}

@@ -57,29 +57,53 @@ too, and the strips still win when they hold this fraction of what the grid's pi
 
 
 RUN_BATCHES = 2
-"""The grid cells' true-loop runs go to the mapper in this many batches (cells in order). A
+"""The grid cells' true-loop runs go to the mapper in this many jobs (cells in order). A
 simulation's time is mostly per integration step, not per run (about 0.2 s for 10 runs, 1.5 s
-for 1,000 on random-k3-s1), so a few large batches beat a job per cell; the runs are
-independent, so the answer is that of one batch."""
+for 1,000 on random-k3-s1), so a few large batches beat a job per cell. Each run is simulated
+on its own steps, so a cell's answer is that of its own runs, up to the last bits of the
+BLAS products, which depend on a state's place in the batch (as for any chunking of runs)."""
+
+RUN_BATCH_MOST = 2048
+"""At most this many runs in one simulation of :func:`_batched_sides` (a larger group alone):
+the runs' trajectories are recorded (tens of kB a run), so memory stays bounded whatever
+``CellOptions.runs`` and the grid."""
+
+
+def _batched_sides(scenario: Scenario, groups: Sequence[NDArray[np.float64]]) -> list[
+        tuple[NDArray[np.int8] | None, NDArray[np.bool_] | None]]:
+    """Per group of starts: its runs' sides ``(n, K)`` and whether each collided (None: not recorded).
+
+    Consecutive groups are simulated together (:func:`~uavcert.obstruction.split_sides`),
+    at most :data:`RUN_BATCH_MOST` runs at a time, a larger group alone.
+    """
+    out: list[tuple[NDArray[np.int8] | None, NDArray[np.bool_] | None]] = []
+    i = 0
+    while i < len(groups):
+        j, n = i + 1, len(groups[i])
+        while j < len(groups) and n + len(groups[j]) <= RUN_BATCH_MOST:
+            n, j = n + len(groups[j]), j + 1
+        res = split_sides(scenario, np.concatenate(groups[i:j]))
+        at = 0
+        for g in groups[i:j]:
+            part = slice(at, at + len(g))
+            at += len(g)
+            out.append((None if res.side is None else res.side[part],
+                        None if res.collided is None else res.collided[part]))
+        i = j
+    return out
 
 
 def _cells_sides(job: tuple[Scenario, list[NDArray[np.float64]]]) -> list[list[set[int]] | None]:
     """The sides per obstacle of each cell's runs (a picklable ``(scenario, [starts, ...])``); None: mixed or a crash.
 
-    The cells' runs are simulated as one batch (:func:`~uavcert.obstruction.split_sides`).
+    The cells' runs are simulated in batches (:func:`_batched_sides`).
     """
     scenario, cells = job
-    if not cells:
-        return []
-    res = split_sides(scenario, np.concatenate(cells))
     out: list[list[set[int]] | None] = []
-    at = 0
-    for starts in cells:
-        part = slice(at, at + len(starts))
-        at += len(starts)
-        sides = _sides(res.side[part]) if res.side is not None else []
-        crash = res.collided is None or bool(np.any(res.collided[part]))
-        out.append(sides if not crash and all(len(x) <= 1 for x in sides) else None)
+    for side, collided in _batched_sides(scenario, cells):
+        sides = _sides(side) if side is not None else []
+        impure = collided is None or bool(np.any(collided)) or any(len(x) > 1 for x in sides)
+        out.append(None if impure else sides)
     return out
 
 
@@ -102,7 +126,7 @@ def _classify(scenario: Scenario, opts: CellOptions, box: Box,
             lo, hi = blo.copy(), bhi.copy()
             lo[0], hi[0], lo[2], hi[2] = xe[i], xe[i + 1], pe[j], pe[j + 1]
             cells.append(np.concatenate([rng.uniform(lo, hi, size=(per, 3)), piece_corners((lo, hi))]))
-    batches = [list(b) for b in np.array_split(np.arange(len(cells)), RUN_BATCHES) if len(b)]
+    batches = [list(b) for b in np.array_split(np.arange(len(cells)), min(RUN_BATCHES, len(cells)))]
     found = [f for part in (run or in_process)(_cells_sides, [(scenario, [cells[i] for i in b]) for b in batches])
              for f in part]
     grid = [found[j * opts.strips:(j + 1) * opts.strips] for j in range(opts.psi_strips)]
@@ -318,16 +342,13 @@ def _octant_keys(job: tuple[Scenario, Box, int, tuple[int, ...]]) -> list[tuple[
     rng = np.random.default_rng(list(seed))
     parts = [np.concatenate([rng.uniform(lo, hi, size=(runs, 3)), piece_corners((np.array(lo), np.array(hi)))])
              for lo, hi in octants(box)]
-    res = split_sides(scenario, np.concatenate(parts))  # one batch: the time is per step, not per run
-    if res.side is None or res.collided is None:
-        return [(None, []) for _ in parts]
     out: list[tuple[str | None, list[str]]] = []
-    at = 0
-    for starts in parts:
-        side, collided = res.side[at:at + len(starts)], res.collided[at:at + len(starts)]
-        at += len(starts)
+    for side, collided in _batched_sides(scenario, parts):  # together: the time is per step, not per run
+        if side is None or collided is None:
+            out.append((None, []))
+            continue
         sides = _sides(side)
-        run_keys = [_key(_sides(side[i:i + 1])) for i in range(len(starts))]
+        run_keys = [_key(_sides(side[i:i + 1])) for i in range(len(side))]
         pure = not np.any(collided) and all(len(x) <= 1 for x in sides)
         out.append((_key(sides) if pure else None, run_keys))
     return out
