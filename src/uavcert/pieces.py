@@ -93,18 +93,24 @@ def _batched_sides(scenario: Scenario, groups: Sequence[NDArray[np.float64]]) ->
     return out
 
 
+def _pure_sides(side: NDArray[np.int8] | None, collided: NDArray[np.bool_] | None) -> list[set[int]] | None:
+    """The sides per obstacle of a group's runs (:func:`_batched_sides`); None where they are not pure.
+
+    Not pure: a run collided, some obstacle is passed on both sides, or nothing was recorded.
+    """
+    if side is None or collided is None or np.any(collided):
+        return None
+    sides = _sides(side)
+    return sides if all(len(x) <= 1 for x in sides) else None
+
+
 def _cells_sides(job: tuple[Scenario, list[NDArray[np.float64]]]) -> list[list[set[int]] | None]:
     """The sides per obstacle of each cell's runs (a picklable ``(scenario, [starts, ...])``); None: mixed or a crash.
 
     The cells' runs are simulated in batches (:func:`_batched_sides`).
     """
     scenario, cells = job
-    out: list[list[set[int]] | None] = []
-    for side, collided in _batched_sides(scenario, cells):
-        sides = _sides(side) if side is not None else []
-        impure = collided is None or bool(np.any(collided)) or any(len(x) > 1 for x in sides)
-        out.append(None if impure else sides)
-    return out
+    return [_pure_sides(side, collided) for side, collided in _batched_sides(scenario, cells)]
 
 
 def _classify(scenario: Scenario, opts: CellOptions, box: Box,
@@ -347,10 +353,9 @@ def _octant_keys(job: tuple[Scenario, Box, int, tuple[int, ...]]) -> list[tuple[
         if side is None or collided is None:
             out.append((None, []))
             continue
-        sides = _sides(side)
+        sides = _pure_sides(side, collided)
         run_keys = [_key(_sides(side[i:i + 1])) for i in range(len(side))]
-        pure = not np.any(collided) and all(len(x) <= 1 for x in sides)
-        out.append((_key(sides) if pure else None, run_keys))
+        out.append((None if sides is None else _key(sides), run_keys))
     return out
 
 
