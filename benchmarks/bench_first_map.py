@@ -5,7 +5,9 @@ worker processes (``process_imap``, as ``uavcert verify`` maps), first as before
 2026-12-18 (the baseline: the side-cell search through the workers, then every chain; the
 2,000 true-loop runs that measure X0's truly safe fraction in this process), then as now
 (the search one job of the chains' map, the safe fraction's runs in the map of the
-certified set's runs), in the same process. The baseline is this module's
+certified set's runs), in the same process. Since 2026-12-18 "now" also solves every chain
+as soon as a worker is free (the chains' queue, ``bench_chain_queue.py``), so its table in
+docs/results.md is no longer reproduced by this script alone. The baseline is this module's
 :func:`searched_first` and :func:`safe_here`, put in place of the region module's
 functions for its run (X0's pieces are joined before the search in both). The answers must
 agree (status, coverage, safe fraction, chains, true-loop counts, boxes left out).
@@ -31,11 +33,13 @@ from uavcert.simulate import Outcome, SimulateOptions, simulate  # noqa: E402
 
 
 def searched_first(scenario, pieces, left_out, opts, run, say):  # noqa: ANN001, ANN201
-    """The baseline's first chains: the side-cell search through ``run``, then one map of every piece."""
+    """The baseline's chains: the side-cell search through ``run``, then one map of every piece, then the cuts'
+    rounds."""
     side, left = side_pieces(scenario, left_out, pieces, opts, run, region._room(scenario, (), opts) - len(pieces))
     if side and opts.join:
         side = tuple(join_classes(scenario, list(side), opts, run))
-    return region._solve_chains(scenario, [*pieces, *side], opts, run, say), left
+    chains = region._solve_chains(scenario, [*pieces, *side], opts, run, say)
+    return chains + region.cut_failed(scenario, chains, opts, run, say), left
 
 
 TRUE_LOOPS = region._true_loops
@@ -53,7 +57,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", nargs="+", default=["4:5", "3:1"], help="forests: built-in names or K:SEED")
     args = ap.parse_args()
-    now = (region._first_chains, region._true_loops)
+    now = (region._chain_pieces, region._true_loops)
     print("| forest | first map | status | X0 coverage [95 %] | safe X0 | chains proved | time [s] | x baseline |\n"
           "|---|---|---|---|---|---|---|---|")
     for name in args.only:
@@ -61,11 +65,11 @@ def main() -> None:
         answers, base = [], None
         for label, (first, loops) in (("search, then chains (baseline)", (searched_first, safe_here)),
                                       ("search beside the chains", now)):
-            region._first_chains, region._true_loops = first, loops
+            region._chain_pieces, region._true_loops = first, loops
             try:
                 r = region.verify_region(sc, CellOptions.paper(), mapper=process_imap(2))
             finally:
-                region._first_chains, region._true_loops = now
+                region._chain_pieces, region._true_loops = now
             base = base or r.seconds
             lo, hi = r.coverage_interval
             answers.append((r.status, r.coverage, r.safe_fraction, [(c.piece, c.certified) for c in r.chains],

@@ -357,19 +357,20 @@ def test_the_proof_through_worker_processes_is_the_same_proof(free):
 
 def test_a_piece_not_proved_with_one_tube_shape_is_chained_with_the_next(monkeypatch):
     """tubes = (fitted, faces): the first chain fails (made infeasible here), so the piece gets a faces chain."""
+    import uavcert.chainpiece as chainpiece
     import uavcert.region as region
     from uavcert.tubes import hold_faces
 
     sc = _toy([])
     (piece,), _ = region.passing_pieces(sc, TOY)
-    real, calls = region.solve_chain, []
+    real, calls = chainpiece.solve_chain, []
 
     def first_fails(problems, sets, **kw):
         calls.append(len(problems))
-        return region.ChainSolution(status="infeasible", solver="stub") if len(calls) == 1 else real(problems, sets,
+        return chainpiece.ChainSolution(status="infeasible", solver="stub") if len(calls) == 1 else real(problems, sets,
                                                                                                       **kw)
 
-    monkeypatch.setattr(region, "solve_chain", first_fails)
+    monkeypatch.setattr(chainpiece, "solve_chain", first_fails)
     opts = dataclasses.replace(TOY, tubes=("fitted", "faces"))
     ch = region.certify_piece((sc, piece, opts))
     assert len(calls) == 2 and ch.certified and ch.tubes == "faces"
@@ -386,13 +387,15 @@ def test_a_piece_not_proved_with_one_tube_shape_is_chained_with_the_next(monkeyp
 
 def test_a_piece_draws_its_runs_once_for_every_tube_shape(monkeypatch):
     """certify_piece with three shapes, none proved (stubbed): the true-loop runs are drawn by one plan_tubes call."""
+    import uavcert.chainpiece as chainpiece
     import uavcert.region as region
 
     sc = _toy([])
     (piece,), _ = region.passing_pieces(sc, TOY)
-    plans, real = [], region.plan_tubes
-    monkeypatch.setattr(region, "plan_tubes", lambda *a, **k: plans.append(a[6]) or real(*a, **k))
-    monkeypatch.setattr(region, "solve_chain", lambda *a, **k: region.ChainSolution(status="infeasible", solver="s"))
+    plans, real = [], chainpiece.plan_tubes
+    monkeypatch.setattr(chainpiece, "plan_tubes", lambda *a, **k: plans.append(a[6]) or real(*a, **k))
+    stub = chainpiece.ChainSolution(status="infeasible", solver="s")
+    monkeypatch.setattr(chainpiece, "solve_chain", lambda *a, **k: stub)
     opts = dataclasses.replace(TOY, tubes=("joined", "faces", "fitted"))
     ch = region.certify_piece((sc, piece, opts))
     assert plans == [("joined", "faces", "fitted")] and len(ch.earlier) == 2 and ch.tubes == "fitted"
@@ -400,14 +403,15 @@ def test_a_piece_draws_its_runs_once_for_every_tube_shape(monkeypatch):
 
 def test_an_earlier_shape_that_cannot_be_posed_fits_no_models(monkeypatch):
     """Faces tubes not posed (stubbed): no psi' model is fitted for them; the last shape's unposed chain keeps its."""
+    import uavcert.chainpiece as chainpiece
     import uavcert.region as region
 
     sc = _toy([])
     (piece,), _ = region.passing_pieces(sc, TOY)
     fits = []
-    real_fit = region.fit_slab
-    monkeypatch.setattr(region, "chain_faults", lambda *a, **k: ["slab 1: stub"])
-    monkeypatch.setattr(region, "fit_slab", lambda *a: fits.append(a[1]) or real_fit(*a))
+    real_fit = chainpiece.fit_slab
+    monkeypatch.setattr(chainpiece, "chain_faults", lambda *a, **k: ["slab 1: stub"])
+    monkeypatch.setattr(chainpiece, "fit_slab", lambda *a: fits.append(a[1]) or real_fit(*a))
     ch = region.certify_piece((sc, piece, dataclasses.replace(TOY, tubes=("faces", "fitted"))))
     fitted, _ = region.plan_piece(sc, piece.box, TOY, "fitted")
     assert ch.tubes == "fitted" and ch.earlier == ("faces tubes: not posed: slab 1: stub",)
@@ -432,6 +436,7 @@ def test_a_piece_is_posed_when_only_its_joined_tubes_can_be(monkeypatch):
 
 def test_a_single_piece_sends_its_proof_through_the_mapper(monkeypatch):
     """One piece: its chain is solved here and the mapper gets the slabs' proofs (one job per slab)."""
+    import uavcert.chainpiece as chainpiece
     import uavcert.region as region
 
     seen: list[tuple[str, int]] = []
@@ -442,7 +447,8 @@ def test_a_single_piece_sends_its_proof_through_the_mapper(monkeypatch):
 
     sc = _toy([])
     pieces, _ = region.passing_pieces(sc, TOY)
-    monkeypatch.setattr(region, "solve_chain", lambda problems, sets, **kw: region.ChainSolution(status="infeasible"))
+    stub = chainpiece.ChainSolution(status="infeasible")
+    monkeypatch.setattr(chainpiece, "solve_chain", lambda problems, sets, **kw: stub)
     (ch,) = region._solve_chains(sc, pieces[:1], TOY, mapper, lambda msg: None)
     assert ch.status == "infeasible" and seen == []  # nothing to prove
     monkeypatch.undo()

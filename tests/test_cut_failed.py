@@ -139,7 +139,9 @@ def test_a_failed_piece_is_certified_by_its_four_cells(cut_free):
     assert (r.status, r.covered_volume) == ("verified", pytest.approx(1.0))
     rng = np.random.default_rng(5)
     assert r.certified_mask(rng.uniform(ini.lower, ini.upper, size=(2000, 3))).all()
-    assert any(m.startswith("cut 1: 4 cells") for m in said)
+    lines = [m for m in said if "chain " in m.split(" (")[0]]
+    assert lines[0].endswith("(infeasible; stand-in) (0 s); cut 1: its 4 cells (2 x 2 in x and psi) chained"), said
+    assert [m.split(" (")[0] for m in lines] == ["chain 1/1", *(f"cut chain {i}/4" for i in range(1, 5))]
     lines = r.summary_lines()
     assert sum(line.startswith("  piece ") for line in lines) == 1
     assert sum(line.startswith("  cell ") for line in lines) == 4

@@ -1,9 +1,9 @@
-"""The side-cell search beside X0's chains (:func:`uavcert.region._first_chains`) and the true-loop runs in one map.
+"""The side-cell search beside X0's chains (:func:`uavcert.region._chain_pieces`) and the true-loop runs in one map.
 
 Stand-ins replace the search and the chains, so the tests count what goes where without a
-solver: the search is the first job of the chains' map and runs there on one core; its
-cells are chained after X0's pieces, joined among themselves; with no piece of X0 or no
-search, the old paths. The true-loop counts are checked against :func:`simulate` called
+solver: the search is the first job of the chains' first map and runs there on one core,
+its cells joined among themselves there too; they are chained after X0's pieces; with no
+piece of X0 or no search, the old paths. The true-loop counts are checked against :func:`simulate` called
 directly on the same states (collisions counted by hand from its outcomes).
 """
 
@@ -14,10 +14,11 @@ import pytest
 
 from uavcert import region
 from uavcert.cells import CellOptions, ChainResult, Piece, in_process
+from uavcert.polynomial import Polynomial
 from uavcert.scenario import load_scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate
 
-OPTS = CellOptions.paper(side_cells=2, join=True)
+OPTS = CellOptions.paper(side_cells=2, join=True, cut_depth=None)
 P1 = Piece((-1.0, -10.0, -0.1), (0.0, -8.0, 0.0), "LR", 40)  # X0 of forest3 is [-1, 1] x [-10, -8] x [-0.1, 0.1]
 P2 = Piece((0.0, -10.0, -0.1), (1.0, -8.0, 0.0), "RR", 40)
 S1 = Piece((0.5, -10.0, 0.0), (1.0, -9.0, 0.1), "RL", 10)
@@ -30,7 +31,7 @@ REST = (((-1.0, -10.0, 0.0), (0.5, -8.0, 0.1)),)
 def stand_ins(monkeypatch):
     """Stand-in search (two RL cells), chains (every piece infeasible) and joins (touching RL cells: one piece);
     returns the log of what each was called with."""
-    log: dict[str, list] = {"maps": [], "search": [], "chained": [], "joined": []}
+    log: dict[str, list] = {"maps": [], "search": [], "chained": [], "joined": [], "join_runs": []}
 
     def search(scenario, left_out, pieces, opts, run, most):
         log["search"].append((tuple(left_out), tuple(pieces), run, most))
@@ -38,10 +39,14 @@ def stand_ins(monkeypatch):
 
     def chain(job, mapper=None):
         log["chained"].append(job[1])
+        if job[1].parts:  # the joined side cells: proved, so nothing is cut
+            return ChainResult(job[1], (None,), "solved", barriers=(Polynomial.from_terms({(0, 0, 0): -1.0}),),
+                               proved=True)
         return ChainResult(job[1], (), "infeasible")
 
     def join(scenario, pieces, opts, run):
         log["joined"].append(tuple(pieces))
+        log["join_runs"].append(run)
         return [Piece(S1.lower, S2.upper, "RL", 20, parts=((S1.lower, S1.upper), (S2.lower, S2.upper)))]
 
     monkeypatch.setattr(region, "side_pieces", search)
@@ -59,7 +64,7 @@ def test_the_search_is_the_first_job_beside_the_chains_and_its_cells_come_after(
     log, mapper = stand_ins
     sc = load_scenario("forest3")
     said: list[str] = []
-    chains, left = region._first_chains(sc, [P1, P2], list(LEFT), OPTS, mapper, said.append)
+    chains, left = region._chain_pieces(sc, [P1, P2], list(LEFT), OPTS, mapper, said.append)
     fn, jobs = log["maps"][0]
     assert fn is region._chain_or_side and len(jobs) == 3
     assert jobs[0] == (sc, LEFT, (P1, P2), OPTS, region._room(sc, (), OPTS) - 2)
@@ -68,6 +73,8 @@ def test_the_search_is_the_first_job_beside_the_chains_and_its_cells_come_after(
     assert run is in_process, "the search runs inside its job, on one core"
     assert have == (P1, P2) and l_out == LEFT and most == region._room(sc, (), OPTS) - 2
     assert log["joined"] == [(S1, S2)], "the side cells are joined among themselves, not with X0's pieces"
+    assert log["join_runs"] == [in_process], "joined inside the search's job"
+    assert [j[1] for j in log["maps"][1][1]] == [chains[2].piece], "the side chain: the next round"
     assert [c.piece.side for c in chains] == ["LR", "RR", "RL"] and chains[2].piece.parts
     assert left == REST
     assert any("2 cells of class RL that no piece has, chained after X0's pieces; 1 box of those left out still "
@@ -78,8 +85,8 @@ def test_the_search_is_the_first_job_beside_the_chains_and_its_cells_come_after(
 def test_without_pieces_the_search_maps_its_own_jobs(stand_ins):
     log, mapper = stand_ins
     sc = load_scenario("forest3")
-    chains, _ = region._first_chains(sc, [], list(LEFT), OPTS, mapper, lambda m: None)
-    assert log["search"][0][2] is mapper
+    chains, _ = region._chain_pieces(sc, [], list(LEFT), OPTS, mapper, lambda m: None)
+    assert log["search"][0][2] is mapper and log["join_runs"] == [mapper]
     assert [c.piece.side for c in chains] == ["RL"]
     assert all(fn is not region._chain_or_side for fn, _ in log["maps"])
 
@@ -87,9 +94,9 @@ def test_without_pieces_the_search_maps_its_own_jobs(stand_ins):
 def test_without_side_cells_or_boxes_left_out_no_search(stand_ins):
     log, mapper = stand_ins
     sc = load_scenario("forest3")
-    for opts, left_out in ((CellOptions.paper(side_cells=None), list(LEFT)), (OPTS, [])):
+    for opts, left_out in ((CellOptions.paper(side_cells=None, cut_depth=None), list(LEFT)), (OPTS, [])):
         log["search"].clear()
-        chains, left = region._first_chains(sc, [P1, P2], left_out, opts, mapper, lambda m: None)
+        chains, left = region._chain_pieces(sc, [P1, P2], left_out, opts, mapper, lambda m: None)
         assert log["search"] == [] and [c.piece for c in chains] == [P1, P2] and left == tuple(left_out)
 
 

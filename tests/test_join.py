@@ -169,10 +169,12 @@ def test_covered_volume_counts_a_joined_piece_by_its_boxes():
 
 def test_a_joined_piece_is_chained_with_the_first_shape_only(monkeypatch):
     """Its chain stubbed infeasible: no other shape is tried (its boxes get them, chained after it)."""
+    import uavcert.chainpiece as chainpiece
     import uavcert.region as region
     from uavcert.pieces import joined
 
-    monkeypatch.setattr(region, "solve_chain", lambda *a, **k: region.ChainSolution(status="infeasible", solver="s"))
+    monkeypatch.setattr(chainpiece, "solve_chain", lambda *a, **k: chainpiece.ChainSolution(status="infeasible",
+                                                                                           solver="s"))
     ch = region.certify_piece((_free(), joined([A, B, C]), TOY))
     assert (ch.tubes, ch.earlier, ch.certified) == (TOY.tubes[0], (), False)
     box = region.certify_piece((_free(), A, TOY))

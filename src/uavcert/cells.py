@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +25,7 @@ from uavcert.scenario import Scenario
 from uavcert.tubes import TUBE_SHAPES, Slab
 
 __all__ = ["CellOptions", "Piece", "ChainResult", "RegionVerification", "region_mask", "region_status", "MAX_CHAINS",
-           "Mapper", "in_process", "first_overlap"]
+           "Mapper", "in_process", "first_overlap", "Queue", "Follow", "queue_of"]
 
 FloatArray = NDArray[np.float64]
 Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
@@ -36,6 +36,39 @@ reported as it is done); :func:`uavcert.campaign.process_imap` maps over worker 
 def in_process(fn: Callable[[Any], Any], jobs: Sequence[Any]) -> list[Any]:
     """The :data:`Mapper` of the region stages when none is given: every job here, in order."""
     return [fn(j) for j in jobs]
+
+
+Follow = Callable[[Any, Any], Sequence[Any]]
+"""``follow(job, result)``: the jobs that a job's result makes (a failed chain's cuts); none: ``[]``."""
+
+Queue = Callable[[Callable[[Any], Any], Sequence[Any], Follow], Iterator[tuple[Any, Any]]]
+"""``queue(fn, jobs, follow)``: ``(job, fn(job))`` for the jobs and all that ``follow`` makes, as each is done."""
+
+
+def queue_of(mapper: Mapper) -> Queue:
+    """The :data:`Queue` of ``mapper``: its own ``queue`` method, else rounds of its maps.
+
+    :func:`uavcert.campaign.process_imap` has one: a job made by ``follow`` starts on the
+    next free worker. In rounds, the jobs that one round makes are the next round's map.
+    """
+    own = getattr(mapper, "queue", None)
+    if own is not None:
+        return cast(Queue, own)
+
+    def rounds(fn: Callable[[Any], Any], jobs: Sequence[Any], follow: Follow) -> Iterator[tuple[Any, Any]]:
+        level = list(jobs)
+        while level:
+            made: list[Any] = []
+            results = iter(mapper(fn, level))
+            try:
+                for job, result in zip(level, results, strict=True):
+                    made += follow(job, result)
+                    yield job, result
+            finally:  # left early: a lazy mapper stops its workers
+                getattr(results, "close", lambda: None)()
+            level = made
+
+    return rounds
 
 METHODS = ("paper", "trusted")
 

@@ -42,7 +42,7 @@ class ChainSolution:
     status word (``"solved"``, ``"infeasible"``, ``"numerical"``, ...). ``near``: the
     values come from a solve that stopped "almost solved" (reduced tolerances; ``status``
     is ``"solved"`` then, and :attr:`solver` names the stop): a candidate that only the exact
-    proof can accept (:func:`uavcert.region.certify_piece` solves again from the next
+    proof can accept (:func:`uavcert.chainpiece.certify_piece` solves again from the next
     ``rung`` of the ladder if it does not). ``rung``: which attempt of :func:`_solve`'s
     ladder gave the values (0: the first). ``refined``: that attempt used Clarabel's iterative
     refinement (or a solver without the switch).
@@ -107,7 +107,7 @@ checks the answer exactly. A solve that stops "almost solved" hands its values t
 proof first (random-k3-s2's chain did, and they passed); one that stops on another numerical
 error, or whose values (almost solved, or solved without refinement) the proof refuses, is
 solved again with refinement, then with :data:`NUMERICAL_FALLBACK` (:func:`_solve`,
-:func:`uavcert.region.certify_piece`). An "infeasible" verdict without refinement is final:
+:func:`uavcert.chainpiece.certify_piece`). An "infeasible" verdict without refinement is final:
 random-k5-s3's and random-k6-s8's chains are infeasible with it and without. The global
 barrier programs keep the refinement: without it the corridor's alternation ends at a
 smaller certified set (0.485 of the domain against 0.501)."""

@@ -6,7 +6,7 @@
 :func:`uavcert.tubes.handover_target`) and checks it with
 :func:`uavcert.exact.exact_check_identity`: the float Gram matrices rounded and projected
 onto the identity's affine space, then an exact LDL^T; or, given the stored exact Gram
-matrices, those as they are. Both :func:`uavcert.region.certify_piece` (after the solver)
+matrices, those as they are. Both :func:`uavcert.chainpiece.certify_piece` (after the solver)
 and the file checker use it.
 """
 

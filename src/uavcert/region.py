@@ -10,9 +10,9 @@
    guarded heading range, and cuts what is still not posed into cells.
    :func:`~uavcert.pieces.side_pieces` (``CellOptions.side_cells``) cuts the boxes left
    out in x, y and psi and makes pieces of cells of the passing classes no piece has; it
-   runs beside the chains of X0's pieces (:func:`_first_chains`: one more job of their
-   map), and its cells are chained after them.
-2. :func:`certify_piece` per piece (in parallel through ``mapper``; a single piece's proof
+   runs beside the chains of X0's pieces (one more job beside them), and its cells are
+   chained after them.
+2. :func:`~uavcert.chainpiece.certify_piece` per piece (in parallel through ``mapper``; a single piece's proof
    goes through it slab by slab): tubes from the piece's true-loop runs, a psi' model (and
    band) per slab, the joint SOS program of all slabs (:func:`uavcert.chain.solve_chain`)
    and its exact proof (:func:`uavcert.chainproof.prove_chain`); a chain not proved is
@@ -21,7 +21,9 @@
    (:func:`~uavcert.pieces.join_classes`: one chain for their union); :func:`cut_failed`
    chains the boxes of a joined piece not proved one by one, and with
    ``CellOptions.cut_depth`` cuts each box not proved into 2 x 2 cells in x and psi and
-   chains them the same way (smaller cells, narrower tubes).
+   chains them the same way (smaller cells, narrower tubes). Every chain is solved as soon
+   as a worker is free (:func:`_chain_tree`: a failed chain's cuts start while the other
+   chains of its round still run); the answer is that of the rounds.
    With ``CellOptions.domain_rounds``, :func:`grow_domain` then seeds boxes of X0's size
    beside it, round after round, and chains them the same way (the certified set grows
    into the domain; the coverage of X0 counts X0 only).
@@ -33,8 +35,6 @@
 
 from __future__ import annotations
 
-import copy
-import dataclasses
 import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -52,28 +52,18 @@ from uavcert.cells import (
     RegionVerification,
     first_overlap,
     in_process,
+    queue_of,
     region_mask,
     region_status,
 )
-from uavcert.chain import ChainSolution, solve_chain
-from uavcert.chainproof import ChainProof, prove_chain
+from uavcert.chainpiece import NO_TUBE, certify_piece, plan_piece
 from uavcert.pieces import Box, join_classes, passing_pieces, quarters, side_pieces, split_unposed
 from uavcert.scenario import Scenario
 from uavcert.simulate import Outcome, SimulateOptions, simulate, wilson_interval
-from uavcert.tubes import (
-    Frame,
-    Slab,
-    chain_faults,
-    fit_slab,
-    plan_frames,
-    plan_tubes,
-    slab_edges,
-    slab_problem,
-    slab_sets,
-)
+from uavcert.tubes import slab_edges
 
 __all__ = ["passing_pieces", "split_unposed", "side_pieces", "plan_piece", "certify_piece", "cut_failed", "seed_boxes",
-           "grow_domain", "verify_region", "sample_cells"]
+           "grow_domain", "verify_region", "sample_cells", "NO_TUBE"]
 
 FloatArray = NDArray[np.float64]
 
@@ -87,128 +77,6 @@ def _room(scenario: Scenario, chains: Iterable[ChainResult], opts: CellOptions) 
     proved = [c for c in chains if c.certified]
     per_chain = max(len(slab_edges(scenario, opts.slab_length)) - 1, 1)
     return max(min((GROWTH_MAX_SLABS - sum(len(c.slabs) for c in proved)) // per_chain, MAX_CHAINS - len(proved)), 0)
-
-
-def plan_piece(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: CellOptions,
-               shape: str | None = None) -> tuple[tuple[Frame, ...], tuple[Slab, ...]]:
-    """The tubes of a piece ``box`` (of X0 or a seed) and each slab's psi' model (and band, for the trusted method).
-
-    One box: a joined piece's chain (:attr:`~uavcert.cells.Piece.parts`) is planned by :func:`certify_piece`.
-
-    ``shape``: the tube shape (None: the first of ``opts.tubes``). The draws (seed
-    ``opts.seed``) are those of :func:`certify_piece`, so a benchmark that calls this sees
-    the chain that ``verify_region`` solves first.
-    """
-    frames, rng = _tubes(scenario, box, opts, shape or opts.tubes[0])
-    return frames, _models(scenario, frames, opts, rng)
-
-
-def _tubes(scenario: Scenario, box: tuple[FloatArray, FloatArray], opts: CellOptions,
-           shape: str) -> tuple[tuple[Frame, ...], np.random.Generator]:
-    """:func:`plan_piece`'s tubes, and its generator as the models' fits go on to draw from it."""
-    rng = np.random.default_rng([opts.seed, 11])
-    return plan_frames(scenario, box, opts.slab_length, opts.margin, opts.runs, rng, shape), rng
-
-
-def _models(scenario: Scenario, frames: Sequence[Frame], opts: CellOptions, rng: np.random.Generator) -> tuple[
-        Slab, ...]:
-    """:func:`plan_piece`'s psi' model (and band) per tube, drawn from ``rng`` after the tubes."""
-    return tuple(fit_slab(scenario, f, opts.model_degree, opts.samples, opts.collar, rng, opts.method == "trusted")
-                 for f in frames)
-
-
-def _solve_and_prove(problems: list, sets: list[dict], mapper: Mapper | None = None) -> tuple[
-        ChainSolution, ChainProof | None, float]:
-    """:func:`solve_chain`, then :func:`prove_chain`; a refused weakened answer is solved again.
-
-    The proof's slabs go through ``mapper`` (None: here). Weakened: "almost solved", or
-    solved without iterative refinement. The new solve starts at the ladder's next rung.
-    Returns the last solution, its proof (None without a solution) and the seconds of all
-    solves.
-    """
-    def prove(s: ChainSolution) -> ChainProof | None:
-        return prove_chain(problems, sets, s.barriers, s.certificates, mapper=mapper) if s.found else None
-
-    sol = solve_chain(problems, sets)
-    spent = sol.seconds
-    proof = prove(sol)
-    while proof is not None and not proof.ok and (sol.near or not sol.refined):
-        before = sol.solver
-        sol = solve_chain(problems, sets, start=sol.rung + 1)
-        sol = dataclasses.replace(sol, solver=f"{before}, refused by the exact proof; then {sol.solver}")
-        spent += sol.seconds
-        proof = prove(sol)
-    return sol, proof, spent
-
-
-def certify_piece(job: tuple[Scenario, Piece, CellOptions], mapper: Mapper | None = None) -> ChainResult:
-    """Tubes, local models, the joint program and its exact proof for one piece (a picklable job).
-
-    Each tube shape of ``opts.tubes`` in turn, until a chain is proved; the answer is the
-    last chain tried, with the seconds of all and why the earlier shapes failed. Every
-    shape is shaped by the same true-loop runs, drawn once (:func:`uavcert.tubes.plan_tubes`),
-    and each shape's models draw from the generator as it was after the runs, so each
-    chain is the one :func:`plan_piece` plans for its shape. A joined piece (``piece.parts``) is chained with the
-    first shape only (:func:`uavcert.pieces.join_classes`).
-    ``mapper``: how the proof's slabs are run (:func:`uavcert.chainproof.prove_chain`); None: in this process.
-    """
-    scenario, piece, opts = job
-    if piece.parts:  # a joined piece: the first shape only (its boxes get every shape if it fails)
-        opts = dataclasses.replace(opts, tubes=opts.tubes[:1])
-    t0 = time.perf_counter()
-    after_runs = np.random.default_rng([opts.seed, 11])
-    first, *more = piece.boxes
-    tubes = plan_tubes(scenario, first, opts.slab_length, opts.margin, opts.runs, after_runs, opts.tubes, more=more)
-    earlier: list[str] = []
-    solve = proof = 0.0
-    for shape in opts.tubes:
-        final = shape == opts.tubes[-1]
-        ch = _certify_with(scenario, piece, opts, shape, (tubes[shape], copy.deepcopy(after_runs)), mapper, final)
-        solve, proof = solve + ch.solve_seconds, proof + ch.proof_seconds
-        if ch.certified or final or ch.status == NO_TUBE:  # no tube at all: no shape helps
-            break
-        earlier.append(f"{shape} tubes: {ch.why()}")
-    return dataclasses.replace(ch, seconds=time.perf_counter() - t0, solve_seconds=solve, proof_seconds=proof,
-                               earlier=tuple(earlier))
-
-
-NO_TUBE = "no tube: every run left the domain at once"
-"""The status of a piece whose runs all leave the domain's x range at once (every tube shape alike)."""
-
-
-def _certify_with(scenario: Scenario, piece: Piece, opts: CellOptions, shape: str,
-                  planned: tuple[tuple[Frame, ...], np.random.Generator], mapper: Mapper | None,
-                  final: bool = True) -> ChainResult:
-    """:func:`certify_piece` with the tubes of one shape (``planned``: them, and the generator for the models).
-
-    Not ``final`` (a shape tried before another), tubes that cannot be posed end it before
-    the models are fitted: only its reason is kept.
-    """
-    t0 = time.perf_counter()
-    box, *more = piece.boxes
-    frames, rng = planned
-    if not frames:
-        return ChainResult(piece, (), NO_TUBE, seconds=time.perf_counter() - t0, tubes=shape)
-    faults = chain_faults(scenario, frames, box, more=more)
-    if faults and not final:
-        return ChainResult(piece, (), "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
-                           tubes=shape)
-    slabs = _models(scenario, frames, opts, rng)
-    if faults:
-        return ChainResult(piece, slabs, "not posed: " + "; ".join(faults), seconds=time.perf_counter() - t0,
-                           tubes=shape)
-    sets = [slab_sets(scenario, frames, k, box, opts.collar, more=more) for k in range(len(frames))]
-    try:
-        problems = [slab_problem(scenario, slabs[k], sets[k], opts.degree, opts.trig_degrees, opts.gram_margin)
-                    for k in range(len(frames))]
-    except ValueError as exc:
-        return ChainResult(piece, slabs, f"not posed: {exc}", seconds=time.perf_counter() - t0, tubes=shape)
-    sol, proof, spent = _solve_and_prove(problems, sets, mapper)
-    if proof is None:
-        return ChainResult(piece, slabs, sol.status, solver=sol.solver, seconds=time.perf_counter() - t0,
-                           solve_seconds=spent, tubes=shape)
-    return ChainResult(piece, slabs, sol.status, sol.barriers, sol.certificates, proof.ok, proof.reasons,
-                       proof.grams, sol.solver, time.perf_counter() - t0, spent, proof.seconds, tubes=shape)
 
 
 SAMPLE_ROUNDS = 8
@@ -290,16 +158,20 @@ def _solve_chains(scenario: Scenario, pieces: Sequence[Piece], opts: CellOptions
     uses one core, the proof can use them all. ``kind``: how the messages name a chain of X0.
     """
     jobs = [(scenario, p, opts) for p in pieces]
-    return _report_chains(scenario, [certify_piece(jobs[0], run)] if len(jobs) == 1 else run(certify_piece, jobs),
+    one = len(jobs) == 1 and not isinstance(run, _Solved)
+    return _report_chains(scenario, [certify_piece(jobs[0], run)] if one else run(certify_piece, jobs),
                           len(pieces), say, kind)
 
 
 def _report_chains(scenario: Scenario, results: Iterable[ChainResult], n: int, say: Callable[[str], None],
-                   kind: str = "chain") -> tuple[ChainResult, ...]:
-    """The chains of ``results`` (``n`` of them), each answer said as it comes (a chain of X0 named ``kind``)."""
+                   kind: str = "chain", note: str = "", number: int = 1) -> tuple[ChainResult, ...]:
+    """The chains of ``results`` (``n`` of them), each answer said as it comes (a chain of X0 named ``kind``).
+
+    ``note``: added to each line; ``number``: the first chain's number.
+    """
     ini = scenario.initial_set
     chains: list[ChainResult] = []
-    for ch in results:
+    for i, ch in enumerate(results):
         chains.append(ch)
         answer = "proved" if ch.certified else ch.why()
         p = ch.piece
@@ -309,7 +181,7 @@ def _report_chains(scenario: Scenario, results: Iterable[ChainResult], n: int, s
                        ("seeded chain", f"x [{p.lower[0]:.2f}, {p.upper[0]:.2f}] m, "
                                         f"psi [{p.lower[2]:.3f}, {p.upper[2]:.3f}] rad"))
         boxes = f", {len(p.parts)} boxes joined" if p.parts else ""
-        say(f"{what} {len(chains)}/{n} (class {p.side}, {where}{boxes}): {answer} ({ch.seconds:.0f} s)")
+        say(f"{what} {number + i}/{n} (class {p.side}, {where}{boxes}): {answer} ({ch.seconds:.0f} s){note}")
     return tuple(chains)
 
 
@@ -324,50 +196,186 @@ SideAnswer = tuple[tuple[Piece, ...], tuple[Box, ...]]
 
 
 def _chain_or_side(job: ChainJob | SideSearch) -> ChainResult | SideAnswer:
-    """A job of the first map (a picklable job): a piece's chain, or the side-cell search (here, on one core)."""
+    """A job of the chains' queue (a picklable job): a piece's chain, or the side-cell search (here, on one core).
+
+    The search's cells come joined among themselves (:func:`join_classes`, with ``opts.join``):
+    their classes are new, so none joins one of X0's pieces.
+    """
     if isinstance(job[1], Piece):
         return certify_piece(job)
     scenario, left_out, pieces, opts, most = job
-    return side_pieces(scenario, left_out, pieces, opts, in_process, most)
+    side, left = side_pieces(scenario, left_out, pieces, opts, in_process, most)
+    if side and opts.join:
+        side = tuple(join_classes(scenario, list(side), opts, in_process))
+    return side, left
 
 
-def _first_chains(scenario: Scenario, pieces: Sequence[Piece], left_out: Sequence[Box], opts: CellOptions,
-                  run: Mapper, say: Callable[[str], None]) -> tuple[tuple[ChainResult, ...], tuple[Box, ...]]:
-    """The chains of X0's ``pieces``, then those of the side cells (:func:`side_pieces`); and what stays left out.
+def _cuts(piece: Piece, depth: int, opts: CellOptions) -> list[tuple[Piece, int]]:
+    """What is chained after ``piece``'s chain is not proved, with each one's cut depth (see :func:`cut_failed`).
 
-    The side-cell search needs none of the chains' answers, so it is one more job of their
-    map, the first (on one core, beside the chains: a single piece's chain is then solved
-    in a worker, its proof there too). Its pieces are joined (:func:`join_classes`, with
-    ``opts.join``) and chained after X0's; their classes are new, so none joins one of X0's
-    pieces. The search adds no more pieces than fit in the region file beside ``pieces``
-    (one chain each, so joined pieces count once). Without side cells
-    (``opts.side_cells``) or boxes left out: :func:`_solve_chains`; without pieces of X0,
-    the search's own jobs go through ``run``.
+    A joined piece: its boxes, at its depth (no cut); a box: its 2 x 2 cells in x and psi,
+    one cut deeper, while ``depth < opts.cut_depth``; else nothing.
     """
-    if not opts.side_cells or not left_out:
-        return _solve_chains(scenario, pieces, opts, run, say), tuple(left_out)
-    say(f"looking for passing classes no piece has in the {len(left_out)} boxes left out (cut in x, y and psi)"
-        + (", beside the chains" if pieces else ""))
-    most = _room(scenario, (), opts) - len(pieces)
-    search: SideSearch = (scenario, tuple(left_out), tuple(pieces), opts, most)
-    results: Iterable[Any] = iter(())
+    if piece.parts:
+        return [(q, depth) for q in piece.split()]
+    return [(q, depth + 1) for q in quarters(piece)] if depth < (opts.cut_depth or 0) else []
+
+
+def _say_side(side: Sequence[Piece], left: Sequence[Box], say: Callable[[str], None]) -> None:
+    """The progress line of the side-cell search's answer."""
+    if side:
+        keys = sorted({p.side for p in side})
+        n = sum(len(p.parts) or 1 for p in side)  # joined cells count as their boxes
+        say(f"{n} cell{'' if n == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
+            f"{', '.join(keys)} that no piece has, chained after X0's pieces; {len(left)} box"
+            f"{'' if len(left) == 1 else 'es'} of those left out still left out")
+
+
+class _Solved:
+    """A :data:`~uavcert.cells.Mapper` of :func:`certify_piece` jobs that answers with the chains already solved.
+
+    A job whose piece is not among ``results`` goes through ``run``, its answer said as it
+    comes (counted in ``solved``).
+    """
+
+    def __init__(self, scenario: Scenario, results: dict[Piece, ChainResult], run: Mapper,
+                 say: Callable[[str], None]) -> None:
+        self.scenario, self.results, self.run, self.say, self.solved = scenario, results, run, say, 0
+
+    def __call__(self, fn: Callable[[Any], Any], jobs: Sequence[ChainJob]) -> list[ChainResult]:
+        missing = [j for j in jobs if j[1] not in self.results]
+        if missing:
+            self.solved += len(missing)
+            self.say(f"{len(missing)} more chain{'' if len(missing) == 1 else 's'} of the cuts' next round, which "
+                     "waited for the region file's room")
+            got = _report_chains(self.scenario, self.run(fn, missing), len(missing), self.say, "waiting chain")
+            self.results.update(zip((j[1] for j in missing), got, strict=True))
+        return [self.results[j[1]] for j in jobs]
+
+
+class _Ahead:
+    """What :func:`_chain_tree` knows as the answers come: each piece's cut depth, kind and note; the counts."""
+
+    def __init__(self, scenario: Scenario, opts: CellOptions, pieces: Sequence[Piece], kind: str) -> None:
+        self.scenario, self.opts = scenario, opts
+        self.depth = dict.fromkeys(pieces, 0)
+        self.kind = dict.fromkeys(pieces, kind)
+        self.results: dict[Piece, ChainResult] = {}
+        self.answer: SideAnswer | None = None
+        self.notes: dict[Piece, str] = {}
+        self.total = dict.fromkeys((kind, "side chain", "box chain", "cut chain"), 0)
+        self.total[kind] = len(pieces)
+        self.done = dict.fromkeys(self.total, 0)
+        self.pending = len(pieces)  # chains made and not yet answered
+
+    def _make(self, pieces: Sequence[Piece], depth: int, kind: str) -> list[ChainJob]:
+        self.depth.update(dict.fromkeys(pieces, depth))
+        self.kind.update(dict.fromkeys(pieces, kind))
+        self.total[kind] += len(pieces)
+        self.pending += len(pieces)
+        return [(self.scenario, p, self.opts) for p in pieces]
+
+    def follow(self, job: ChainJob | SideSearch, result: Any) -> list[ChainJob]:
+        """The jobs a job's answer makes: the search's cells, or the cuts of a chain not proved."""
+        if not isinstance(job[1], Piece):  # the side-cell search
+            self.answer = result
+            return self._make(result[0], 0, "side chain")
+        piece = job[1]
+        self.results[piece] = result
+        self.pending -= 1
+        kids = [] if result.certified or result.status == NO_TUBE else _cuts(piece, self.depth[piece], self.opts)
+        if not kids:
+            return []
+        if _room(self.scenario, self.results.values(), self.opts) < self.pending + len(kids):
+            self.notes[piece] = "; its cuts wait for their round (the region file may lack room)"
+            return []
+        depth = kids[0][1]
+        self.notes[piece] = (f"; its {len(kids)} boxes chained one by one" if piece.parts else
+                             f"; cut {depth}: its {len(kids)} cells (2 x 2 in x and psi) chained")
+        return self._make([q for q, _ in kids], depth, "box chain" if piece.parts else "cut chain")
+
+    def report(self, job: ChainJob | SideSearch, result: Any, say: Callable[[str], None]) -> None:
+        """The progress line of one answer."""
+        if not isinstance(job[1], Piece):
+            _say_side(result[0], result[1], say)
+            return
+        kind = self.kind[job[1]]
+        self.done[kind] += 1
+        _report_chains(self.scenario, [result], self.total[kind], say, kind, self.notes.get(job[1], ""),
+                       self.done[kind])
+
+
+def _chain_tree(scenario: Scenario, pieces: Sequence[Piece], search: SideSearch | None, opts: CellOptions,
+                run: Mapper, say: Callable[[str], None], kind: str = "chain") -> tuple[
+                    dict[Piece, ChainResult], SideAnswer | None]:
+    """The chains the answer needs, each started as soon as a worker is free (:func:`~uavcert.cells.queue_of`).
+
+    The jobs: the side-cell search (``search``, if any) and the chains of ``pieces`` (named
+    ``kind`` in the progress lines); once the search is done, its cells' chains; and once a
+    chain is not proved, its cuts (:func:`_cuts`), without waiting for the other chains of
+    its round. Cuts are made only while the region file has room for them even if every
+    chain not yet answered is proved (:func:`_room`), so no more is solved ahead than the
+    rounds could use; the others wait for :func:`_chain_pieces`'s rounds. A single piece
+    without a search is solved here, its proof's slabs through ``run``. Returns the chains
+    by piece, and the search's answer (None without one).
+    """
+    ahead = _Ahead(scenario, opts, pieces, kind)
+    jobs: list[Any] = [(scenario, p, opts) for p in pieces]
+    if search is None and len(jobs) == 1:  # one chain: its proof's slabs over the workers
+        first = certify_piece(jobs[0], run)
+        jobs = ahead.follow(jobs[0], first)
+        ahead.report((scenario, pieces[0], opts), first, say)
+    elif search is not None:
+        jobs.insert(0, search)
+    answers = iter(queue_of(run)(_chain_or_side, jobs, ahead.follow))
     try:
+        for job, result in answers:
+            ahead.report(job, result, say)
+    finally:  # a generator left early (Ctrl-C, a raise) stops its workers
+        getattr(answers, "close", lambda: None)()
+    return ahead.results, ahead.answer
+
+
+def _chain_pieces(scenario: Scenario, pieces: Sequence[Piece], left_out: Sequence[Box], opts: CellOptions,
+                  run: Mapper, say: Callable[[str], None]) -> tuple[tuple[ChainResult, ...], tuple[Box, ...]]:
+    """The chains of X0's ``pieces``, then the side cells' (:func:`side_pieces`), then the cuts; what stays left out.
+
+    The answer is that of chaining X0's pieces and the side cells in one map and then the
+    cuts round by round (:func:`cut_failed`, whose limits of the region file decide which
+    chains count); the chains are solved first by :func:`_chain_tree`, each as soon as a
+    worker is free. The side-cell search needs none of the chains' answers, so it is one more
+    job beside them, on one core; it adds no more pieces than fit in the region file beside
+    ``pieces`` (one chain each, so joined pieces count once). Without side cells
+    (``opts.side_cells``) or boxes left out, no search; without pieces of X0, the search's
+    own jobs go through ``run`` first.
+    """
+    search: SideSearch | None = None
+    side: tuple[Piece, ...] = ()
+    left = tuple(left_out)
+    if opts.side_cells and left_out:
+        say(f"looking for passing classes no piece has in the {len(left_out)} boxes left out (cut in x, y and psi)"
+            + (", beside the chains" if pieces else ""))
+        most = _room(scenario, (), opts) - len(pieces)
         if pieces:
-            results = iter(run(_chain_or_side, [search, *[(scenario, p, opts) for p in pieces]]))
-            side, left = next(results)
+            search = (scenario, tuple(left_out), tuple(pieces), opts, most)
         else:  # nothing to chain beside it: the search's own jobs go through ``run``
             side, left = side_pieces(scenario, left_out, pieces, opts, run, most)
-        if side:
-            keys = sorted({p.side for p in side})
-            say(f"{len(side)} cell{'' if len(side) == 1 else 's'} of class{'' if len(keys) == 1 else 'es'} "
-                f"{', '.join(keys)} that no piece has, chained after X0's pieces; {len(left)} box"
-                f"{'' if len(left) == 1 else 'es'} of those left out still left out")
-        chains = _report_chains(scenario, results, len(pieces), say)
-    finally:  # a generator left early (Ctrl-C, a raise) stops its workers
-        getattr(results, "close", lambda: None)()
-    if side and opts.join:
-        side = tuple(join_classes(scenario, list(side), opts, run))
-    return chains + (_solve_chains(scenario, side, opts, run, say, "side chain") if side else ()), left
+            if side and opts.join:
+                side = tuple(join_classes(scenario, list(side), opts, run))
+            _say_side(side, left, say)
+    results, answer = _chain_tree(scenario, [*pieces, *side], search, opts, run, say,
+                                  "chain" if pieces or not side else "side chain")
+    if answer is not None:
+        side, left = answer
+    solved = _Solved(scenario, results, run, say)
+    quiet: Callable[[str], None] = lambda msg: None  # noqa: E731 - said as the chains were solved
+    chains = _solve_chains(scenario, [*pieces, *side], opts, solved, quiet)
+    chains += cut_failed(scenario, chains, opts, solved, quiet)
+    unused = len(results) - len(chains)  # ``results`` holds those solved late too
+    if unused:
+        say(f"{unused} chain{' was' if unused == 1 else 's were'} solved ahead for cuts the region file has no room "
+            "for: not counted")
+    return chains, left
 
 
 def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOptions, run: Mapper,
@@ -387,8 +395,8 @@ def cut_failed(scenario: Scenario, chains: Sequence[ChainResult], opts: CellOpti
     while True:
         joined = [p for p, _ in todo if p.parts]
         cut = [(p, d) for p, d in todo if not p.parts and d < most]
-        level = [(q, d) for p, d in todo if p.parts for q in p.split()]
-        level += [(q, d + 1) for p, d in cut for q in quarters(p)]
+        level = [kid for p, d in todo if p.parts for kid in _cuts(p, d, opts)]
+        level += [kid for p, d in cut for kid in _cuts(p, d, opts)]
         if not level:
             break
         room = _room(scenario, [*chains, *out], opts)
@@ -516,9 +524,8 @@ def verify_region(scenario: Scenario, options: CellOptions | None = None, *, map
     say(f"{len(pieces)} piece{'' if len(pieces) == 1 else 's'} of X0 by passing class{joins} "
         f"({len(dropped) + len(more)} box{'' if len(dropped) + len(more) == 1 else 'es'} of X0 left out); solving a "
         "chain per piece, one joint SOS program each (1-3 min per chain on one core)")
-    chains, dropped = _first_chains(scenario, pieces, dropped, opts, run, say)
+    chains, dropped = _chain_pieces(scenario, pieces, dropped, opts, run, say)
     dropped += more
-    chains += cut_failed(scenario, chains, opts, run, say)
     if opts.domain_rounds:
         chains += grow_domain(scenario, chains, opts, run, say)
     rng = np.random.default_rng([opts.seed, 13])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import ctypes
+import itertools
 import multiprocessing
 import os
 import signal
@@ -16,7 +17,8 @@ from typing import Any
 
 from uavcert.errors import ScenarioError
 
-__all__ = ["default_workers", "process_map", "process_imap", "execute", "restore_malloc_thresholds"]
+__all__ = ["default_workers", "process_map", "process_imap", "ProcessImap", "ProcessMap", "execute",
+           "restore_malloc_thresholds"]
 
 def default_workers() -> int:
     """Number of usable cores (``os.sched_getaffinity`` where available)."""
@@ -171,7 +173,7 @@ class _StopOnInterrupt:
             self._installed = False
 
 
-def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]:
+def process_map(workers: int | None = None) -> ProcessMap:
     """A ``map``-like function that runs each call in a pool of worker processes.
 
     The pool is created per call and uses the ``fork`` start method where available, so
@@ -185,35 +187,42 @@ def process_map(workers: int | None = None) -> Callable[[Callable[[Any], Any], S
     >>> process_map(2)(abs, [-1, -2, 3])
     [1, 2, 3]
     """
-    lazy = process_imap(workers)
-
-    def run(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
-        return list(lazy(fn, items))
-
-    return run
+    return ProcessMap(workers or default_workers())
 
 
-def process_imap(workers: int | None = None) -> Callable[[Callable[[Any], Any], Sequence[Any]], Iterator[Any]]:
+def process_imap(workers: int | None = None) -> ProcessImap:
     """As :func:`process_map`, but the function yields each result, in order, as soon as it is done.
 
     So a caller can report progress while the later tasks still run (``verify_region``
     names each chain as it is proved). All tasks are submitted at once; leaving the
-    iteration early, a Ctrl-C or a task that raises kills the workers at once.
+    iteration early, a Ctrl-C or a task that raises kills the workers at once. Its
+    :meth:`ProcessImap.queue` runs jobs that make further jobs (a failed chain's cuts) over
+    one pool.
 
     Examples
     --------
     >>> list(process_imap(2)(abs, [-1, -2, 3]))
     [1, 2, 3]
+    >>> sorted(process_imap(2).queue(abs, [-3], lambda job, r: [job + 1] if job < -1 else []))
+    [(-3, 3), (-2, 2), (-1, 1)]
     """
-    n_workers = workers or default_workers()
+    return ProcessImap(workers or default_workers())
 
-    def run(fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+
+class ProcessImap:
+    """The mapper of :func:`process_imap`: ``run(fn, jobs)`` maps, ``run.queue(fn, jobs, follow)`` queues."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = int(workers)
+
+    def __call__(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        """``fn`` of every item, yielded in the items' order as each is done (see :func:`process_imap`)."""
         jobs = list(items)
-        if n_workers <= 1 or len(jobs) <= 1:
+        if self.workers <= 1 or len(jobs) <= 1:
             for x in jobs:
                 yield fn(x)
             return
-        pool = _new_pool(min(n_workers, len(jobs)))
+        pool = _new_pool(min(self.workers, len(jobs)))
         try:
             futures = [pool.submit(fn, x) for x in jobs]
             for fut in futures:
@@ -223,7 +232,48 @@ def process_imap(workers: int | None = None) -> Callable[[Callable[[Any], Any], 
             raise
         pool.shutdown(wait=True)
 
-    return run
+    def queue(self, fn: Callable[[Any], Any], jobs: Sequence[Any],
+              follow: Callable[[Any, Any], Sequence[Any]]) -> Iterator[tuple[Any, Any]]:
+        """``(job, fn(job))`` for the jobs and every job ``follow(job, result)`` makes, yielded as each is done.
+
+        ``follow`` runs here as each result comes (in the order the jobs were given among
+        results that come together), and its jobs go to the next free worker at once: a
+        job never waits for unrelated ones, as it would between the maps of
+        :meth:`__call__`. Leaving the iteration early, a Ctrl-C or a task that raises kills
+        the workers at once. With one worker: every job here, first in, first out.
+        """
+        if self.workers <= 1:
+            todo = list(jobs)
+            while todo:
+                job = todo.pop(0)
+                result = fn(job)
+                todo += follow(job, result)
+                yield job, result
+            return
+        pool = _new_pool(self.workers)
+        try:
+            order = itertools.count()
+            running = {pool.submit(fn, j): (next(order), j) for j in jobs}
+            while running:
+                done, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: running[f][0]):
+                    _, job = running.pop(fut)
+                    result = fut.result()
+                    for nxt in follow(job, result):
+                        running[pool.submit(fn, nxt)] = (next(order), nxt)
+                    yield job, result
+        except BaseException:  # Ctrl-C, a task raised, or the caller stopped iterating
+            _kill_workers(pool)
+            raise
+        pool.shutdown(wait=True)
+
+
+class ProcessMap(ProcessImap):
+    """The mapper of :func:`process_map`: as :class:`ProcessImap`, the results of a map as one list."""
+
+    def __call__(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:  # type: ignore[override]
+        """``fn`` of every item, in order, as one list."""
+        return list(super().__call__(fn, items))
 
 
 def execute(
