@@ -91,6 +91,16 @@ def test_without_pieces_the_search_maps_its_own_jobs(stand_ins):
     assert all(fn is not region._chain_or_side for fn, _ in log["maps"])
 
 
+def test_without_pieces_the_side_chains_are_counted_among_themselves(stand_ins):
+    """No piece of X0 and no joining: the two side cells' chains are named side chain 1/2 and 2/2."""
+    log, mapper = stand_ins
+    said: list[str] = []
+    chains, _ = region._chain_pieces(load_scenario("forest3"), [], list(LEFT), OPTS.updated(join=False), mapper,
+                                     said.append)
+    assert [c.piece for c in chains] == [S1, S2] and log["joined"] == []
+    assert [m.split(" (")[0] for m in said if m.startswith("side chain")] == ["side chain 1/2", "side chain 2/2"]
+
+
 def test_without_side_cells_or_boxes_left_out_no_search(stand_ins):
     log, mapper = stand_ins
     sc = load_scenario("forest3")
