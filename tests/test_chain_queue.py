@@ -94,8 +94,8 @@ def test_any_order_gives_the_rounds_answer(stand_in_chains, monkeypatch, most):
     """The newest-first queue solves P2 (and its cells) before P1; the answer must be the rounds' for any room.
 
     MAX_CHAINS = 6: the rounds' cut round holds P1's four cells, then P2's first two (room for 6 proved chains);
-    the queue cut P2 while there was room for its cells and P1's pending chain, and P1's cells waited.
-    MAX_CHAINS = 3: nothing is cut ahead (3 < 1 pending + 4 cells); the rounds chain P1's first three cells.
+    the queue cut P2 ahead (4 cells in a room of 6), and P1's cells waited (4 + 4 cells in a room of 6 - 4 proved).
+    MAX_CHAINS = 3: nothing is cut ahead (4 cells in a room of 3); the rounds chain P1's first three cells.
     """
     monkeypatch.setattr(region, "MAX_CHAINS", most)
     sc = load_scenario("forest3")

@@ -266,33 +266,35 @@ class _Ahead:
         self.total = dict.fromkeys((kind, "side chain", "box chain", "cut chain"), 0)
         self.total[kind] = len(pieces)
         self.done = dict.fromkeys(self.total, 0)
-        self.pending = len(pieces)  # chains made and not yet answered
+        self.round = dict.fromkeys(pieces, 0)  # the round of the rounds (cut_failed) each chain belongs to
+        self.made: dict[int, int] = {}  # chains made ahead per round
 
-    def _make(self, pieces: Sequence[Piece], depth: int, kind: str) -> list[ChainJob]:
+    def _make(self, pieces: Sequence[Piece], depth: int, kind: str, round_: int) -> list[ChainJob]:
         self.depth.update(dict.fromkeys(pieces, depth))
         self.kind.update(dict.fromkeys(pieces, kind))
+        self.round.update(dict.fromkeys(pieces, round_))
         self.total[kind] += len(pieces)
-        self.pending += len(pieces)
+        self.made[round_] = self.made.get(round_, 0) + len(pieces)
         return [(self.scenario, p, self.opts) for p in pieces]
 
     def follow(self, job: ChainJob | SideSearch, result: Any) -> list[ChainJob]:
         """The jobs a job's answer makes: the search's cells, or the cuts of a chain not proved."""
-        if not isinstance(job[1], Piece):  # the side-cell search
+        if not isinstance(job[1], Piece):  # the side-cell search: its cells are of the first round
             self.answer = result
-            return self._make(result[0], 0, "side chain")
+            return self._make(result[0], 0, "side chain", 0)
         piece = job[1]
         self.results[piece] = result
-        self.pending -= 1
         kids = [] if result.certified or result.status == NO_TUBE else _cuts(piece, self.depth[piece], self.opts)
         if not kids:
             return []
-        if _room(self.scenario, self.results.values(), self.opts) < self.pending + len(kids):
+        later = self.round[piece] + 1
+        if self.made.get(later, 0) + len(kids) > _room(self.scenario, self.results.values(), self.opts):
             self.notes[piece] = "; its cuts wait for their round (the region file may lack room)"
             return []
         depth = kids[0][1]
         self.notes[piece] = (f"; its {len(kids)} boxes chained one by one" if piece.parts else
                              f"; cut {depth}: its {len(kids)} cells (2 x 2 in x and psi) chained")
-        return self._make([q for q, _ in kids], depth, "box chain" if piece.parts else "cut chain")
+        return self._make([q for q, _ in kids], depth, "box chain" if piece.parts else "cut chain", later)
 
     def report(self, job: ChainJob | SideSearch, result: Any, say: Callable[[str], None]) -> None:
         """The progress line of one answer."""
@@ -313,9 +315,10 @@ def _chain_tree(scenario: Scenario, pieces: Sequence[Piece], search: SideSearch 
     The jobs: the side-cell search (``search``, if any) and the chains of ``pieces`` (named
     ``kind`` in the progress lines); once the search is done, its cells' chains; and once a
     chain is not proved, its cuts (:func:`_cuts`), without waiting for the other chains of
-    its round. Cuts are made only while the region file has room for them even if every
-    chain not yet answered is proved (:func:`_room`), so no more is solved ahead than the
-    rounds could use; the others wait for :func:`_chain_pieces`'s rounds. A single piece
+    its round. A round's cuts are made ahead only while they fit in the room the region file
+    has beside the chains proved so far (:func:`_room`), as a round of :func:`cut_failed`
+    holds no more, so at most a round's room per round is solved ahead in vain; the others
+    wait for :func:`_chain_pieces`'s rounds. A single piece
     without a search is solved here, its proof's slabs through ``run``. Returns the chains
     by piece, and the search's answer (None without one).
     """
