@@ -318,9 +318,9 @@ def _chain_tree(scenario: Scenario, pieces: Sequence[Piece], search: SideSearch 
     its round. A round's cuts are made ahead only while they fit in the room the region file
     has beside the chains proved so far (:func:`_room`), as a round of :func:`cut_failed`
     holds no more, so at most a round's room per round is solved ahead in vain; the others
-    wait for :func:`_chain_pieces`'s rounds. A single piece
-    without a search is solved here, its proof's slabs through ``run``. Returns the chains
-    by piece, and the search's answer (None without one).
+    wait for :func:`_chain_pieces`'s rounds. A single piece without a search is solved
+    here, its proof's slabs through ``run``. Returns the chains by piece, and the search's
+    answer (None without one).
     """
     ahead = _Ahead(scenario, opts, pieces, kind)
     jobs: list[Any] = [(scenario, p, opts) for p in pieces]
