@@ -47,3 +47,10 @@ def print_ratios(what: str, best: dict[str, float]) -> None:
     print(f"| {what} | time [s] | x baseline |\n|---|---|---|")
     for name, t in best.items():
         print(f"| {name} | {t:.2f} | {t / base:.2f} |")
+
+
+def region_answer(r: Any) -> tuple[Any, ...]:
+    """What two runs of ``verify_region`` must agree on: status, coverage, safe fraction, the chains in order with
+    their answers, the true-loop counts and the boxes left out."""
+    return (r.status, r.coverage, r.safe_fraction, [(c.piece, c.certified) for c in r.chains], r.true_loop_runs,
+            r.true_loop_collisions, r.dropped)

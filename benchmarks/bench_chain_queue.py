@@ -20,7 +20,7 @@ from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from _common import scenario  # noqa: E402
+from _common import region_answer, scenario  # noqa: E402
 
 from uavcert import region  # noqa: E402
 from uavcert.campaign import process_imap  # noqa: E402
@@ -50,8 +50,7 @@ def main() -> None:
             r = region.verify_region(sc, CellOptions.paper(), mapper=mapper)
             base = base or r.seconds
             lo, hi = r.coverage_interval
-            answers.append((r.status, r.coverage, r.safe_fraction, [(c.piece, c.certified) for c in r.chains],
-                            r.true_loop_runs, r.true_loop_collisions, r.dropped))
+            answers.append(region_answer(r))
             print(f"| {sc.name} | {label} | {r.status} | {r.coverage:.3f} [{lo:.3f}, {hi:.3f}] | "
                   f"{sum(c.certified for c in r.chains)}/{len(r.chains)} | {r.seconds:.0f} | "
                   f"{r.seconds / base:.2f} |", flush=True)
